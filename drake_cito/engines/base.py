@@ -1,0 +1,145 @@
+"""The engine interface and the engine-independent state layout.
+
+An engine simulates the scene under the control law of paper eq. 2,
+
+    tau = u + C_hat(q, qdot) - J_c^T lambda_c,   lambda_c = gamma n on the cube,
+
+one time step at a time, and linearises that step. The rollout in
+``drake_cito.rollout`` chains the steps and their Jacobians; contact models
+stay outside the engines.
+
+Canonical state (both engines convert to it, shape (27,)):
+    [q_robot (7) rad, quat_WO (w, x, y, z), p_WO (3) m,
+     v_robot (7) rad/s, w_WO (3) rad/s in world, v_WO (3) m/s in world]
+which is Drake's own ordering for this scene.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+NQ_ROBOT = 7
+CANONICAL_SIZE = 27
+
+
+@dataclass
+class StepResult:
+    """One simulation step x -> x_next and, if asked for, its linearisation.
+
+    Jacobians are with respect to the engine's state coordinates, of size ndx:
+    A (ndx, ndx) = dx_next/dx, B (ndx, 7) = dx_next/du [per N m],
+    G (ndx,) = dx_next/dgamma [per N], phi_x (ndx,) = dphi/dx [m per unit].
+    """
+
+    x_next: np.ndarray
+    phi: float
+    gamma: float
+    A: np.ndarray | None = None
+    B: np.ndarray | None = None
+    G: np.ndarray | None = None
+    phi_x: np.ndarray | None = None
+
+
+@dataclass
+class Observation:
+    """What the costs need from one state, with Jacobians (ndx columns) if asked for.
+
+    phi [m]: distance between the contact candidates; p_WE (3,) [m]: the
+    end-effector candidate; v_WE (3,) [m/s]: its translational velocity;
+    p_WO (3,) [m]: the cube's centre; rpy_WO (3,) [rad]: the cube's
+    roll-pitch-yaw (R = Rz(yaw) Ry(pitch) Rx(roll)).
+    """
+
+    phi: float
+    p_WE: np.ndarray
+    v_WE: np.ndarray
+    p_WO: np.ndarray
+    rpy_WO: np.ndarray
+    phi_x: np.ndarray | None = None
+    v_WE_x: np.ndarray | None = None
+    p_WO_x: np.ndarray | None = None
+    rpy_WO_x: np.ndarray | None = None
+
+
+GammaFn = Callable[[float], float]
+
+
+class Engine(ABC):
+    """A physics engine holding the scene of one task."""
+
+    #: "drake" or "mujoco".
+    name: str = ""
+    #: Size of the engine's state vector.
+    nx: int = 0
+    #: Size of its tangent (derivative) coordinates.
+    ndx: int = 0
+    #: Simulation time step [s].
+    time_step: float = 0.0
+
+    #: Time the cube is left to settle on the table before t = 0 [s].
+    settle_time_s: float = 0.3
+
+    @abstractmethod
+    def nominal_state(self) -> np.ndarray:
+        """The arm at q0 and still, the cube at task.object_position_W, shape (nx,)."""
+
+    def initial_state(self) -> np.ndarray:
+        """x0: the nominal state after the cube has settled on the table, shape (nx,).
+
+        The cube starts exactly touching the table; it is simulated for
+        settle_time_s with no virtual force, then the arm is put back at q0, at
+        rest, so that t = 0 begins from a cube at rest in its contact.
+        """
+        if getattr(self, "_x0_settled", None) is None:
+            x = self.nominal_state()
+            robot = self.to_canonical(x)[[*range(7), *range(14, 21)]]
+            for _ in range(int(round(self.settle_time_s / self.time_step))):
+                x = self.step(x, np.zeros(NQ_ROBOT), lambda phi: 0.0).x_next
+            xc = self.to_canonical(x)
+            xc[[*range(7), *range(14, 21)]] = robot
+            xc[21:27] = 0.0
+            self._x0_settled = self.from_canonical(xc)
+        return self._x0_settled.copy()
+
+    @abstractmethod
+    def step(self, x: np.ndarray, u: np.ndarray, gamma_of_phi: GammaFn, *,
+             derivatives: bool = False) -> StepResult:
+        """Advances x by one time step with control torques u (7,) [N m].
+
+        gamma_of_phi maps the current distance phi [m] to the virtual force
+        magnitude gamma [N]; within the step gamma is an input, so that
+        dx_next/dgamma comes back as G.
+        """
+
+    @abstractmethod
+    def observe(self, x: np.ndarray, *, derivatives: bool = False) -> Observation:
+        """The quantities the costs use at state x."""
+
+    @abstractmethod
+    def to_canonical(self, x: np.ndarray) -> np.ndarray:
+        """x in the canonical layout, shape (27,)."""
+
+    @abstractmethod
+    def from_canonical(self, xc: np.ndarray) -> np.ndarray:
+        """The engine state for a canonical state (27,)."""
+
+
+def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
+    """Roll-pitch-yaw of a rotation matrix, R = Rz(y) Ry(p) Rx(r), shape (3,) [rad]."""
+    pitch = np.arctan2(-R[2, 0], np.hypot(R[0, 0], R[1, 0]))
+    roll = np.arctan2(R[2, 1], R[2, 2])
+    yaw = np.arctan2(R[1, 0], R[0, 0])
+    return np.array([roll, pitch, yaw])
+
+
+def quat_to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a (normalised here) quaternion (w, x, y, z)."""
+    w, x, y, z = np.asarray(quat_wxyz, dtype=float) / np.linalg.norm(quat_wxyz)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])

@@ -1,0 +1,189 @@
+"""The Drake engine: a discrete MultibodyPlant stepped directly, with AutoDiffXd Jacobians.
+
+Each step sets the applied generalized forces of paper eq. 2 on the plant,
+
+    robot rows: u + C_hat(q, v) - J_E^T lambda_c   (reaction optional),
+    cube rows:  J_O^T lambda_c,                    lambda_c = gamma n_W,
+
+where C_hat = C(q, v) v - tau_g(q) is the plant's own bias and gravity for the
+robot's velocities, J_E and J_O are the translational Jacobians of the two
+contact candidates and n_W the cube face's inward normal. The step itself is
+the plant's discrete update (``CalcForcedDiscreteVariableUpdate``), with its
+own contacts and friction. For derivatives the same computation runs on the
+AutoDiffXd-converted Diagram, seeded with x (27), u (7) and gamma (1).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.math import RollPitchYaw_
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import DiagramBuilder
+
+from drake_cito.engines.base import Engine, Observation, StepResult
+from drake_cito.engines.drake_scene import add_scene
+from drake_cito.settings import Settings
+from drake_cito.task import Task
+
+NX = 27
+NSEED = NX + 7 + 1  # x, u, gamma
+
+
+class _Side:
+    """One scalar type's diagram, context and handles (double or AutoDiffXd)."""
+
+    def __init__(self, diagram, plant_name, task: Task, robot, cube):
+        self.diagram = diagram
+        self.plant = diagram.GetSubsystemByName(plant_name)
+        self.context = diagram.CreateDefaultContext()
+        self.plant_context = self.plant.GetMyMutableContextFromRoot(self.context)
+        self.discrete = diagram.AllocateDiscreteVariables()
+        self.world = self.plant.world_frame()
+        self.ee_frame = self.plant.GetFrameByName(task.ee_candidate.frame, robot)
+        self.obj_frame = self.plant.GetFrameByName(task.object_candidate.frame, cube)
+        self.cube_body = self.plant.GetBodyByName("cube", cube)
+        self.p_EC = np.asarray(task.ee_candidate.p_FC, dtype=float).reshape(3, 1)
+        self.p_OC = np.asarray(task.object_candidate.p_FC, dtype=float).reshape(3, 1)
+        self.force_port = self.plant.get_applied_generalized_force_input_port()
+
+
+class DrakeEngine(Engine):
+    """The scene of one task in Drake."""
+
+    name = "drake"
+    nx = NX
+    ndx = NX
+
+    def __init__(self, task: Task, settings: Settings):
+        builder = DiagramBuilder()
+        scene = add_scene(builder, task, settings)
+        diagram = builder.Build()
+        plant = scene.plant
+        self.scene = scene
+        self.time_step = settings.time_step_s
+        self.reaction = settings.apply_reaction_on_robot
+        self.n_O = np.asarray(task.object_normal_O, dtype=float)
+        self._double = _Side(diagram, plant.get_name(), task, scene.robot, scene.cube)
+        self._ad = _Side(diagram.ToAutoDiffXd(), plant.get_name(), task, scene.robot, scene.cube)
+        self.robot_v = np.array([plant.GetJointByName(f"right_j{i}").velocity_start()
+                                 for i in range(7)])
+        if not np.array_equal(self.robot_v, np.arange(7)):
+            raise RuntimeError("expected the robot's velocities first in the plant")
+        x0 = plant.GetPositionsAndVelocities(plant.CreateDefaultContext())
+        x0[:7] = task.q0()
+        self._x0 = x0
+
+    # -- Engine interface ---------------------------------------------------
+
+    def nominal_state(self) -> np.ndarray:
+        return self._x0.copy()
+
+    def to_canonical(self, x: np.ndarray) -> np.ndarray:
+        return np.array(x, dtype=float)
+
+    def from_canonical(self, xc: np.ndarray) -> np.ndarray:
+        return np.array(xc, dtype=float)
+
+    def step(self, x, u, gamma_of_phi, *, derivatives=False) -> StepResult:
+        if not derivatives:
+            s = self._double
+            s.plant.SetPositionsAndVelocities(s.plant_context, x)
+            phi = float(np.linalg.norm(self._candidate_gap(s)))
+            gamma = float(gamma_of_phi(phi))
+            f = self._generalized_forces(s, np.asarray(u, dtype=float), gamma)
+            s.force_port.FixValue(s.plant_context, f)
+            s.diagram.CalcForcedDiscreteVariableUpdate(s.context, s.discrete)
+            return StepResult(x_next=s.discrete.get_vector().CopyToVector(), phi=phi,
+                              gamma=gamma)
+        s = self._ad
+        x_ad = InitializeAutoDiff(np.asarray(x, dtype=float), NSEED, 0)[:, 0]
+        u_ad = InitializeAutoDiff(np.asarray(u, dtype=float), NSEED, NX)[:, 0]
+        s.plant.SetPositionsAndVelocities(s.plant_context, x_ad)
+        d = self._candidate_gap(s)
+        phi_ad = _norm(d)
+        phi = phi_ad.value()
+        gamma = float(gamma_of_phi(phi))
+        e = np.zeros(NSEED)
+        e[NSEED - 1] = 1.0
+        f = self._generalized_forces(s, u_ad, AutoDiffXd(gamma, e))
+        s.force_port.FixValue(s.plant_context, f)
+        s.diagram.CalcForcedDiscreteVariableUpdate(s.context, s.discrete)
+        xn = s.discrete.get_vector().CopyToVector()
+        J = ExtractGradient(xn)
+        return StepResult(x_next=ExtractValue(xn)[:, 0], phi=phi, gamma=gamma,
+                          A=J[:, :NX], B=J[:, NX:NX + 7], G=J[:, NSEED - 1],
+                          phi_x=phi_ad.derivatives()[:NX])
+
+    def observe(self, x, *, derivatives=False) -> Observation:
+        s = self._ad if derivatives else self._double
+        xx = InitializeAutoDiff(np.asarray(x, dtype=float), NX, 0)[:, 0] if derivatives \
+            else np.asarray(x, dtype=float)
+        s.plant.SetPositionsAndVelocities(s.plant_context, xx)
+        d = self._candidate_gap(s)
+        p_WE = s.plant.CalcPointsPositions(s.plant_context, s.ee_frame, s.p_EC, s.world)[:, 0]
+        J_E = s.plant.CalcJacobianTranslationalVelocity(
+            s.plant_context, JacobianWrtVariable.kV, s.ee_frame, s.p_EC, s.world, s.world)
+        v_WE = J_E @ xx[14:]
+        X_WO = s.plant.EvalBodyPoseInWorld(s.plant_context, s.cube_body)
+        p_WO = X_WO.translation()
+        if not derivatives:
+            rpy = RollPitchYaw_[float](X_WO.rotation()).vector()
+            return Observation(phi=float(np.linalg.norm(d)), p_WE=p_WE, v_WE=v_WE,
+                               p_WO=np.array(p_WO), rpy_WO=np.array(rpy))
+        rpy = RollPitchYaw_[AutoDiffXd](X_WO.rotation()).vector()
+        phi_ad = _norm(d)
+        return Observation(
+            phi=phi_ad.value(), p_WE=ExtractValue(p_WE)[:, 0], v_WE=ExtractValue(v_WE)[:, 0],
+            p_WO=ExtractValue(p_WO)[:, 0], rpy_WO=ExtractValue(rpy)[:, 0],
+            phi_x=phi_ad.derivatives(), v_WE_x=ExtractGradient(v_WE),
+            p_WO_x=ExtractGradient(p_WO), rpy_WO_x=ExtractGradient(rpy))
+
+    # -- the control law -----------------------------------------------------
+
+    def _candidate_gap(self, s: _Side):
+        """p_WE - p_WC, the vector between the two candidates (3,) [m]."""
+        p_WE = s.plant.CalcPointsPositions(s.plant_context, s.ee_frame, s.p_EC, s.world)
+        p_WC = s.plant.CalcPointsPositions(s.plant_context, s.obj_frame, s.p_OC, s.world)
+        return (p_WE - p_WC)[:, 0]
+
+    def _generalized_forces(self, s: _Side, u, gamma):
+        """Applied generalized forces of paper eq. 2, shape (13,)."""
+        plant, ctx = s.plant, s.plant_context
+        bias = plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
+        R_WO = plant.EvalBodyPoseInWorld(ctx, s.cube_body).rotation()
+        lam_W = R_WO.multiply(self.n_O) * gamma
+        J_O = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, s.obj_frame, s.p_OC, s.world, s.world)
+        f = J_O.T @ lam_W
+        if self.reaction:
+            J_E = plant.CalcJacobianTranslationalVelocity(
+                ctx, JacobianWrtVariable.kV, s.ee_frame, s.p_EC, s.world, s.world)
+            f = f - J_E.T @ lam_W
+        f[:7] = f[:7] + u + bias[:7]
+        return f
+
+    def robot_contacts(self, x) -> list[tuple[str, str]]:
+        """Robot geometry contacts at x, as (robot body, other body) names."""
+        s = self._double
+        s.plant.SetPositionsAndVelocities(s.plant_context, x)
+        query = s.plant.get_geometry_query_input_port().Eval(s.plant_context)
+        inspector = query.inspector()
+        robot_bodies = {int(b) for b in s.plant.GetBodyIndices(self.scene.robot)}
+        found = []
+        for pair in query.ComputePointPairPenetration():
+            a = s.plant.GetBodyFromFrameId(inspector.GetFrameId(pair.id_A))
+            b = s.plant.GetBodyFromFrameId(inspector.GetFrameId(pair.id_B))
+            if int(b.index()) in robot_bodies:
+                a, b = b, a
+            if int(a.index()) in robot_bodies:
+                found.append((a.name(), b.name()))
+        return found
+
+
+def _norm(d):
+    """Euclidean norm of an AutoDiffXd 3-vector (zero gradient at zero)."""
+    sq = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    if sq.value() <= 0.0:
+        return AutoDiffXd(0.0, np.zeros(sq.derivatives().size))
+    return sq.sqrt() if hasattr(sq, "sqrt") else np.sqrt(sq)

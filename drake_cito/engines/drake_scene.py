@@ -1,0 +1,85 @@
+"""The pushing scene as a Drake MultibodyPlant + SceneGraph.
+
+Shared by the optimizer's engine (``engines.drake``) and the Simulator
+replay. Contact parameters come from ``Settings``: each geometry gets its body's
+friction coefficient, point stiffness and Hunt-Crossley dissipation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import (
+    AddContactMaterial,
+    CollisionFilterDeclaration,
+    GeometrySet,
+    ProximityProperties,
+    RoleAssign,
+    Sphere,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlantConfig
+
+from drake_cito import resources as models
+from drake_cito.settings import Settings
+from drake_cito.task import Task
+
+
+@dataclass
+class DrakeScene:
+    """Handles into a built scene."""
+
+    plant: object
+    scene_graph: object
+    robot: object  # ModelInstanceIndex
+    cube: object   # ModelInstanceIndex
+    table: object  # ModelInstanceIndex
+
+
+def add_scene(builder, task: Task, settings: Settings) -> DrakeScene:
+    """Adds the plant and scene graph to a DiagramBuilder and finalises the plant."""
+    config = MultibodyPlantConfig(
+        time_step=settings.time_step_s,
+        discrete_contact_approximation=settings.discrete_contact_approximation,
+        use_sampled_output_ports=False)
+    plant, scene_graph = AddMultibodyPlant(config, builder)
+    parser = Parser(plant)
+    parser.package_map().Add(models.PACKAGE_NAME, str(models.models_dir()))
+    (robot,) = parser.AddModels(url=models.SAWYER_URL)
+    (cube,) = parser.AddModels(url=models.CUBE_URL)
+    (table,) = parser.AddModels(url=models.TABLE_URL)
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("right_arm_base_link", robot))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top", table),
+                     RigidTransform(np.asarray(task.table_top_W, dtype=float)))
+    plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("cube", cube),
+                                 RigidTransform(np.asarray(task.object_position_W, dtype=float)))
+
+    inspector = scene_graph.model_inspector()
+    mu_r, mu_o, mu_t = settings.friction_robot, settings.friction_object, settings.friction_table
+
+    def geometries(instance):
+        ids = []
+        for body_index in plant.GetBodyIndices(instance):
+            ids += plant.GetCollisionGeometriesForBody(plant.get_body(body_index))
+        return ids
+
+    groups = {"robot": (geometries(robot), mu_r), "cube": (geometries(cube), mu_o),
+              "table": (geometries(table), mu_t)}
+    for ids, mu in groups.values():
+        for gid in ids:
+            props = ProximityProperties()
+            AddContactMaterial(
+                dissipation=settings.hunt_crossley_dissipation_s_per_m,
+                point_stiffness=settings.point_contact_stiffness_N_per_m,
+                friction=CoulombFriction(mu, mu), properties=props)
+            scene_graph.AssignRole(plant.get_source_id(), gid, props, RoleAssign.kReplace)
+    plant.Finalize()
+
+    cube_box = [g for g in groups["cube"][0] if not isinstance(inspector.GetShape(g), Sphere)]
+    scene_graph.collision_filter_manager().Apply(
+        CollisionFilterDeclaration()
+        .ExcludeBetween(GeometrySet(cube_box), GeometrySet(groups["table"][0]))
+        .ExcludeWithin(GeometrySet(groups["robot"][0])))
+    return DrakeScene(plant=plant, scene_graph=scene_graph, robot=robot, cube=cube, table=table)

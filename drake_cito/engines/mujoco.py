@@ -1,0 +1,196 @@
+"""The MuJoCo engine: semi-implicit Euler steps with mjd_transitionFD Jacobians.
+
+Each step computes the control law of paper eq. 2 in Python from the current
+state and writes it to the actuators: ctrl[:7] = u + C_hat - J_E^T lambda_c
+(C_hat = qfrc_bias of the robot's dofs: its own gravity, Coriolis and
+centrifugal terms), ctrl[7] = gamma (the site actuator pushing the cube along
+the face normal). The step's Jacobians come from ``mjd_transitionFD`` with
+respect to state and ctrl (centred differences), chained with the Jacobian of
+the control law itself (centred differences of that cheap, contact-free
+function). State derivatives are in MuJoCo's tangent space (ndx = 26).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from drake_cito.engines.base import Engine, Observation, StepResult, quat_to_matrix, rpy_from_matrix
+from drake_cito.engines.mujoco_scene import EE_SITE, OBJ_SITE, build_model
+from drake_cito.settings import Settings
+from drake_cito.task import Task
+
+NQ, NV = 14, 13
+#: Finite-difference step of the smooth, contact-free control law and observations.
+FD_EPS = 1e-6
+#: Step of mjd_transitionFD: smaller than the cube's resting penetration, so
+#: that no perturbation lifts a corner off the table.
+TRANSITION_EPS = 1e-8
+
+
+class MujocoEngine(Engine):
+    """The scene of one task in MuJoCo."""
+
+    name = "mujoco"
+    nx = NQ + NV
+    ndx = 2 * NV
+
+    def __init__(self, task: Task, settings: Settings):
+        self.model = build_model(task, settings)
+        self.data = mujoco.MjData(self.model)
+        self._scratch = mujoco.MjData(self.model)
+        self.time_step = settings.time_step_s
+        self.reaction = settings.apply_reaction_on_robot
+        self.ee_site = self.model.site(EE_SITE).id
+        self.obj_site = self.model.site(OBJ_SITE).id
+        self.cube_body = self.model.body("obj/cube").id
+        self.n_O = np.asarray(task.object_normal_O, dtype=float)
+        x0 = np.zeros(self.nx)
+        x0[:7] = task.q0()
+        x0[7:10] = task.object_position_W
+        x0[10] = 1.0
+        self._x0 = x0
+        self._A = np.zeros((self.ndx, self.ndx))
+        self._B = np.zeros((self.ndx, self.model.nu))
+        self._jac_p = np.zeros((3, NV))
+        self._jac_p2 = np.zeros((3, NV))
+
+    # -- state conversions ----------------------------------------------------
+
+    def nominal_state(self) -> np.ndarray:
+        return self._x0.copy()
+
+    def to_canonical(self, x: np.ndarray) -> np.ndarray:
+        qpos, qvel = x[:NQ], x[NQ:]
+        quat = qpos[10:14]
+        R = quat_to_matrix(quat)
+        return np.concatenate([qpos[:7], quat, qpos[7:10], qvel[:7], R @ qvel[10:13],
+                               qvel[7:10]])
+
+    def from_canonical(self, xc: np.ndarray) -> np.ndarray:
+        xc = np.asarray(xc, dtype=float)
+        quat = xc[7:11]
+        R = quat_to_matrix(quat)
+        qpos = np.concatenate([xc[:7], xc[11:14], quat])
+        qvel = np.concatenate([xc[14:21], xc[24:27], R.T @ xc[21:24]])
+        return np.concatenate([qpos, qvel])
+
+    def _set(self, d, x):
+        d.qpos[:] = x[:NQ]
+        d.qvel[:] = x[NQ:]
+
+    def _perturbed(self, x, i, eps):
+        """x moved by eps along tangent direction i (positions integrated on the manifold)."""
+        xp = x.copy()
+        if i < NV:
+            dq = np.zeros(NV)
+            dq[i] = eps
+            qpos = xp[:NQ].copy()
+            mujoco.mj_integratePos(self.model, qpos, dq, 1.0)
+            xp[:NQ] = qpos
+        else:
+            xp[NQ + i - NV] += eps
+        return xp
+
+    # -- kinematics and the control law ---------------------------------------
+
+    def _kinematics(self, d):
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_comPos(self.model, d)
+
+    def _gap(self, d):
+        return d.site_xpos[self.ee_site] - d.site_xpos[self.obj_site]
+
+    def _normal_W(self, d):
+        return d.site_xmat[self.obj_site].reshape(3, 3)[:, 0]
+
+    def _robot_law(self, d, gamma):
+        """C_hat - J_E^T n gamma for the robot's dofs (7,), kinematics and velocities current."""
+        mujoco.mj_comVel(self.model, d)
+        bias = np.empty(NV)
+        mujoco.mj_rne(self.model, d, 0, bias)
+        tau = bias[:7].copy()
+        if self.reaction:
+            mujoco.mj_jacSite(self.model, d, self._jac_p, None, self.ee_site)
+            tau -= self._jac_p[:, :7].T @ (self._normal_W(d) * gamma)
+        return tau
+
+    def _law_jacobian(self, x, gamma):
+        """d(control law)/dx (7, ndx) by centred differences; only robot and cube-rotation
+        directions matter (the law does not see the cube's position or velocity)."""
+        d = self._scratch
+        J = np.zeros((7, self.ndx))
+        dirs = list(range(7)) + ([10, 11, 12] if self.reaction else []) + list(range(NV, NV + 7))
+        for i in dirs:
+            vals = []
+            for s in (1.0, -1.0):
+                self._set(d, self._perturbed(x, i, s * FD_EPS))
+                self._kinematics(d)
+                vals.append(self._robot_law(d, gamma))
+            J[:, i] = (vals[0] - vals[1]) / (2 * FD_EPS)
+        return J
+
+    # -- Engine interface -----------------------------------------------------
+
+    def step(self, x, u, gamma_of_phi, *, derivatives=False) -> StepResult:
+        m, d = self.model, self.data
+        self._set(d, x)
+        self._kinematics(d)
+        gap = self._gap(d)
+        phi = float(np.linalg.norm(gap))
+        gamma = float(gamma_of_phi(phi))
+        law = self._robot_law(d, gamma)
+        d.ctrl[:7] = np.asarray(u, dtype=float) + law
+        d.ctrl[7] = gamma
+        out = StepResult(x_next=None, phi=phi, gamma=gamma)
+        if derivatives:
+            phi_x = np.zeros(self.ndx)
+            if phi > 0:
+                mujoco.mj_jacSite(m, d, self._jac_p, None, self.ee_site)
+                mujoco.mj_jacSite(m, d, self._jac_p2, None, self.obj_site)
+                phi_x[:NV] = gap @ (self._jac_p - self._jac_p2) / phi
+            mujoco.mjd_transitionFD(m, d, TRANSITION_EPS, 1, self._A, self._B, None, None)
+            Bt = self._B[:, :7]
+            L = self._law_jacobian(x, gamma)
+            G = self._B[:, 7].copy()
+            if self.reaction:
+                G -= Bt @ (self._jac_p[:, :7].T @ self._normal_W(d)) if phi > 0 else \
+                    Bt @ (self._ee_jacobian(d).T @ self._normal_W(d))
+            out.A = self._A + Bt @ L
+            out.B = Bt.copy()
+            out.G = G
+            out.phi_x = phi_x
+            self._set(d, x)
+            self._kinematics(d)
+        mujoco.mj_step(m, d)
+        out.x_next = np.concatenate([d.qpos, d.qvel])
+        return out
+
+    def _ee_jacobian(self, d):
+        mujoco.mj_jacSite(self.model, d, self._jac_p, None, self.ee_site)
+        return self._jac_p[:, :7]
+
+    def _obs_vector(self, d, x):
+        self._set(d, x)
+        self._kinematics(d)
+        mujoco.mj_comVel(self.model, d)
+        gap = self._gap(d)
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self.ee_site, vel, 0)
+        R = d.xmat[self.cube_body].reshape(3, 3)
+        return np.concatenate([[np.linalg.norm(gap)], d.site_xpos[self.ee_site], vel[3:],
+                               d.xpos[self.cube_body], rpy_from_matrix(R)])
+
+    def observe(self, x, *, derivatives=False) -> Observation:
+        d = self._scratch
+        y = self._obs_vector(d, x)
+        obs = Observation(phi=float(y[0]), p_WE=y[1:4], v_WE=y[4:7], p_WO=y[7:10],
+                          rpy_WO=y[10:13])
+        if derivatives:
+            J = np.zeros((13, self.ndx))
+            for i in list(range(13)) + list(range(NV, NV + 7)):
+                yp = self._obs_vector(d, self._perturbed(x, i, FD_EPS))
+                ym = self._obs_vector(d, self._perturbed(x, i, -FD_EPS))
+                J[:, i] = (yp - ym) / (2 * FD_EPS)
+            obs.phi_x, obs.v_WE_x, obs.p_WO_x, obs.rpy_WO_x = J[0], J[4:7], J[7:10], J[10:13]
+        return obs

@@ -1,0 +1,31 @@
+"""Where the model files are: ``package://drake_cito/urdf/...``.
+
+The files ship inside the installed package as ``drake_cito.models`` (the
+repository's ``models/`` folder); nothing depends on the working directory.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+from pathlib import Path
+
+PACKAGE_NAME = "drake_cito"
+SAWYER_URL = "package://drake_cito/urdf/sawyer.urdf"
+CUBE_URL = "package://drake_cito/urdf/cube.urdf"
+TABLE_URL = "package://drake_cito/urdf/table.urdf"
+
+
+def models_dir() -> Path:
+    """The folder holding package.xml and urdf/."""
+    return Path(str(importlib.resources.files("drake_cito.models")))
+
+
+def resolve(url: str) -> Path:
+    """The file behind a package://drake_cito/... URL."""
+    prefix = f"package://{PACKAGE_NAME}/"
+    if not url.startswith(prefix):
+        raise ValueError(f"url must start with {prefix}, got {url!r}")
+    path = models_dir() / url[len(prefix):]
+    if not path.is_file():
+        raise FileNotFoundError(path)
+    return path

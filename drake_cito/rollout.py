@@ -1,0 +1,162 @@
+"""Rollouts of the control law under a contact model, with forward sensitivities.
+
+Decision vector layout, z of size 7 N + (N if the model has a parameter):
+    z[7 l + j] = u[l, j]  (torque of joint j during control step l) [N m]
+    z[7 N + l] = p_l      (gamma_l [N] for CCCM, k_l [N] for VSCM)
+
+Per simulation step the engine returns the linearisation of
+x' = Phi(x, u, gamma); the contact model gives gamma = Gamma(phi(x), p). The
+chain rule then propagates S = dx/dz:
+
+    S' = A S + G (dGamma/dphi phi_x S) + B e_u(l) + G dGamma/dp e_p(l).
+
+Outputs are sampled at the end of each control step l = 1 ... N.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_cito.contact.base import ContactModel
+from drake_cito.engines.base import Engine
+
+
+@dataclass
+class Rollout:
+    """One rollout. Shapes use K simulation steps and N control steps.
+
+    t: (K+1,) s; x: (K+1, 27) canonical states; phi_sim, gamma_sim: (K,) at the
+    start of each simulation step [m], [N]; per control step (end of step l):
+    x_ctrl (N+1, 27) (row 0 is x0), phi (N,) m, gamma (N,) N, v_WE (N, 3) m/s,
+    p_WE (N, 3) m; the final cube pose p_WO (3,) m and rpy_WO (3,) rad.
+    Derivatives with respect to z (None unless asked for): dphi (N, nz),
+    dgamma (N, nz), dv_WE (N, 3, nz), dp_WO (3, nz), drpy_WO (3, nz).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    phi_sim: np.ndarray
+    gamma_sim: np.ndarray
+    x_ctrl: np.ndarray
+    phi: np.ndarray
+    gamma: np.ndarray
+    v_WE: np.ndarray
+    p_WE: np.ndarray
+    p_WO: np.ndarray
+    rpy_WO: np.ndarray
+    dphi: np.ndarray | None = None
+    dgamma: np.ndarray | None = None
+    dv_WE: np.ndarray | None = None
+    dp_WO: np.ndarray | None = None
+    drpy_WO: np.ndarray | None = None
+
+    @property
+    def finite(self) -> bool:
+        """Whether every state and output is finite (NaN marks a failed rollout)."""
+        return bool(np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.gamma)))
+
+
+def num_decision_variables(contact: ContactModel, N: int) -> int:
+    """Size of z for a contact model and N control steps."""
+    return 7 * N + (N if contact.has_parameter else 0)
+
+
+def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
+            p: np.ndarray | None = None, *, steps_per_control: int,
+            derivatives: bool = False) -> Rollout:
+    """Simulates N control steps of u under the contact model.
+
+    Args:
+      engine: the scene.
+      contact: the contact model.
+      u: (N, 7) control torques [N m], held over each control step.
+      p: (N,) contact parameter per control step (required iff
+        contact.has_parameter: gamma_l [N] for CCCM, k_l [N] for VSCM).
+      steps_per_control: simulation steps per control step (>= 1).
+      derivatives: also return the sensitivities of the outputs to z.
+    """
+    u = np.asarray(u, dtype=float)
+    if u.ndim != 2 or u.shape[1] != 7:
+        raise ValueError(f"u must have shape (N, 7), got {u.shape}")
+    N = u.shape[0]
+    if contact.has_parameter:
+        if p is None or np.shape(p) != (N,):
+            raise ValueError(f"p must have shape ({N},) for contact model {contact.name}")
+        p = np.asarray(p, dtype=float)
+    else:
+        p = np.zeros(N)
+    if steps_per_control < 1:
+        raise ValueError("steps_per_control must be >= 1")
+    m = int(steps_per_control)
+    K = N * m
+    nz = num_decision_variables(contact, N)
+    ndx = engine.ndx
+
+    x = engine.initial_state()
+    xs = np.empty((K + 1, 27))
+    xs[0] = engine.to_canonical(x)
+    phi_sim = np.empty(K)
+    gamma_sim = np.empty(K)
+    x_ctrl = np.empty((N + 1, 27))
+    x_ctrl[0] = xs[0]
+    phi = np.empty(N)
+    gamma = np.empty(N)
+    v_WE = np.empty((N, 3))
+    p_WE = np.empty((N, 3))
+    if derivatives:
+        S = np.zeros((ndx, nz))
+        dphi = np.zeros((N, nz))
+        dgamma = np.zeros((N, nz))
+        dv = np.zeros((N, 3, nz))
+    p_col0 = 7 * N
+
+    k = 0
+    for l in range(N):
+        # Columns that can be nonzero so far: u of steps 0..l and p of 0..l.
+        active = np.r_[0:7 * (l + 1), p_col0:p_col0 + (l + 1)] if contact.has_parameter \
+            else np.arange(7 * (l + 1))
+        ucols = slice(7 * l, 7 * l + 7)
+        for _ in range(m):
+            grad = {}
+
+            def gamma_of_phi(ph, _l=l, _grad=grad):
+                g, dg_dphi, dg_dp = contact.gamma(ph, p[_l])
+                _grad["dphi"], _grad["dp"] = dg_dphi, dg_dp
+                return g
+
+            res = engine.step(x, u[l], gamma_of_phi, derivatives=derivatives)
+            phi_sim[k], gamma_sim[k] = res.phi, res.gamma
+            if derivatives:
+                Sa = S[:, active]
+                dgam = grad["dphi"] * (res.phi_x @ Sa)
+                Snew = res.A @ Sa + np.outer(res.G, dgam)
+                S[:, active] = Snew
+                S[:, ucols] += res.B
+                if contact.has_parameter:
+                    S[:, p_col0 + l] += res.G * grad["dp"]
+            x = res.x_next
+            k += 1
+            xs[k] = engine.to_canonical(x)
+        obs = engine.observe(x, derivatives=derivatives)
+        g, dg_dphi, dg_dp = contact.gamma(obs.phi, p[l])
+        phi[l], gamma[l] = obs.phi, g
+        v_WE[l], p_WE[l] = obs.v_WE, obs.p_WE
+        x_ctrl[l + 1] = xs[k]
+        if derivatives:
+            dphi[l] = obs.phi_x @ S
+            dgamma[l] = dg_dphi * dphi[l]
+            if contact.has_parameter:
+                dgamma[l, p_col0 + l] += dg_dp
+            dv[l] = obs.v_WE_x @ S
+
+    out = Rollout(
+        t=np.arange(K + 1) * engine.time_step, x=xs, phi_sim=phi_sim, gamma_sim=gamma_sim,
+        x_ctrl=x_ctrl, phi=phi, gamma=gamma, v_WE=v_WE, p_WE=p_WE,
+        p_WO=obs.p_WO.copy(), rpy_WO=obs.rpy_WO.copy())
+    if derivatives:
+        out.dphi, out.dgamma, out.dv_WE = dphi, dgamma, dv
+        out.dp_WO = obs.p_WO_x @ S
+        out.drpy_WO = obs.rpy_WO_x @ S
+    return out

@@ -1,0 +1,111 @@
+"""Simulation and solver settings, shared by both engines and the optimizer.
+
+Everything that is not the task itself lives here: the time step, the
+friction coefficients and contact parameters of the scene, the engines'
+options and the solver's. Treat instances as immutable
+(``dataclasses.replace``); load overrides from YAML with ``load_settings``.
+"""
+
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ENGINES = ("drake", "mujoco")
+SOLVERS = ("snopt", "ipopt")
+
+
+@dataclass
+class SolverSettings:
+    """Options of the nonlinear program solver."""
+
+    # "snopt" (the paper's) or "ipopt".
+    solver: str = "snopt"
+    # Major (SQP) iteration limit for SNOPT; iteration limit for Ipopt.
+    max_iterations: int = 150
+    # SNOPT major optimality tolerance / Ipopt tol (dimensionless).
+    optimality_tolerance: float = 1e-4
+    # SNOPT major feasibility tolerance / Ipopt constr_viol_tol.
+    feasibility_tolerance: float = 1e-5
+    # Stop once the wall-clock of the solve exceeds this [s] (0: no limit).
+    time_limit_s: float = 0.0
+
+
+@dataclass
+class Settings:
+    """How the task is simulated and solved."""
+
+    # Simulation time step of both engines [s]; the control period must be a multiple.
+    time_step_s: float = 0.01
+    # Drake's discrete contact solver: "sap", "lagged" or "similar".
+    discrete_contact_approximation: str = "sap"
+    # Coulomb friction coefficients of each body's collision geometry. A pair's
+    # coefficient is 2 a b / (a + b) (Drake's rule; the MuJoCo pairs use the same).
+    friction_robot: float = 0.5
+    friction_object: float = 0.5
+    friction_table: float = 0.5
+    # Drake point-contact stiffness of every collision geometry [N/m] (pairs combine in series).
+    point_contact_stiffness_N_per_m: float = 2e4
+    # Drake Hunt-Crossley dissipation of every collision geometry [s/m].
+    hunt_crossley_dissipation_s_per_m: float = 10.0
+    # MuJoCo contact solref (time constant [s], damping ratio); timeconst >= 2 time steps.
+    mujoco_solref: list[float] = field(default_factory=lambda: [0.02, 1.0])
+    # MuJoCo contact solimp (dmin, dmax, width [m], midpoint, power).
+    mujoco_solimp: list[float] = field(default_factory=lambda: [0.9, 0.95, 0.001, 0.5, 2.0])
+    # Apply the virtual force's reaction -J_c^T lambda_c to the robot (paper eq. 2 read
+    # literally); False applies lambda_c to the cube only.
+    apply_reaction_on_robot: bool = True
+    # Options of the nonlinear program solver.
+    solver: SolverSettings = field(default_factory=SolverSettings)
+
+    def pair_friction(self, a: str, b: str) -> float:
+        """Combined friction coefficient of two bodies ("robot", "object", "table")."""
+        mu_a, mu_b = getattr(self, f"friction_{a}"), getattr(self, f"friction_{b}")
+        return 2 * mu_a * mu_b / (mu_a + mu_b)
+
+    def steps_per_control(self, control_period_s: float) -> int:
+        """Simulation steps per control step; raises ValueError if not an integer."""
+        ratio = control_period_s / self.time_step_s
+        n = int(round(ratio))
+        if n < 1 or abs(ratio - n) > 1e-9:
+            raise ValueError(
+                f"time_step_s={self.time_step_s} must divide the control period "
+                f"{control_period_s} s")
+        return n
+
+
+def validate_settings(settings: Settings) -> Settings:
+    """Checks the fields; raises ValueError naming the first bad one."""
+    if not (math.isfinite(settings.time_step_s) and settings.time_step_s > 0):
+        raise ValueError(f"time_step_s must be positive, got {settings.time_step_s}")
+    if settings.discrete_contact_approximation not in ("sap", "lagged", "similar"):
+        raise ValueError("discrete_contact_approximation must be sap, lagged or similar")
+    for name in ("friction_robot", "friction_object", "friction_table"):
+        if not getattr(settings, name) > 0:
+            raise ValueError(f"{name} must be > 0")
+    if settings.solver.solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, "
+                         f"got {settings.solver.solver!r}")
+    if settings.solver.max_iterations < 0:
+        raise ValueError("max_iterations must be >= 0")
+    return settings
+
+
+def load_settings(filename: str | Path | None = None, **overrides) -> Settings:
+    """Loads Settings: the defaults, overridden by a YAML file, then by keywords."""
+    from pydrake.common.yaml import yaml_load_typed
+
+    settings = Settings()
+    if filename is not None:
+        path = Path(filename)
+        if not path.is_file():
+            raise ValueError(f"settings file {path} does not exist")
+        try:
+            settings = yaml_load_typed(schema=Settings, filename=str(path), defaults=settings)
+        except Exception as e:
+            msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise ValueError(f"settings file {path}: {msg}") from None
+    if overrides:
+        settings = dataclasses.replace(settings, **overrides)
+    return validate_settings(settings)

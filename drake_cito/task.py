@@ -1,0 +1,194 @@
+"""The paper's pushing task as a typed dataclass loaded from YAML.
+
+The defaults are the paper's (Section II-D and III-A). A YAML file read with
+``load_task`` overrides any subset of the fields; an unknown key fails.
+"""
+
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+#: Bumped whenever a field's meaning changes; results record it.
+TASK_VERSION = 1
+
+CONTACT_MODELS = ("cccm", "scm", "vscm")
+
+#: Joint position limits of right_j0 ... right_j6 [rad], as in models/urdf/sawyer.urdf.
+JOINT_LIMITS_RAD = np.array(
+    [[-3.0503, 3.0503], [-3.8095, 2.2736], [-3.0426, 3.0426], [-3.0439, 3.0439],
+     [-2.9761, 2.9761], [-2.9761, 2.9761], [-4.7124, 4.7124]])
+
+#: Torque limits of right_j0 ... right_j6 [N m], as in models/urdf/sawyer.urdf.
+TORQUE_LIMITS_NM = np.array([80.0, 80.0, 40.0, 40.0, 9.0, 9.0, 9.0])
+
+
+@dataclass
+class Candidate:
+    """A contact candidate: a point C fixed in a body frame F."""
+
+    # Name of the body frame F the point is fixed in.
+    frame: str = ""
+    # Position of C in F, p_FC [m].
+    p_FC: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+
+@dataclass
+class Weights:
+    """Cost weights of paper Section II-D (dimensionless multipliers)."""
+
+    # Final position error, normalised by the initial one.
+    w1: float = 1e3
+    # Final orientation error (Euler angles) [1/rad^2].
+    w2: float = 1e3
+    # End-effector speed, integrated [s^2/m^2 per s].
+    w3: float = 0.2
+    # Virtual normal force, integrated [1/N^2 per s].
+    w4: float = 0.02
+    # CCCM slack variables (unused by SCM and VSCM).
+    w5: float = 0.0
+
+
+@dataclass
+class Task:
+    """The pushing task: what to achieve, in how long, with which contact model.
+
+    Treat an instance as immutable; derive variants with ``dataclasses.replace``.
+    """
+
+    # Format version of this dataclass; a result keeps the one it was made with.
+    version: int = TASK_VERSION
+    # Initial-configuration parameter: q0 = [-pi/12, -pi/b, 0, 3pi/b, -pi/6, -2pi/b, 0] [rad].
+    beta: float = 7.0
+    # Duration of the motion [s].
+    horizon_s: float = 1.0
+    # Number N of control steps; each holds its torques for horizon_s / N (zero-order hold).
+    num_control_steps: int = 20
+    # Contact model: "cccm", "scm" or "vscm".
+    contact_model: str = "vscm"
+    # Target displacement of the cube's centre in the table plane (x, y) [m]; no rotation.
+    goal_offset_m: list[float] = field(default_factory=lambda: [0.25, 0.0])
+    # Initial position of the cube's centre in world, p_WO [m]; it rests on the table.
+    object_position_W: list[float] = field(default_factory=lambda: [0.979, 0.0, 0.097])
+    # Centre of the table's top face in world [m]; the table is 0.9 m x 0.8 m.
+    table_top_W: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.047])
+    # Robot contact candidate: the centre of the end-effector plate's front face.
+    ee_candidate: Candidate = field(
+        default_factory=lambda: Candidate("right_hand", [0.0, 0.0, 0.035]))
+    # Object contact candidate: the centre of the cube face nearest the robot.
+    object_candidate: Candidate = field(
+        default_factory=lambda: Candidate("cube", [-0.05, 0.0, 0.0]))
+    # Unit normal of that face pointing into the cube, in the cube frame; lambda_c acts along it.
+    object_normal_O: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0])
+    # SCM stiffness k [N]; also VSCM's upper bound and initial value for k_l.
+    stiffness_N: float = 100.0
+    # Curvature constant c [N/m]: gamma = k exp(-(c/k) phi).
+    curvature_c: float = 5e3
+    # Paper weights for the CCCM program.
+    cccm_weights: Weights = field(
+        default_factory=lambda: Weights(w1=1e4, w2=1e4, w3=0.2, w4=0.2, w5=1e3))
+    # Paper weights for the SCM program.
+    scm_weights: Weights = field(default_factory=lambda: Weights(1e3, 1e3, 0.2, 0.02, 0.0))
+    # Paper weights for the VSCM program.
+    vscm_weights: Weights = field(default_factory=lambda: Weights(1e3, 1e3, 0.2, 0.02, 0.0))
+
+    @property
+    def control_period_s(self) -> float:
+        """t_c = horizon / N [s]."""
+        return self.horizon_s / self.num_control_steps
+
+    def weights(self) -> Weights:
+        """The weights of this task's contact model."""
+        return getattr(self, f"{self.contact_model}_weights")
+
+    def q0(self) -> np.ndarray:
+        """Initial arm configuration, shape (7,) [rad]."""
+        return initial_configuration(self.beta)
+
+    def goal_position_W(self) -> np.ndarray:
+        """Goal position of the cube's centre in world, shape (3,) [m]."""
+        p = np.array(self.object_position_W, dtype=float)
+        p[:2] += np.asarray(self.goal_offset_m, dtype=float)
+        return p
+
+
+def initial_configuration(beta: float) -> np.ndarray:
+    """The paper's q0(beta), shape (7,) [rad]."""
+    b = float(beta)
+    return np.array([-math.pi / 12, -math.pi / b, 0.0, 3 * math.pi / b,
+                     -math.pi / 6, -2 * math.pi / b, 0.0])
+
+
+def _check_vector(name: str, value, size: int) -> None:
+    if len(value) != size or not all(math.isfinite(float(v)) for v in value):
+        raise ValueError(f"{name} must be {size} finite numbers, got {value!r}")
+
+
+def validate_task(task: Task) -> Task:
+    """Checks a task's fields; raises ValueError naming the first bad one."""
+    if task.version != TASK_VERSION:
+        raise ValueError(
+            f"version: this task has format version {task.version}; "
+            f"this drake_cito reads version {TASK_VERSION}")
+    if not math.isfinite(task.beta) or task.beta <= 0:
+        raise ValueError(f"beta must be a finite positive number, got {task.beta}")
+    q0 = task.q0()
+    lo, hi = JOINT_LIMITS_RAD[:, 0], JOINT_LIMITS_RAD[:, 1]
+    bad = np.flatnonzero((q0 < lo) | (q0 > hi))
+    if bad.size:
+        j = int(bad[0])
+        raise ValueError(
+            f"beta={task.beta:g}: q0[{j}] = {q0[j]:.4f} rad is outside the limits "
+            f"[{lo[j]}, {hi[j]}] of right_j{j}")
+    if not (math.isfinite(task.horizon_s) and task.horizon_s > 0):
+        raise ValueError(f"horizon_s must be positive, got {task.horizon_s}")
+    if task.num_control_steps < 1:
+        raise ValueError(f"num_control_steps must be >= 1, got {task.num_control_steps}")
+    if task.contact_model not in CONTACT_MODELS:
+        raise ValueError(
+            f"contact_model must be one of {', '.join(CONTACT_MODELS)}, "
+            f"got {task.contact_model!r}")
+    _check_vector("goal_offset_m", task.goal_offset_m, 2)
+    _check_vector("object_position_W", task.object_position_W, 3)
+    _check_vector("table_top_W", task.table_top_W, 3)
+    _check_vector("ee_candidate.p_FC", task.ee_candidate.p_FC, 3)
+    _check_vector("object_candidate.p_FC", task.object_candidate.p_FC, 3)
+    _check_vector("object_normal_O", task.object_normal_O, 3)
+    if abs(np.linalg.norm(task.object_normal_O) - 1.0) > 1e-9:
+        raise ValueError("object_normal_O must be a unit vector")
+    if not (task.stiffness_N > 0 and task.curvature_c > 0):
+        raise ValueError("stiffness_N and curvature_c must be positive")
+    return task
+
+
+def load_task(filename: str | Path | None = None, **overrides) -> Task:
+    """Loads a Task: the paper's defaults, overridden by a YAML file, then by keywords.
+
+    Raises ValueError (with the file name) for a missing or malformed file, an
+    unknown key or a bad value.
+    """
+    from pydrake.common.yaml import yaml_load_typed
+
+    task = Task()
+    if filename is not None:
+        path = Path(filename)
+        if not path.is_file():
+            raise ValueError(f"task file {path} does not exist")
+        try:
+            task = yaml_load_typed(schema=Task, filename=str(path), defaults=task)
+        except Exception as e:  # yaml and schema errors alike
+            msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise ValueError(f"task file {path}: {msg}") from None
+    if overrides:
+        task = dataclasses.replace(task, **overrides)
+    return validate_task(task)
+
+
+def dump_yaml(obj) -> str:
+    """YAML text of a task or settings dataclass (reloadable with yaml_load_typed)."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    return yaml_dump_typed(obj)

@@ -1,0 +1,1 @@
+"""Model files of drake_cito, installed as the package ``drake_cito.models``."""
