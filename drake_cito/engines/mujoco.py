@@ -5,9 +5,9 @@ state and writes it to the actuators: ctrl[:7] = u + C_hat - J_E^T lambda_c
 (C_hat = qfrc_bias of the robot's dofs: its own gravity, Coriolis and
 centrifugal terms), ctrl[7] = gamma (the site actuator pushing the cube along
 the face normal). The step's Jacobians come from ``mjd_transitionFD`` with
-respect to state and ctrl (centred differences), chained with the Jacobian of
-the control law itself (centred differences of that cheap, contact-free
-function). State derivatives are in MuJoCo's tangent space (ndx = 26).
+respect to state and ctrl (forward differences), chained with the Jacobian of
+the control law itself (forward differences of that cheap, contact-free
+function over the robot's dofs; analytic in the cube's rotation). State derivatives are in MuJoCo's tangent space (ndx = 26).
 """
 
 from __future__ import annotations
@@ -109,6 +109,7 @@ class MujocoEngine(Engine):
         mujoco.mj_comVel(self.model, d)
         bias = np.empty(NV)
         mujoco.mj_rne(self.model, d, 0, bias)
+        self._bias0 = bias[:7].copy()
         tau = bias[:7].copy()
         if self.reaction:
             mujoco.mj_jacSite(self.model, d, self._jac_p, None, self.ee_site)
@@ -116,18 +117,41 @@ class MujocoEngine(Engine):
         return tau
 
     def _law_jacobian(self, x, gamma):
-        """d(control law)/dx (7, ndx) by centred differences; only robot and cube-rotation
-        directions matter (the law does not see the cube's position or velocity)."""
-        d = self._scratch
+        """d(control law)/dx, shape (7, ndx).
+
+        Forward differences over the robot's positions (kinematics and bias
+        change) and velocities (only the bias changes); the cube's rotation
+        enters only through n_W = R_WO n_O, whose derivative is analytic.
+        The law does not see the cube's position or velocity.
+        """
+        m, d = self.model, self._scratch
         J = np.zeros((7, self.ndx))
-        dirs = list(range(7)) + ([10, 11, 12] if self.reaction else []) + list(range(NV, NV + 7))
-        for i in dirs:
-            vals = []
-            for s in (1.0, -1.0):
-                self._set(d, self._perturbed(x, i, s * FD_EPS))
-                self._kinematics(d)
-                vals.append(self._robot_law(d, gamma))
-            J[:, i] = (vals[0] - vals[1]) / (2 * FD_EPS)
+        self._set(d, x)
+        self._kinematics(d)
+        base = self._robot_law(d, gamma)
+        bias0 = self._bias0.copy()
+        jac_E = self._jac_p[:, :7].copy()
+        R_WO = d.xmat[self.cube_body].reshape(3, 3)
+        qpos0 = d.qpos.copy()
+        for i in range(7):
+            d.qpos[i] = qpos0[i] + FD_EPS
+            self._kinematics(d)
+            J[:, i] = (self._robot_law(d, gamma) - base) / FD_EPS
+            d.qpos[i] = qpos0[i]
+        self._kinematics(d)
+        bias = np.empty(NV)
+        for i in range(7):
+            v0 = d.qvel[i]
+            d.qvel[i] = v0 + FD_EPS
+            mujoco.mj_comVel(m, d)
+            mujoco.mj_rne(m, d, 0, bias)
+            J[:, NV + i] = (bias[:7] - bias0) / FD_EPS
+            d.qvel[i] = v0
+        if self.reaction:
+            # d n_W / d theta_i = R_WO (e_i x n_O) for a rotation theta about cube axis i.
+            for i in range(3):
+                dn = R_WO @ np.cross(np.eye(3)[i], self.n_O)
+                J[:, 10 + i] = -jac_E.T @ dn * gamma
         return J
 
     # -- Engine interface -----------------------------------------------------
@@ -144,31 +168,25 @@ class MujocoEngine(Engine):
         d.ctrl[7] = gamma
         out = StepResult(x_next=None, phi=phi, gamma=gamma)
         if derivatives:
+            mujoco.mj_jacSite(m, d, self._jac_p, None, self.ee_site)
+            mujoco.mj_jacSite(m, d, self._jac_p2, None, self.obj_site)
             phi_x = np.zeros(self.ndx)
             if phi > 0:
-                mujoco.mj_jacSite(m, d, self._jac_p, None, self.ee_site)
-                mujoco.mj_jacSite(m, d, self._jac_p2, None, self.obj_site)
                 phi_x[:NV] = gap @ (self._jac_p - self._jac_p2) / phi
-            mujoco.mjd_transitionFD(m, d, TRANSITION_EPS, 1, self._A, self._B, None, None)
+            jac_E = self._jac_p[:, :7].copy()
+            n_W = self._normal_W(d).copy()
+            mujoco.mjd_transitionFD(m, d, TRANSITION_EPS, 0, self._A, self._B, None, None)
             Bt = self._B[:, :7]
-            L = self._law_jacobian(x, gamma)
             G = self._B[:, 7].copy()
             if self.reaction:
-                G -= Bt @ (self._jac_p[:, :7].T @ self._normal_W(d)) if phi > 0 else \
-                    Bt @ (self._ee_jacobian(d).T @ self._normal_W(d))
-            out.A = self._A + Bt @ L
+                G -= Bt @ (jac_E.T @ n_W)
+            out.A = self._A + Bt @ self._law_jacobian(x, gamma)
             out.B = Bt.copy()
             out.G = G
             out.phi_x = phi_x
-            self._set(d, x)
-            self._kinematics(d)
         mujoco.mj_step(m, d)
         out.x_next = np.concatenate([d.qpos, d.qvel])
         return out
-
-    def _ee_jacobian(self, d):
-        mujoco.mj_jacSite(self.model, d, self._jac_p, None, self.ee_site)
-        return self._jac_p[:, :7]
 
     def _obs_vector(self, d, x):
         self._set(d, x)
@@ -187,10 +205,9 @@ class MujocoEngine(Engine):
         obs = Observation(phi=float(y[0]), p_WE=y[1:4], v_WE=y[4:7], p_WO=y[7:10],
                           rpy_WO=y[10:13])
         if derivatives:
+            # Forward differences; the cube's velocity does not enter.
             J = np.zeros((13, self.ndx))
             for i in list(range(13)) + list(range(NV, NV + 7)):
-                yp = self._obs_vector(d, self._perturbed(x, i, FD_EPS))
-                ym = self._obs_vector(d, self._perturbed(x, i, -FD_EPS))
-                J[:, i] = (yp - ym) / (2 * FD_EPS)
+                J[:, i] = (self._obs_vector(d, self._perturbed(x, i, FD_EPS)) - y) / FD_EPS
             obs.phi_x, obs.v_WE_x, obs.p_WO_x, obs.rpy_WO_x = J[0], J[4:7], J[7:10], J[10:13]
         return obs
