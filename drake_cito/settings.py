@@ -38,13 +38,20 @@ class Settings:
 
     # Simulation time step of both engines [s]; the control period must be a multiple.
     time_step_s: float = 0.01
-    # Drake's discrete contact solver: "sap", "lagged" or "similar".
-    discrete_contact_approximation: str = "sap"
+    # Drake's discrete contact approximation: "similar" (SAP with Hunt-Crossley
+    # dissipation; it settles the cube best here), "sap" or "lagged".
+    discrete_contact_approximation: str = "similar"
     # Coulomb friction coefficients of each body's collision geometry. A pair's
     # coefficient is 2 a b / (a + b) (Drake's rule; the MuJoCo pairs use the same).
     friction_robot: float = 0.5
     friction_object: float = 0.5
     friction_table: float = 0.5
+    # Reflected rotor inertia (armature) of right_j0 ... right_j6 [kg m^2], added to the
+    # mass matrix diagonal in both engines. Rethink does not publish it; these are
+    # estimates for harmonic drives of about 100:1. Without it the wrist is
+    # unrealistically light (right_l6: 3.6e-4 kg m^2 against a 9 N m motor).
+    joint_armature_kg_m2: list[float] = field(
+        default_factory=lambda: [0.5, 0.5, 0.3, 0.3, 0.1, 0.1, 0.1])
     # Drake point-contact stiffness of every collision geometry [N/m] (pairs combine in series).
     point_contact_stiffness_N_per_m: float = 2e4
     # Drake Hunt-Crossley dissipation of every collision geometry [s/m].
@@ -84,6 +91,8 @@ def validate_settings(settings: Settings) -> Settings:
     for name in ("friction_robot", "friction_object", "friction_table"):
         if not getattr(settings, name) > 0:
             raise ValueError(f"{name} must be > 0")
+    if len(settings.joint_armature_kg_m2) != 7 or min(settings.joint_armature_kg_m2) < 0:
+        raise ValueError("joint_armature_kg_m2 must be 7 numbers >= 0")
     if settings.solver.solver not in SOLVERS:
         raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, "
                          f"got {settings.solver.solver!r}")

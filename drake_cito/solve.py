@@ -12,6 +12,10 @@ from pydrake.solvers import CommonSolverOption, IpoptSolver, SnoptSolver, Solver
 from drake_cito.program import Evaluation, Problem
 
 
+#: Experiments only.
+EXTRA_SNOPT_OPTIONS: dict = {}
+
+
 @dataclass
 class Solution:
     """The outcome of a solve."""
@@ -45,6 +49,8 @@ def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
         options.SetOption(sid, "Major optimality tolerance", cfg.optimality_tolerance)
         options.SetOption(sid, "Major feasibility tolerance", cfg.feasibility_tolerance)
         options.SetOption(sid, "Iterations limit", 100000)
+        for key, value in EXTRA_SNOPT_OPTIONS.items():
+            options.SetOption(sid, key, value)
         if cfg.time_limit_s > 0:
             options.SetOption(sid, "Time limit", cfg.time_limit_s)
     else:

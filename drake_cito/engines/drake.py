@@ -46,6 +46,8 @@ class _Side:
         self.p_EC = np.asarray(task.ee_candidate.p_FC, dtype=float).reshape(3, 1)
         self.p_OC = np.asarray(task.object_candidate.p_FC, dtype=float).reshape(3, 1)
         self.force_port = self.plant.get_applied_generalized_force_input_port()
+        self.plant.get_actuation_input_port().FixValue(
+            self.plant_context, np.zeros(self.plant.num_actuators()))
 
 
 class DrakeEngine(Engine):

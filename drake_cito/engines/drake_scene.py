@@ -39,7 +39,12 @@ class DrakeScene:
 
 
 def add_scene(builder, task: Task, settings: Settings) -> DrakeScene:
-    """Adds the plant and scene graph to a DiagramBuilder and finalises the plant."""
+    """Adds the plant and scene graph to a DiagramBuilder and finalises the plant.
+
+    Each arm joint gets an actuator only to carry its reflected rotor inertia;
+    all torques enter through the applied generalized force port, and the
+    actuation port must be fixed to zero by the caller.
+    """
     config = MultibodyPlantConfig(
         time_step=settings.time_step_s,
         discrete_contact_approximation=settings.discrete_contact_approximation,
@@ -55,6 +60,12 @@ def add_scene(builder, task: Task, settings: Settings) -> DrakeScene:
                      RigidTransform(np.asarray(task.table_top_W, dtype=float)))
     plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("cube", cube),
                                  RigidTransform(np.asarray(task.object_position_W, dtype=float)))
+
+    for i, armature in enumerate(settings.joint_armature_kg_m2):
+        joint = plant.GetJointByName(f"right_j{i}", robot)
+        actuator = plant.AddJointActuator(f"right_j{i}", joint)
+        actuator.set_default_rotor_inertia(armature)
+        actuator.set_default_gear_ratio(1.0)
 
     inspector = scene_graph.model_inspector()
     mu_r, mu_o, mu_t = settings.friction_robot, settings.friction_object, settings.friction_table

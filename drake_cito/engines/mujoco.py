@@ -26,6 +26,8 @@ FD_EPS = 1e-6
 #: Step of mjd_transitionFD: smaller than the cube's resting penetration, so
 #: that no perturbation lifts a corner off the table.
 TRANSITION_EPS = 1e-8
+#: Entries of a step Jacobian above this are checked for a discontinuity.
+JUMP_THRESHOLD = 1e4
 
 
 class MujocoEngine(Engine):
@@ -116,6 +118,21 @@ class MujocoEngine(Engine):
             tau -= self._jac_p[:, :7].T @ (self._normal_W(d) * gamma)
         return tau
 
+    def _tame_jumps(self, m, d):
+        """Removes the jump from differences taken across a discontinuity.
+
+        MuJoCo's soft constraints can switch on with a jump in force (a joint
+        limit or a contact reached at speed); a forward difference across it is
+        D(e) = J / e + s, growing like 1/e. With a second difference at 2e,
+        s = 2 D(2e) - D(e) is the slope of the branch the state moves onto.
+        Applied only to entries that disagree between the two step sizes.
+        """
+        A2, B2 = np.zeros_like(self._A), np.zeros_like(self._B)
+        mujoco.mjd_transitionFD(m, d, 2 * TRANSITION_EPS, 0, A2, B2, None, None)
+        for M, M2 in ((self._A, A2), (self._B, B2)):
+            bad = np.abs(M - M2) > 1e-3 * (1.0 + np.abs(M2))
+            M[bad] = 2 * M2[bad] - M[bad]
+
     def _law_jacobian(self, x, gamma):
         """d(control law)/dx, shape (7, ndx).
 
@@ -176,6 +193,8 @@ class MujocoEngine(Engine):
             jac_E = self._jac_p[:, :7].copy()
             n_W = self._normal_W(d).copy()
             mujoco.mjd_transitionFD(m, d, TRANSITION_EPS, 0, self._A, self._B, None, None)
+            if np.abs(self._A).max() > JUMP_THRESHOLD or np.abs(self._B).max() > JUMP_THRESHOLD:
+                self._tame_jumps(m, d)
             Bt = self._B[:, :7]
             G = self._B[:, 7].copy()
             if self.reaction:

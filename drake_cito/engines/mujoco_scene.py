@@ -66,6 +66,8 @@ def build_model(task: Task, settings: Settings) -> mujoco.MjModel:
     cube.add_site(name=OBJ_SITE, pos=list(task.object_candidate.p_FC), size=[0.002, 0, 0],
                   quat=list(_quat_x_to(np.asarray(task.object_normal_O, dtype=float))))
 
+    for i, armature in enumerate(settings.joint_armature_kg_m2):
+        spec.joint(f"right_j{i}").armature = armature
     for i in range(7):
         act = spec.add_actuator(name=f"right_j{i}", target=f"right_j{i}",
                                 trntype=mujoco.mjtTrn.mjTRN_JOINT)
