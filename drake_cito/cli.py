@@ -3,6 +3,8 @@
 Subcommands:
   task         print the resolved task and scene (q0, candidates, phi0, goal)
   zero-torque  roll out u = 0 in both engines and print where everything ends
+  solve        solve one contact model's program from zero torques; write the result
+  reproduce    solve the paper's nine cases; write its Tables I-IV beside ours
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import argparse
 import json
 import math
 import sys
+from pathlib import Path
 
 
 class _Parser(argparse.ArgumentParser):
@@ -92,6 +95,54 @@ def cmd_zero_torque(args) -> int:
     return 0
 
 
+def _solver_overrides(args, settings):
+    import dataclasses
+
+    solver = settings.solver
+    if getattr(args, "solver", None):
+        solver = dataclasses.replace(solver, solver=args.solver)
+    if getattr(args, "max_iterations", None) is not None:
+        if args.max_iterations < 0:
+            raise ValueError("--max-iterations must be >= 0")
+        solver = dataclasses.replace(solver, max_iterations=args.max_iterations)
+    from drake_cito.settings import validate_settings
+    from drake_cito.solve import make_solver
+
+    settings = validate_settings(dataclasses.replace(settings, solver=solver))
+    make_solver(settings.solver.solver)  # fails early, naming the other solver
+    return settings
+
+
+def cmd_solve(args) -> int:
+    from drake_cito.describe import describe
+    from drake_cito.run import run
+
+    task, settings = _load(args)
+    settings = _solver_overrides(args, settings)
+    describe(task, settings)  # rejects a q0 in collision before the solve
+    res = run(task=task, settings=settings, engine=args.engine, output=args.output)
+    print(f"{task.contact_model} beta={task.beta:g} on {args.engine}: {res['solver_status']}, "
+          f"{res['solve_time_s']:.1f} s, {res['evaluations']} evaluations; position error "
+          f"{res['position_error_m']:.4f} m, orientation error "
+          f"{res['orientation_error_rad']:.4f} rad, physical inaccuracy "
+          f"{res['physical_inaccuracy_Ns']:.4f} N s -> {args.output}/result.json")
+    if res["solver_status"] == "interrupted":
+        print("drake-cito: interrupted; result.json holds the best iterate", file=sys.stderr)
+        return 130
+    return 0
+
+
+def cmd_reproduce(args) -> int:
+    from drake_cito.reproduce import reproduce
+
+    task, settings = _load(args)
+    settings = _solver_overrides(args, settings)
+    reproduce(engine=args.engine, output=args.output, settings=settings, task=task,
+              workers=args.workers)
+    print((Path(args.output) / "table.md").read_text())
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="drake-cito", description=__doc__,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -103,6 +154,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("zero-torque", help="roll out u = 0 in both engines")
     _common(p)
     p.set_defaults(func=cmd_zero_torque)
+    for name, func, helptext in (("solve", cmd_solve, "solve one case"),
+                                 ("reproduce", cmd_reproduce, "solve the nine paper cases")):
+        p = sub.add_parser(name, help=helptext)
+        _common(p)
+        p.add_argument("--engine", choices=("drake", "mujoco"), default="drake")
+        p.add_argument("--solver", choices=("snopt", "ipopt"), default=None)
+        p.add_argument("--max-iterations", type=int, default=None)
+        p.add_argument("--output", required=True, help="result directory")
+        if name == "reproduce":
+            p.add_argument("--workers", type=int, default=2, help="parallel processes")
+        p.set_defaults(func=func)
     return parser
 
 

@@ -1,14 +1,17 @@
 """The paper's programs (Section II-D) as Drake MathematicalPrograms, single shooting.
 
 Decision variables: u (N x 7, within the torque limits); VSCM: k_l in
-[0, k_max]; CCCM: gamma_l >= 0 and slacks s_l >= 0 with phi_l >= 0 and
-phi_l gamma_l <= s_l. Costs (per the paper):
+[0, k_max]; CCCM: gamma_l in [0, gamma_max] and slacks s_l >= 0 with
+phi_l >= 0 and phi_l gamma_l <= s_l. The cost, one binding over all of them:
 
     c_f = w1 ||p_err / ||p_err,0|| ||^2 + w2 ||theta_err||^2
-    c_i = (t_c / N) sum_l (w3 ||xdot_l||^2 + w4 gamma_l^2)   (+ w5 sum_l s_l^2 for CCCM)
+    c_i = (t_c / N) sum_l (w3 ||xdot_l||^2 + w4 gamma_l^2)
+    c_s = w5 sum_l s_l^2                                   (CCCM only)
 
-Every cost and constraint reads one cached rollout per decision vector; its
-gradients are the rollout's forward sensitivities.
+p_err is the cube centre's error at t = 1 s, theta_err its roll-pitch-yaw
+(the goal has no rotation), xdot_l the end-effector candidate's velocity.
+Costs and constraints read one cached rollout per decision vector; gradients
+are the rollout's forward sensitivities, never finite differences of it.
 """
 
 from __future__ import annotations
@@ -27,28 +30,33 @@ from drake_cito.settings import Settings
 from drake_cito.task import TORQUE_LIMITS_NM, Task
 
 
+class StopSolve(Exception):
+    """Raised from a callback to end the solve early (stall or interrupt)."""
+
+
 @dataclass
 class Evaluation:
-    """The cost and constraint values of one decision vector."""
+    """One decision vector x = (z, s), its rollout, cost and constraint violation."""
 
-    z: np.ndarray
+    x: np.ndarray
     rollout: Rollout
     cost: float
-    cost_grad: np.ndarray
-    violation: float
+    grad: np.ndarray      # d cost / d x
+    violation: float      # max violation of the CCCM constraints (0 otherwise)
 
 
 @dataclass
 class Stats:
-    """Solver statistics gathered while solving."""
+    """What the solve cost: evaluations and where the time went."""
 
     evaluations: int = 0
     rollout_time_s: float = 0.0
-    history: list = field(default_factory=list)  # (evaluation, elapsed s, cost, violation)
+    # (evaluation, elapsed s, cost, violation) per evaluation
+    history: list = field(default_factory=list)
 
 
 class Problem:
-    """The program of one task on one engine, with its cached rollout."""
+    """The program of one task on one engine."""
 
     def __init__(self, task: Task, settings: Settings, engine: Engine, *, progress=None):
         self.task, self.settings, self.engine = task, settings, engine
@@ -62,105 +70,135 @@ class Problem:
         self.p0_norm = float(np.linalg.norm(self.p_goal - np.asarray(task.object_position_W)))
         self.stats = Stats()
         self.progress = progress
-        self._cache: Evaluation | None = None
         self.best: Evaluation | None = None
+        self._cache: Evaluation | None = None
         self._t0 = time.perf_counter()
+        self._stop_reason = ""
         self.prog = MathematicalProgram()
         self._build()
-
-    # -- variables, bounds, initial guess --------------------------------------
 
     def _build(self):
         N, prog = self.N, self.prog
         self.u = prog.NewContinuousVariables(N, 7, "u")
-        lim = np.tile(TORQUE_LIMITS_NM, (N, 1))
-        prog.AddBoundingBoxConstraint(-lim.ravel(), lim.ravel(), self.u.ravel())
-        zvars = list(self.u.ravel())
-        guess = [np.zeros(7 * N)]
+        lim = np.tile(TORQUE_LIMITS_NM, (N, 1)).ravel()
+        prog.AddBoundingBoxConstraint(-lim, lim, self.u.ravel())
+        variables, guess = [self.u.ravel()], [np.zeros(7 * N)]
         if self.contact.has_parameter:
             self.p = prog.NewContinuousVariables(N, "k" if self.contact.name == "vscm" else "gamma")
-            lo, hi = self.contact.parameter_bounds()
-            prog.AddBoundingBoxConstraint(lo, hi, self.p)
-            zvars += list(self.p)
+            prog.AddBoundingBoxConstraint(*self.contact.parameter_bounds(), self.p)
+            variables.append(self.p)
             guess.append(np.full(N, self.contact.parameter_initial()))
-        self.zvars = np.array(zvars)
-        self.all_vars = self.zvars
         if self.ns:
             self.s = prog.NewContinuousVariables(N, "s")
-            prog.AddBoundingBoxConstraint(0, np.inf, self.s)
+            prog.AddBoundingBoxConstraint(0.0, np.inf, self.s)
+            variables.append(self.s)
             guess.append(np.zeros(N))
-            self.all_vars = np.concatenate([self.zvars, self.s])
-            prog.AddQuadraticCost(2 * self.w.w5 * np.eye(N), np.zeros(N), self.s, is_convex=True)
-            # phi_l >= 0 and phi_l gamma_l - s_l <= 0
-            prog.AddConstraint(self._complementarity, np.concatenate([np.zeros(N), np.full(N, -np.inf)]),
-                               np.concatenate([np.full(N, np.inf), np.zeros(N)]), self.all_vars)
-        prog.AddCost(self._cost, self.zvars)
+        self.variables = np.concatenate(variables)
         self.initial_guess = np.concatenate(guess)
-        prog.SetInitialGuess(self.all_vars, self.initial_guess)
+        prog.AddCost(self._cost, self.variables)
+        if self.ns:
+            lo = np.concatenate([np.zeros(N), np.full(N, -np.inf)])
+            hi = np.concatenate([np.full(N, np.inf), np.zeros(N)])
+            prog.AddConstraint(self._complementarity, lo, hi, self.variables)
+        prog.SetInitialGuess(self.variables, self.initial_guess)
 
-    # -- evaluation ------------------------------------------------------------
+    # -- evaluation -------------------------------------------------------------
 
-    def evaluate(self, z: np.ndarray) -> Evaluation:
-        """Rolls out z (cached: the last decision vector is not rolled out twice)."""
-        z = np.asarray(z, dtype=float)
-        if self._cache is not None and np.array_equal(self._cache.z, z):
-            return self._cache
+    def split(self, x: np.ndarray):
+        """(u (N, 7), p (N,) or None, s (N,) or empty) from a decision vector."""
         N = self.N
-        u = z[:7 * N].reshape(N, 7)
-        p = z[7 * N:] if self.contact.has_parameter else None
+        u = x[:7 * N].reshape(N, 7)
+        p = x[7 * N:self.nz] if self.contact.has_parameter else None
+        return u, p, x[self.nz:]
+
+    def evaluate(self, x: np.ndarray) -> Evaluation:
+        """Rolls out x once; later calls with the same x reuse the result."""
+        x = np.asarray(x, dtype=float)
+        if self._cache is not None and np.array_equal(self._cache.x, x):
+            return self._cache
+        u, p, s = self.split(x)
         t0 = time.perf_counter()
-        r = rollout(self.engine, self.contact, u, p, steps_per_control=self.spc, derivatives=True)
+        r = rollout(self.engine, self.contact, u, p, steps_per_control=self.spc,
+                    derivatives=True)
         self.stats.rollout_time_s += time.perf_counter() - t0
-        cost, grad = self._task_cost(r)
-        ev = Evaluation(z=z.copy(), rollout=r, cost=cost, cost_grad=grad, violation=0.0)
+        cost, grad = self._cost_and_gradient(r, s)
+        violation = 0.0
+        if self.ns and r.finite:
+            violation = float(max(0.0, -r.phi.min(), (r.phi * r.gamma - s).max()))
+        ev = Evaluation(x=x.copy(), rollout=r, cost=cost, grad=grad, violation=violation)
         self._cache = ev
-        self.stats.evaluations += 1
+        self._record(ev)
         return ev
 
-    def _task_cost(self, r: Rollout):
-        w, tc, N = self.w, self.task.control_period_s, self.N
+    def _cost_and_gradient(self, r: Rollout, s: np.ndarray):
+        w, nz = self.w, self.nz
         if not r.finite:
-            return float("nan"), np.full(self.nz, np.nan)
+            return float("nan"), np.full(nz + self.ns, np.nan)
         e = (r.p_WO - self.p_goal) / self.p0_norm
         cost = w.w1 * e @ e + w.w2 * r.rpy_WO @ r.rpy_WO
-        grad = 2 * w.w1 * (e @ r.dp_WO) / self.p0_norm + 2 * w.w2 * (r.rpy_WO @ r.drpy_WO)
-        a = tc / N
+        g = 2 * w.w1 * (e @ r.dp_WO) / self.p0_norm + 2 * w.w2 * (r.rpy_WO @ r.drpy_WO)
+        a = self.task.control_period_s / self.N
         cost += a * (w.w3 * np.sum(r.v_WE ** 2) + w.w4 * np.sum(r.gamma ** 2))
-        grad += a * (2 * w.w3 * np.einsum("li,lij->j", r.v_WE, r.dv_WE)
+        g = g + a * (2 * w.w3 * np.einsum("li,lij->j", r.v_WE, r.dv_WE)
                      + 2 * w.w4 * r.gamma @ r.dgamma)
+        grad = np.zeros(nz + self.ns)
+        grad[:nz] = g
+        if self.ns:
+            cost += w.w5 * float(s @ s)
+            grad[nz:] = 2 * w.w5 * s
         return float(cost), grad
 
-    def _report(self, ev: Evaluation):
-        total = ev.cost + (self.w.w5 * float(np.sum(self._slack ** 2)) if self.ns else 0.0)
+    def _record(self, ev: Evaluation):
+        st = self.stats
+        st.evaluations += 1
         elapsed = time.perf_counter() - self._t0
-        self.stats.history.append((self.stats.evaluations, elapsed, total, ev.violation))
-        if self.best is None or (ev.violation <= 1e-4 and total < self._best_total):
-            self.best, self._best_total = ev, total
+        st.history.append((st.evaluations, elapsed, ev.cost, ev.violation))
+        tol = self.settings.solver.feasibility_tolerance
+        if np.isfinite(ev.cost) and ev.violation <= tol and (
+                self.best is None or ev.cost < self.best.cost):
+            self.best = ev
+            self._best_at = st.evaluations
         if self.progress is not None:
-            self.progress(self.stats.evaluations, elapsed, total, ev.violation)
+            self.progress(st.evaluations, elapsed, ev.cost, ev.violation,
+                          self.best.cost if self.best else float("nan"))
 
-    _slack = np.zeros(0)
-    _best_total = np.inf
+    def check_stall(self):
+        """Raises StopSolve once the best cost has stopped improving (SolverSettings)."""
+        cfg = self.settings.solver
+        if cfg.stall_evaluations <= 0 or self.best is None:
+            return
+        window = cfg.stall_evaluations
+        hist = self.stats.history
+        if len(hist) <= window:
+            return
+        feasible_before = [c for (_, _, c, v) in hist[:-window]
+                           if np.isfinite(c) and v <= cfg.feasibility_tolerance]
+        if not feasible_before:
+            return
+        # Only once a push has been found: the cost has halved from its start. Before
+        # that, progress from zero torques is slow and must not be cut short.
+        if self.best.cost > 0.5 * hist[0][2]:
+            return
+        earlier = min(feasible_before)
+        if earlier - self.best.cost < cfg.stall_tolerance * max(self.best.cost, 1.0):
+            self._stop_reason = "stalled"
+            raise StopSolve("stalled")
 
-    def _cost(self, z):
-        if z.dtype == object:
-            zv = ExtractValue(z)[:, 0]
-            ev = self.evaluate(zv)
-            self._report(ev)
-            dz = ExtractGradient(z)
-            return AutoDiffXd(ev.cost, ev.cost_grad @ dz)
-        return self.evaluate(z).cost
+    # -- callbacks ---------------------------------------------------------------
+
+    def _cost(self, x):
+        if x.dtype != object:
+            return self.evaluate(x).cost
+        ev = self.evaluate(ExtractValue(x)[:, 0])
+        self.check_stall()
+        return AutoDiffXd(ev.cost, ev.grad @ ExtractGradient(x))
 
     def _complementarity(self, x):
         ad = x.dtype == object
-        xv = ExtractValue(x)[:, 0] if ad else np.asarray(x, dtype=float)
-        N, nz = self.N, self.nz
-        ev = self.evaluate(xv[:nz])
-        s = xv[nz:]
-        self._slack = s
-        r = ev.rollout
+        ev = self.evaluate(ExtractValue(x)[:, 0] if ad else x)
+        N, nz, r = self.N, self.nz, ev.rollout
+        _, _, s = self.split(ev.x)
         val = np.concatenate([r.phi, r.phi * r.gamma - s])
-        ev.violation = float(max(0.0, -r.phi.min(), (r.phi * r.gamma - s).max()))
         if not ad:
             return val
         J = np.zeros((2 * N, nz + N))

@@ -1,7 +1,8 @@
-"""Solving a Problem with SNOPT or Ipopt, and the paper's metrics of the solution."""
+"""Solving a Problem with SNOPT or Ipopt; the paper's metrics of the solution."""
 
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -11,37 +12,40 @@ from pydrake.solvers import CommonSolverOption, IpoptSolver, SnoptSolver, Solver
 
 from drake_cito.program import Evaluation, Problem
 
-
-#: Experiments only.
-EXTRA_SNOPT_OPTIONS: dict = {}
+#: Per-solve options that tests and experiments may add (name -> value).
+EXTRA_OPTIONS: dict = {}
 
 
 @dataclass
 class Solution:
-    """The outcome of a solve."""
+    """The outcome of a solve: the chosen iterate and how the solver ended."""
 
     solver: str
-    status: str
-    success: bool
-    solve_time_s: float
-    z: np.ndarray
-    slack: np.ndarray
+    status: str          # the solver's result, "stalled" or "interrupted"
+    success: bool        # the solver ended normally (converged, stalled or at its limit)
+    solve_time_s: float  # wall-clock of the solve [s]
+    iterations: int      # major iterations (SNOPT) or iterations (Ipopt); -1 if unknown
     evaluation: Evaluation
-    cost: float
+
+    @property
+    def cost(self) -> float:
+        return self.evaluation.cost
 
 
-def _solver(name: str):
+def make_solver(name: str):
+    """The solver called name; ValueError naming the other one if it is unavailable."""
+    if name not in ("snopt", "ipopt"):
+        raise ValueError(f"solver must be snopt or ipopt, got {name!r}")
     solver = SnoptSolver() if name == "snopt" else IpoptSolver()
-    if not solver.available() or not solver.enabled():
+    if not (solver.available() and solver.enabled()):
         other = "ipopt" if name == "snopt" else "snopt"
-        raise ValueError(f"solver {name} is not available in this Drake; try --solver {other}")
+        raise ValueError(f"solver {name} is not available in this Drake build; "
+                         f"use --solver {other}")
     return solver
 
 
-def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
-    """Solves the problem from its initial guess (u = 0)."""
+def _options(problem: Problem, solver, log_file: Path | None) -> SolverOptions:
     cfg = problem.settings.solver
-    solver = _solver(cfg.solver)
     options = SolverOptions()
     sid = solver.solver_id()
     if cfg.solver == "snopt":
@@ -49,10 +53,8 @@ def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
         options.SetOption(sid, "Major optimality tolerance", cfg.optimality_tolerance)
         options.SetOption(sid, "Major feasibility tolerance", cfg.feasibility_tolerance)
         options.SetOption(sid, "Iterations limit", 100000)
-        for key, value in EXTRA_SNOPT_OPTIONS.items():
-            options.SetOption(sid, key, value)
         if cfg.time_limit_s > 0:
-            options.SetOption(sid, "Time limit", cfg.time_limit_s)
+            options.SetOption(sid, "Time limit", float(cfg.time_limit_s))
     else:
         options.SetOption(sid, "max_iter", int(cfg.max_iterations))
         options.SetOption(sid, "tol", cfg.optimality_tolerance)
@@ -60,32 +62,79 @@ def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
         options.SetOption(sid, "hessian_approximation", "limited-memory")
         options.SetOption(sid, "print_level", 5)
         if cfg.time_limit_s > 0:
-            options.SetOption(sid, "max_wall_time", cfg.time_limit_s)
+            options.SetOption(sid, "max_wall_time", float(cfg.time_limit_s))
+    for key, value in EXTRA_OPTIONS.items():
+        options.SetOption(sid, key, value)
     if log_file is not None:
         options.SetOption(CommonSolverOption.kPrintFileName, str(log_file))
+    return options
+
+
+def _iterations(name: str, log_file: Path | None) -> int:
+    if log_file is None or not Path(log_file).is_file():
+        return -1
+    text = Path(log_file).read_text(errors="replace")
+    pattern = (r"No\. of major iterations\s+(\d+)" if name == "snopt"
+               else r"Number of Iterations\.+:\s*(\d+)")
+    found = re.findall(pattern, text)
+    if found:
+        return int(found[-1])
+    if name == "snopt":  # stopped early: count the major-iteration rows printed so far
+        rows = re.findall(r"^\s+\d+\s+(\d+)\s+\d+", text, flags=re.M)
+        return int(rows[-1]) if rows else -1
+    rows = re.findall(r"^\s*(\d+)r?\s+[-+0-9.e]+\s+[-+0-9.e]+", text, flags=re.M)
+    return int(rows[-1]) if rows else -1
+
+
+def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
+    """Solves from the program's initial guess (u = 0 and the model's p, s).
+
+    Ends early, keeping the best feasible iterate, when the cost stalls
+    (SolverSettings.stall_*) or on Ctrl-C (status "interrupted").
+    """
+    cfg = problem.settings.solver
+    solver = make_solver(cfg.solver)
+    options = _options(problem, solver, log_file)
+    if log_file is not None and Path(log_file).exists():
+        Path(log_file).unlink()  # SNOPT appends to its print file
     t0 = time.perf_counter()
-    status = "interrupted"
+    status, success, x = "interrupted", False, None
     try:
         result = solver.Solve(problem.prog, problem.initial_guess, options)
         status = result.get_solution_result().name
-        success = result.is_success()
-        x = result.GetSolution(problem.all_vars)
+        success = bool(result.is_success())
+        if cfg.solver == "snopt":
+            info = int(result.get_solver_details().info)
+            status = f"{status} (SNOPT info {info})"
+            # 1-3: optimal; 31-33, 41: iteration or time limit, or no further progress.
+            success = success or info in (31, 32, 33, 34, 41)
+        x = result.GetSolution(problem.variables)
     except KeyboardInterrupt:
-        success = False
-        best = problem.best or problem.evaluate(problem.initial_guess[:problem.nz])
-        x = np.concatenate([best.z, np.zeros(problem.ns)])
+        status = "interrupted"
+    except RuntimeError as e:
+        if "StopSolve" in str(e):
+            status, success = "stalled", True
+        elif "KeyboardInterrupt" in str(e):
+            status = "interrupted"
+        else:
+            raise
     elapsed = time.perf_counter() - t0
-    z, slack = x[:problem.nz], x[problem.nz:]
-    ev = problem.evaluate(z)
-    cost = ev.cost + problem.w.w5 * float(np.sum(slack ** 2))
-    return Solution(solver=cfg.solver, status=status, success=bool(success),
-                    solve_time_s=elapsed, z=z, slack=slack, evaluation=ev, cost=cost)
+    ev = problem.best
+    if x is not None:
+        final = problem.evaluate(x)
+        if ev is None or (np.isfinite(final.cost) and final.cost <= ev.cost
+                          and final.violation <= cfg.feasibility_tolerance):
+            ev = final
+    if ev is None:
+        ev = problem.evaluate(problem.initial_guess)
+    return Solution(solver=cfg.solver, status=status, success=success, solve_time_s=elapsed,
+                    iterations=_iterations(cfg.solver, log_file), evaluation=ev)
 
 
-def metrics(problem: Problem, sol: Solution) -> dict:
-    """The paper's metrics: physical inaccuracy [N s], final position [m] and orientation
-    [rad] errors of the cube."""
-    r = sol.evaluation.rollout
+def metrics(problem: Problem, evaluation: Evaluation) -> dict:
+    """The paper's metrics: physical inaccuracy t_c sum_l gamma_l [N s], the final
+    position error of the cube's centre [m] and its orientation error [rad]."""
+    r = evaluation.rollout
     return {
         "physical_inaccuracy_Ns": float(problem.task.control_period_s * np.sum(r.gamma)),
         "position_error_m": float(np.linalg.norm(r.p_WO - problem.p_goal)),

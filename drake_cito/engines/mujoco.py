@@ -7,7 +7,8 @@ centrifugal terms), ctrl[7] = gamma (the site actuator pushing the cube along
 the face normal). The step's Jacobians come from ``mjd_transitionFD`` with
 respect to state and ctrl (forward differences), chained with the Jacobian of
 the control law itself (forward differences of that cheap, contact-free
-function over the robot's dofs; analytic in the cube's rotation). State derivatives are in MuJoCo's tangent space (ndx = 26).
+function over the robot's dofs; analytic in the cube's rotation). State
+derivatives are in MuJoCo's tangent space (ndx = 26).
 """
 
 from __future__ import annotations

@@ -1,0 +1,137 @@
+"""The paper's nine cases (beta = 5, 6, 7 x CCCM, SCM, VSCM), its Tables I-IV beside ours,
+and its findings checked one by one."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from drake_cito.result import write_text
+from drake_cito.settings import Settings
+from drake_cito.task import Task
+
+MODELS = ("cccm", "scm", "vscm")
+BETAS = (7.0, 6.0, 5.0)  # rows in the paper's order: phi0 = 0.11, 0.17, 0.30
+PAPER_PHI0 = {7.0: 0.11, 6.0: 0.17, 5.0: 0.30}
+
+#: Tables I-IV of the paper: metric -> beta -> model -> value.
+PAPER = {
+    "physical_inaccuracy_Ns": {
+        7.0: {"cccm": 0.1121, "scm": 2.0400, "vscm": 1.2137},
+        6.0: {"cccm": 0.0238, "scm": 1.4914, "vscm": 1.2676},
+        5.0: {"cccm": 0.0373, "scm": 0.0381, "vscm": 0.0001}},
+    "position_error_m": {
+        7.0: {"cccm": 0.1052, "scm": 0.0285, "vscm": 0.0185},
+        6.0: {"cccm": 0.1979, "scm": 0.0318, "vscm": 0.0291},
+        5.0: {"cccm": 0.1924, "scm": 0.1908, "vscm": 0.0836}},
+    "orientation_error_rad": {
+        7.0: {"cccm": 0.7067, "scm": 0.0238, "vscm": 0.0533},
+        6.0: {"cccm": 0.4022, "scm": 0.0586, "vscm": 0.0654},
+        5.0: {"cccm": 0.3475, "scm": 0.4547, "vscm": 0.0415}},
+    "solve_time_s": {
+        7.0: {"cccm": 43.09, "scm": 41.07, "vscm": 111.22},
+        6.0: {"cccm": 44.52, "scm": 27.87, "vscm": 16.28},
+        5.0: {"cccm": 112.77, "scm": 23.98, "vscm": 60.49}},
+}
+TITLES = {"physical_inaccuracy_Ns": "Table I: physical inaccuracy [N s]",
+          "position_error_m": "Table II: final position error [m]",
+          "orientation_error_rad": "Table III: final orientation error [rad]",
+          "solve_time_s": "Table IV: computation time [s]"}
+
+#: "Discovers a push": the cube ends at least this far along the goal direction [m].
+PUSH_DISCOVERED_M = 0.10
+
+
+def _case(args):
+    from drake_cito.run import run
+
+    task, settings, engine, out = args
+    return run(task=task, settings=settings, engine=engine, output=out, progress=True)
+
+
+def run_cases(*, engine: str, output: Path, settings: Settings, task: Task | None = None,
+              workers: int = 2) -> dict:
+    """Runs the nine cases in parallel processes; returns {(model, beta): result.json}."""
+    base = task or Task()
+    jobs = []
+    for beta in BETAS:
+        for model in MODELS:
+            t = dataclasses.replace(base, beta=beta, contact_model=model)
+            jobs.append((t, settings, engine, Path(output) / f"{model}_beta{beta:g}"))
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        results = list(pool.map(_case, jobs))
+    return {(j[0].contact_model, j[0].beta): r for j, r in zip(jobs, results)}
+
+
+def findings(res: dict) -> list[tuple[str, bool, str]]:
+    """The paper's five findings, each (claim, held, evidence)."""
+    def val(metric, model, beta):
+        return res[(model, beta)][metric]
+
+    out = []
+    moved = {key: r["final_object_position_W"][0] - (r["goal_position_W"][0] - 0.25)
+             for key, r in res.items()}
+    held = all(m >= PUSH_DISCOVERED_M for m in moved.values())
+    out.append(("every model discovers a push from zero torques", held,
+                "cube moved " + ", ".join(f"{k[0]} b={k[1]:g}: {v:.3f} m"
+                                         for k, v in sorted(moved.items()))))
+    ok = {m: all(val("position_error_m", m, b) < 0.10 for b in BETAS) for m in MODELS}
+    out.append(("VSCM is the only model with position error < 0.10 m for all beta",
+                ok["vscm"] and not ok["cccm"] and not ok["scm"],
+                ", ".join(f"{m}: {'all' if v else 'not all'}" for m, v in ok.items())))
+    held = all(val("physical_inaccuracy_Ns", "cccm", b)
+               <= min(val("physical_inaccuracy_Ns", m, b) for m in MODELS) for b in (6.0, 7.0))
+    out.append(("CCCM has the smallest physical inaccuracy for beta = 6 and 7", held, ""))
+    held = all(val("physical_inaccuracy_Ns", "vscm", b) < val("physical_inaccuracy_Ns", "scm", b)
+               for b in BETAS)
+    out.append(("VSCM has less physical inaccuracy than SCM in every case", held, ""))
+    held = all(val("solve_time_s", "scm", b) <= min(val("solve_time_s", m, b) for m in MODELS)
+               for b in (5.0, 7.0))
+    out.append(("SCM converges fastest except for beta = 6", held, ""))
+    return out
+
+
+def tables(res: dict, engine: str) -> tuple[str, str]:
+    """(table.md, table.csv) with the paper's values beside ours, cell by cell."""
+    md = [f"# Reproduction of the paper's Tables I-IV ({engine} engine)", ""]
+    rows = []
+    for metric, title in TITLES.items():
+        md += [f"## {title}", "",
+               "| phi0 (paper) | beta | phi0 (ours) | " + " | ".join(
+                   f"{m.upper()} paper | {m.upper()} ours" for m in MODELS) + " |",
+               "|---" * (3 + 2 * len(MODELS)) + "|"]
+        for b in BETAS:
+            cells = []
+            for m in MODELS:
+                paper, ours = PAPER[metric][b][m], res[(m, b)][metric]
+                cells += [f"{paper:.4g}", f"{ours:.4g}"]
+                rows.append([metric, b, m, paper, ours])
+            phi0 = res[("vscm", b)]["phi0"]
+            md.append(f"| {PAPER_PHI0[b]} | {b:g} | {phi0:.3f} | " + " | ".join(cells) + " |")
+        md.append("")
+    md += ["## The paper's findings", "", "| finding | held here | evidence |", "|---|---|---|"]
+    for claim, held, evidence in findings(res):
+        md.append(f"| {claim} | {'held' if held else 'not held'} | {evidence} |")
+        rows.append(["finding", "", claim, "", "held" if held else "not held"])
+    md.append("")
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["metric", "beta", "contact_model", "paper", "ours"])
+    w.writerows(rows)
+    return "\n".join(md), buf.getvalue()
+
+
+def reproduce(*, engine: str, output: Path, settings: Settings, task: Task | None = None,
+              workers: int = 2) -> dict:
+    """Runs the nine cases and writes table.md and table.csv into `output`."""
+    output = Path(output)
+    output.mkdir(parents=True, exist_ok=True)
+    res = run_cases(engine=engine, output=output, settings=settings, task=task,
+                    workers=workers)
+    md, table_csv = tables(res, engine)
+    write_text(output / "table.md", md)
+    write_text(output / "table.csv", table_csv)
+    return res

@@ -1,0 +1,88 @@
+"""Result files of a solve, written atomically, and loading them back.
+
+A result directory holds:
+    result.json      the outcome and the paper's metrics
+    trajectory.npz   states, controls, gamma, phi, k at simulation and control steps
+    task.yaml        the resolved task (reloadable with --task)
+    settings.yaml    the resolved settings (reloadable with --settings)
+    solver.log       the solver's own print file
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from drake_cito import __version__
+from drake_cito.settings import Settings, load_settings
+from drake_cito.task import TASK_VERSION, Task, dump_yaml, load_task
+
+RESULT_KEYS = ("contact_model", "beta", "engine", "solver", "solver_status", "success",
+               "iterations", "solve_time_s", "phi0", "position_error_m",
+               "orientation_error_rad", "physical_inaccuracy_Ns", "cost")
+
+
+def _atomic_write(path: Path, write) -> None:
+    """Writes through a temporary file in the same folder, then renames it into place."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_text(path: Path, text: str) -> None:
+    _atomic_write(path, lambda f: f.write(text.encode()))
+
+
+def write_result(out_dir: Path, *, task: Task, settings: Settings, engine: str,
+                 summary: dict, arrays: dict) -> None:
+    """Writes the files of one result; result.json last, so it marks a complete result."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    write_text(out / "task.yaml", dump_yaml(task))
+    write_text(out / "settings.yaml", dump_yaml(settings))
+    _atomic_write(out / "trajectory.npz", lambda f: np.savez_compressed(f, **arrays))
+    info = {"task_version": TASK_VERSION, "drake_cito_version": __version__,
+            "engine": engine, **summary}
+    missing = [k for k in RESULT_KEYS if k not in info]
+    if missing:
+        raise RuntimeError(f"result summary lacks {missing}")
+    write_text(out / "result.json", json.dumps(info, indent=2) + "\n")
+
+
+def load_result(result_dir: Path) -> tuple[dict, dict, Task, Settings]:
+    """(result.json, trajectory arrays, task, settings) of a result directory.
+
+    Raises ValueError with one line when the directory has no complete result,
+    a file is corrupt, or the result comes from another task version.
+    """
+    d = Path(result_dir)
+    f = d / "result.json"
+    if not f.is_file():
+        raise ValueError(f"{d} holds no result (no result.json)")
+    try:
+        info = json.loads(f.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{f} is not valid JSON: {e}") from None
+    if info.get("task_version") != TASK_VERSION:
+        raise ValueError(f"{d} was made with task version {info.get('task_version')}; "
+                         f"this drake_cito reads version {TASK_VERSION}")
+    try:
+        with np.load(d / "trajectory.npz") as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+        raise ValueError(f"{d / 'trajectory.npz'} is missing or corrupt: {e}") from None
+    task = load_task(d / "task.yaml")
+    settings = load_settings(d / "settings.yaml")
+    return info, arrays, task, settings

@@ -1,0 +1,15 @@
+"""Solve the paper's VSCM program from zero torques (defaults: beta = 7, Drake engine).
+
+Thin wrapper over `drake-cito solve --contact-model vscm`; every option of that
+command works here (for example --beta 5 --engine mujoco --output out/vscm).
+"""
+
+import sys
+
+from drake_cito.cli import main
+
+if __name__ == "__main__":
+    argv = sys.argv[1:]
+    if "--output" not in argv:
+        argv += ["--output", "out/vscm"]
+    raise SystemExit(main(["solve", "--contact-model", "vscm", *argv]))

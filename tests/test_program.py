@@ -1,0 +1,175 @@
+"""The assembled programs: gradients, short solves, result files, failure handling."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from drake_cito.engines import make_engine
+from drake_cito.program import Problem
+from drake_cito.result import RESULT_KEYS, _atomic_write, load_result
+from drake_cito.settings import Settings, SolverSettings
+from drake_cito.solve import solve
+from drake_cito.task import Task, load_task
+
+
+@pytest.fixture(scope="module")
+def mujoco7():
+    return make_engine("mujoco", Task(beta=7.0), Settings())
+
+
+def _problem(engine, model, iterations=3, **solver):
+    task = Task(beta=7.0, contact_model=model)
+    settings = Settings(solver=SolverSettings(max_iterations=iterations, **solver))
+    return Problem(task, settings, engine)
+
+
+def _random_point(problem, rng):
+    x = problem.initial_guess.copy()
+    x[:7 * problem.N] = 0.5 * rng.standard_normal(7 * problem.N)
+    if problem.contact.name == "vscm":
+        x[7 * problem.N:problem.nz] = rng.uniform(20, 80, problem.N)
+    elif problem.contact.name == "cccm":  # a gentle virtual push, gamma_l in [0, 0.3] N
+        x[7 * problem.N:problem.nz] = rng.uniform(0, 0.3, problem.N)
+    if problem.ns:
+        x[problem.nz:] = rng.uniform(0, 1, problem.N)
+    return x
+
+
+@pytest.mark.parametrize("model", ["cccm", "scm", "vscm"])
+def test_cost_gradient_matches_central_differences(mujoco7, model):
+    rng = np.random.default_rng(1)
+    problem = _problem(mujoco7, model)
+    x = _random_point(problem, rng)
+    ev = problem.evaluate(x)
+    for _ in range(2):
+        d = rng.standard_normal(x.size)
+        d /= np.linalg.norm(d)
+        h = 1e-5
+        fd = (problem.evaluate(x + h * d).cost - problem.evaluate(x - h * d).cost) / (2 * h)
+        assert ev.grad @ d == pytest.approx(fd, rel=1e-4, abs=1e-7)
+
+
+def test_cccm_constraint_jacobian_matches_central_differences(mujoco7):
+    from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+
+    rng = np.random.default_rng(2)
+    problem = _problem(mujoco7, "cccm")
+    x = _random_point(problem, rng)
+    J = ExtractGradient(problem._complementarity(InitializeAutoDiff(x)[:, 0]))
+    d = rng.standard_normal(x.size)
+    d /= np.linalg.norm(d)
+    h = 1e-5
+    fd = (problem._complementarity(x + h * d) - problem._complementarity(x - h * d)) / (2 * h)
+    np.testing.assert_allclose(J @ d, fd, rtol=1e-4, atol=1e-7)
+
+
+@pytest.mark.parametrize("model", ["cccm", "scm", "vscm"])
+def test_a_few_iterations_lower_the_cost(mujoco7, model):
+    problem = _problem(mujoco7, model, iterations=4)
+    initial = problem.evaluate(problem.initial_guess).cost
+    sol = solve(problem)
+    assert sol.cost < initial
+    assert sol.evaluation.violation <= problem.settings.solver.feasibility_tolerance
+
+
+def test_cccm_constraints_hold_at_the_solution(mujoco7):
+    problem = _problem(mujoco7, "cccm", iterations=8)
+    sol = solve(problem)
+    r = sol.evaluation.rollout
+    _, _, s = problem.split(sol.evaluation.x)
+    tol = problem.settings.solver.feasibility_tolerance
+    assert r.phi.min() >= -tol
+    assert np.max(r.phi * r.gamma - s) <= tol
+
+
+def test_result_files_have_every_key_and_reload(tmp_path):
+    from drake_cito.run import run
+
+    task = Task(beta=7.0, contact_model="vscm")
+    settings = Settings(solver=SolverSettings(max_iterations=2))
+    run(task=task, settings=settings, engine="mujoco", output=tmp_path, progress=False)
+    info = json.loads((tmp_path / "result.json").read_text())
+    assert all(k in info for k in RESULT_KEYS)
+    assert load_task(tmp_path / "task.yaml") == task
+    _, arrays, task2, settings2 = load_result(tmp_path)
+    assert task2 == task and settings2 == settings
+    assert arrays["u"].shape == (20, 7) and arrays["x"].shape == (101, 27)
+    assert (tmp_path / "solver.log").stat().st_size > 0
+
+
+def test_result_loading_rejects_bad_directories(tmp_path):
+    with pytest.raises(ValueError, match="no result"):
+        load_result(tmp_path)
+    (tmp_path / "result.json").write_text(json.dumps({"task_version": 0}))
+    with pytest.raises(ValueError, match="task version"):
+        load_result(tmp_path)
+
+
+def test_unavailable_solver_names_the_other(monkeypatch):
+    import drake_cito.solve as solve_module
+
+    class Missing:
+        def available(self):
+            return False
+
+        def enabled(self):
+            return False
+
+    monkeypatch.setattr(solve_module, "SnoptSolver", Missing)
+    with pytest.raises(ValueError, match="--solver ipopt"):
+        solve_module.make_solver("snopt")
+
+
+def test_interrupt_keeps_the_best_iterate(mujoco7):
+    calls = []
+
+    def interrupt(evaluation, *_):
+        calls.append(evaluation)
+        if evaluation == 6:
+            raise KeyboardInterrupt
+
+    task = Task(beta=7.0, contact_model="scm")
+    problem = Problem(task, Settings(), mujoco7, progress=interrupt)
+    sol = solve(problem)
+    assert sol.status == "interrupted" and not sol.success
+    assert sol.cost == min(c for (_, _, c, _) in problem.stats.history)
+
+
+def test_nan_rollout_is_an_undefined_point_not_a_crash(mujoco7, monkeypatch):
+    problem = _problem(mujoco7, "scm", iterations=5)
+    original = problem.engine.step
+    count = {"n": 0}
+
+    def sometimes_nan(x, u, g, derivatives=False):
+        res = original(x, u, g, derivatives=derivatives)
+        if derivatives and np.abs(u).max() > 0.0:
+            count["n"] += 1
+            if count["n"] % 200 == 150:  # one rollout in a few goes bad
+                res.x_next = res.x_next * np.nan
+        return res
+
+    monkeypatch.setattr(problem.engine, "step", sometimes_nan)
+    sol = solve(problem)
+    assert any(np.isnan(c) for (_, _, c, _) in problem.stats.history)  # it did go bad
+    assert np.isfinite(sol.cost)
+
+
+def test_interrupted_write_leaves_no_file(tmp_path):
+    target = tmp_path / "result.json"
+
+    def fail(f):
+        f.write(b"{")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        _atomic_write(target, fail)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_settings_reject_bad_solver():
+    from drake_cito.settings import validate_settings
+
+    with pytest.raises(ValueError, match="solver"):
+        validate_settings(dataclasses.replace(Settings(), solver=SolverSettings(solver="lbfgs")))
