@@ -73,7 +73,6 @@ class Problem:
         self.best: Evaluation | None = None
         self._cache: Evaluation | None = None
         self._t0 = time.perf_counter()
-        self._stop_reason = ""
         self.prog = MathematicalProgram()
         self._build()
 
@@ -171,17 +170,18 @@ class Problem:
         hist = self.stats.history
         if len(hist) <= window:
             return
+        # Before a push is found (the cost has not halved from its start) progress from
+        # zero torques is slow: allow four windows without improvement, not one.
+        if self.best.cost > 0.5 * hist[0][2]:
+            window *= 4
+            if len(hist) <= window:
+                return
         feasible_before = [c for (_, _, c, v) in hist[:-window]
                            if np.isfinite(c) and v <= cfg.feasibility_tolerance]
         if not feasible_before:
             return
-        # Only once a push has been found: the cost has halved from its start. Before
-        # that, progress from zero torques is slow and must not be cut short.
-        if self.best.cost > 0.5 * hist[0][2]:
-            return
         earlier = min(feasible_before)
         if earlier - self.best.cost < cfg.stall_tolerance * max(self.best.cost, 1.0):
-            self._stop_reason = "stalled"
             raise StopSolve("stalled")
 
     # -- callbacks ---------------------------------------------------------------

@@ -31,9 +31,9 @@ class SolverSettings:
     # Stop once the wall-clock of the solve exceeds this [s] (0: no limit).
     time_limit_s: float = 0.0
     # Stop when the best cost improved by less than stall_tolerance * max(best, 1) over the
-    # last stall_evaluations evaluations, once the cost has halved from its start (0 turns
-    # this off). Contact makes the cost non-smooth; SNOPT otherwise grinds on long after
-    # the push is found.
+    # last stall_evaluations evaluations (four times as many until the cost has halved from
+    # its start, while the push is being discovered; 0 turns this off). Contact makes the
+    # cost non-smooth; SNOPT otherwise grinds on long after the push is found.
     stall_evaluations: int = 40
     stall_tolerance: float = 1e-2
 

@@ -22,7 +22,8 @@ class Solution:
 
     solver: str
     status: str          # the solver's result, "stalled" or "interrupted"
-    success: bool        # the solver ended normally (converged, stalled or at its limit)
+    success: bool        # the solver ran to its end (converged, stalled, at a limit or
+                         # stuck) and the reported iterate is feasible
     solve_time_s: float  # wall-clock of the solve [s]
     iterations: int      # major iterations (SNOPT) or iterations (Ipopt); -1 if unknown
     evaluation: Evaluation
@@ -86,6 +87,25 @@ def _iterations(name: str, log_file: Path | None) -> int:
     return int(rows[-1]) if rows else -1
 
 
+def _choose(problem: Problem, x: np.ndarray | None) -> Evaluation:
+    """The iterate to report: the solver's final one if it is feasible and no worse than
+    the best feasible iterate seen; the best feasible one otherwise; and the solver's
+    final one, infeasible as it is (its violation is reported), when no feasible iterate
+    improved on the initial guess."""
+    tol = problem.settings.solver.feasibility_tolerance
+    initial = problem.stats.history[0][2] if problem.stats.history else np.inf
+    best = problem.best
+    final = problem.evaluate(x) if x is not None else None
+    if final is not None and np.isfinite(final.cost):
+        if final.violation <= tol and (best is None or final.cost <= best.cost):
+            return final
+        if best is None or best.cost >= initial:
+            return final
+    if best is not None:
+        return best
+    return problem.evaluate(problem.initial_guess)
+
+
 def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
     """Solves from the program's initial guess (u = 0 and the model's p, s).
 
@@ -104,11 +124,9 @@ def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
         status = result.get_solution_result().name
         success = bool(result.is_success())
         if cfg.solver == "snopt":
-            info = int(result.get_solver_details().info)
-            status = f"{status} (SNOPT info {info})"
-            # 1-3: optimal; 31-33, 41: iteration or time limit, or no further progress.
-            success = success or info in (31, 32, 33, 34, 41)
+            status = f"{status} (SNOPT info {int(result.get_solver_details().info)})"
         x = result.GetSolution(problem.variables)
+        success = True
     except KeyboardInterrupt:
         status = "interrupted"
     except RuntimeError as e:
@@ -119,14 +137,8 @@ def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
         else:
             raise
     elapsed = time.perf_counter() - t0
-    ev = problem.best
-    if x is not None:
-        final = problem.evaluate(x)
-        if ev is None or (np.isfinite(final.cost) and final.cost <= ev.cost
-                          and final.violation <= cfg.feasibility_tolerance):
-            ev = final
-    if ev is None:
-        ev = problem.evaluate(problem.initial_guess)
+    ev = _choose(problem, x)
+    success = success and ev.violation <= cfg.feasibility_tolerance
     return Solution(solver=cfg.solver, status=status, success=success, solve_time_s=elapsed,
                     iterations=_iterations(cfg.solver, log_file), evaluation=ev)
 
