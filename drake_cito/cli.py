@@ -5,6 +5,10 @@ Subcommands:
   zero-torque  roll out u = 0 in both engines and print where everything ends
   solve        solve one contact model's program from zero torques; write the result
   reproduce    solve the paper's nine cases; write its Tables I-IV beside ours
+  compare-engines  replay a result in a Drake Simulator and in MuJoCo
+  record       write an offline meshcat recording (HTML) of a result
+  plot         write the figures of a result (and the paper's Fig. 2)
+  report       write one static HTML page from a directory of results
 """
 
 from __future__ import annotations
@@ -143,6 +147,48 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def cmd_compare(args) -> int:
+    from drake_cito.compare import compare
+
+    c = compare(Path(args.result), Path(args.output) if args.output else None)
+    d, m = c["engines"]["drake"], c["engines"]["mujoco"]
+    print(f"replay gap {c['replay_gap_m']:.2e} m (Simulator vs optimizer rollout); engine gap "
+          f"{c['engine_gap_m'] * 1e3:.2f} mm; position error Drake {d['position_error_m']:.4f} m,"
+          f" MuJoCo {m['position_error_m']:.4f} m")
+    return 0
+
+
+def cmd_record(args) -> int:
+    from drake_cito.recording import record
+
+    out = record(Path(args.result), Path(args.output), engine=args.engine)
+    print(f"recording written to {out}")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from drake_cito.compare import decision_parameter
+    from drake_cito.plots import plot_gamma_vs_phi, plot_result
+    from drake_cito.replay import drake_replay
+    from drake_cito.result import load_result
+
+    info, arrays, task, settings = load_result(Path(args.result))
+    out = Path(args.output or args.result)
+    rep = drake_replay(task, settings, arrays["u"], decision_parameter(task, arrays),
+                       arrays["x"][0])
+    paths = plot_result(arrays, info, out, contact_force=rep["contact_force_W"])
+    paths += plot_gamma_vs_phi(out / "fig2_gamma_vs_phi")
+    print("\n".join(str(p) for p in paths))
+    return 0
+
+
+def cmd_report(args) -> int:
+    from drake_cito.report import build_report
+
+    print(f"report written to {build_report(Path(args.source), Path(args.output))}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="drake-cito", description=__doc__,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -165,6 +211,23 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "reproduce":
             p.add_argument("--workers", type=int, default=2, help="parallel processes")
         p.set_defaults(func=func)
+    p = sub.add_parser("compare-engines", help="replay a result in Drake and MuJoCo")
+    p.add_argument("--result", required=True)
+    p.add_argument("--output", default=None, help="directory (default: the result's)")
+    p.set_defaults(func=cmd_compare)
+    p = sub.add_parser("record", help="offline meshcat recording of a result")
+    p.add_argument("--result", required=True)
+    p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="drake")
+    p.add_argument("--output", required=True, help="the .html file to write")
+    p.set_defaults(func=cmd_record)
+    p = sub.add_parser("plot", help="figures of a result")
+    p.add_argument("--result", required=True)
+    p.add_argument("--output", default=None, help="directory (default: the result's)")
+    p.set_defaults(func=cmd_plot)
+    p = sub.add_parser("report", help="one static HTML page from a results directory")
+    p.add_argument("--from", dest="source", required=True)
+    p.add_argument("--output", required=True)
+    p.set_defaults(func=cmd_report)
     return parser
 
 

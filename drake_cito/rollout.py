@@ -65,7 +65,7 @@ def num_decision_variables(contact: ContactModel, N: int) -> int:
 
 def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
             p: np.ndarray | None = None, *, steps_per_control: int,
-            derivatives: bool = False) -> Rollout:
+            derivatives: bool = False, x0: np.ndarray | None = None) -> Rollout:
     """Simulates N control steps of u under the contact model.
 
     Args:
@@ -76,6 +76,7 @@ def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
         contact.has_parameter: gamma_l [N] for CCCM, k_l [N] for VSCM).
       steps_per_control: simulation steps per control step (>= 1).
       derivatives: also return the sensitivities of the outputs to z.
+      x0: the engine state to start from (default: engine.initial_state()).
     """
     u = np.asarray(u, dtype=float)
     if u.ndim != 2 or u.shape[1] != 7:
@@ -94,7 +95,7 @@ def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
     nz = num_decision_variables(contact, N)
     ndx = engine.ndx
 
-    x = engine.initial_state()
+    x = engine.initial_state() if x0 is None else np.array(x0, dtype=float)
     xs = np.empty((K + 1, 27))
     xs[0] = engine.to_canonical(x)
     phi_sim = np.empty(K)

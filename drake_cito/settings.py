@@ -28,6 +28,9 @@ class SolverSettings:
     optimality_tolerance: float = 1e-4
     # SNOPT major feasibility tolerance / Ipopt constr_viol_tol.
     feasibility_tolerance: float = 1e-5
+    # SNOPT keeps a full quasi-Newton Hessian (n is only 140-180 here) instead of its
+    # limited-memory default for n > 75; it converges in fewer evaluations on this task.
+    snopt_hessian_full_memory: bool = True
     # Stop once the wall-clock of the solve exceeds this [s] (0: no limit).
     time_limit_s: float = 0.0
     # Stop when the best cost improved by less than stall_tolerance * max(best, 1) over the

@@ -54,6 +54,8 @@ def _options(problem: Problem, solver, log_file: Path | None) -> SolverOptions:
         options.SetOption(sid, "Major optimality tolerance", cfg.optimality_tolerance)
         options.SetOption(sid, "Major feasibility tolerance", cfg.feasibility_tolerance)
         options.SetOption(sid, "Iterations limit", 100000)
+        if cfg.snopt_hessian_full_memory:
+            options.SetOption(sid, "Hessian full memory", 1)
         if cfg.time_limit_s > 0:
             options.SetOption(sid, "Time limit", float(cfg.time_limit_s))
     else:

@@ -38,13 +38,16 @@ class DrakeScene:
     table: object  # ModelInstanceIndex
 
 
-def add_scene(builder, task: Task, settings: Settings) -> DrakeScene:
+def add_scene(builder, task: Task, settings: Settings,
+              offset_W: np.ndarray | None = None) -> DrakeScene:
     """Adds the plant and scene graph to a DiagramBuilder and finalises the plant.
 
     Each arm joint gets an actuator only to carry its reflected rotor inertia;
     all torques enter through the applied generalized force port, and the
-    actuation port must be fixed to zero by the caller.
+    actuation port must be fixed to zero by the caller. offset_W [m] shifts the
+    arm base and the table (recordings show two engines side by side with it).
     """
+    off = np.zeros(3) if offset_W is None else np.asarray(offset_W, dtype=float)
     config = MultibodyPlantConfig(
         time_step=settings.time_step_s,
         discrete_contact_approximation=settings.discrete_contact_approximation,
@@ -55,9 +58,10 @@ def add_scene(builder, task: Task, settings: Settings) -> DrakeScene:
     (robot,) = parser.AddModels(url=models.SAWYER_URL)
     (cube,) = parser.AddModels(url=models.CUBE_URL)
     (table,) = parser.AddModels(url=models.TABLE_URL)
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("right_arm_base_link", robot))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("right_arm_base_link", robot),
+                     RigidTransform(off))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top", table),
-                     RigidTransform(np.asarray(task.table_top_W, dtype=float)))
+                     RigidTransform(np.asarray(task.table_top_W, dtype=float) + off))
     plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("cube", cube),
                                  RigidTransform(np.asarray(task.object_position_W, dtype=float)))
 

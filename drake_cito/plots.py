@@ -1,0 +1,107 @@
+"""Figures (matplotlib, PNG and PDF): the paper's Fig. 2 and Fig. 7, and per-result plots."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def _save(fig, stem: Path) -> list[Path]:
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    paths = [stem.with_suffix(".png"), stem.with_suffix(".pdf")]
+    for path in paths:
+        fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return paths
+
+
+def plot_gamma_vs_phi(stem: Path) -> list[Path]:
+    """Paper Fig. 2: gamma = k exp(-(c/k) phi) for c = 1e3 and 5e3 N/m and several k."""
+    phi = np.linspace(-0.01, 0.3, 400)
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    for c, style in ((1e3, "--"), (5e3, "-")):
+        for k in (10.0, 50.0, 100.0):
+            ax.plot(phi, k * np.exp(-(c / k) * phi), style, label=f"k = {k:g} N, c = {c:g} N/m")
+    ax.set_xlabel("phi [m]")
+    ax.set_ylabel("gamma [N]")
+    ax.set_ylim(0, 120)
+    ax.legend(fontsize=7)
+    ax.set_title("Virtual normal force against distance")
+    return _save(fig, stem)
+
+
+def plot_k_trajectories(series: dict, stem: Path) -> list[Path]:
+    """Paper Fig. 7: VSCM stiffness k_l per control step; series maps a label to (t, k)."""
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    for label, (t, k) in series.items():
+        ax.step(t, k, where="post", label=label)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("k [N]")
+    ax.set_ylim(-5, 105)
+    ax.legend()
+    ax.set_title("VSCM stiffness found by the optimizer")
+    return _save(fig, stem)
+
+
+def plot_engines(t: np.ndarray, poses: dict, goal: np.ndarray, stem: Path) -> list[Path]:
+    """Cube x, y and yaw over time in each engine."""
+    fig, axes = plt.subplots(3, 1, figsize=(6, 6), sharex=True)
+    for name, pose in poses.items():
+        axes[0].plot(t, pose["p_WO"][:, 0], label=name)
+        axes[1].plot(t, pose["p_WO"][:, 1], label=name)
+        axes[2].plot(t, pose["rpy_WO"][:, 2], label=name)
+    axes[0].axhline(goal[0], color="k", lw=0.8, ls=":", label="goal")
+    axes[0].set_ylabel("x [m]")
+    axes[1].set_ylabel("y [m]")
+    axes[2].set_ylabel("yaw [rad]")
+    axes[2].set_xlabel("t [s]")
+    axes[0].legend()
+    axes[0].set_title("The cube in both engines under the same controls")
+    return _save(fig, stem)
+
+
+def plot_result(arrays: dict, info: dict, out_dir: Path, contact_force=None) -> list[Path]:
+    """gamma and the actual contact force over time, the cube's pose, cost per evaluation."""
+    out_dir = Path(out_dir)
+    t = arrays["t"]
+    paths = []
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(t[:-1], arrays["gamma_sim"], label="virtual force gamma")
+    if contact_force is not None:
+        ax.plot(t[:-1], np.linalg.norm(contact_force, axis=1), label="robot-cube contact force")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("force [N]")
+    ax.legend()
+    ax.set_title(f"{info['contact_model'].upper()} beta = {info['beta']:g} ({info['engine']})")
+    paths += _save(fig, out_dir / "forces")
+    fig, axes = plt.subplots(2, 1, figsize=(6, 5), sharex=True)
+    x = arrays["x"]
+    for i, name in enumerate("xyz"):
+        axes[0].plot(t, x[:, 11 + i], label=name)
+    axes[0].set_ylabel("cube position [m]")
+    axes[0].legend()
+    from drake_cito.engines.base import quat_to_matrix, rpy_from_matrix
+
+    rpy = np.array([rpy_from_matrix(quat_to_matrix(q)) for q in x[:, 7:11]])
+    for i, name in enumerate(("roll", "pitch", "yaw")):
+        axes[1].plot(t, rpy[:, i], label=name)
+    axes[1].set_ylabel("cube orientation [rad]")
+    axes[1].set_xlabel("t [s]")
+    axes[1].legend()
+    paths += _save(fig, out_dir / "cube_pose")
+    hist = arrays["cost_history"]
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    if hist.size:
+        ax.semilogy(hist[:, 0], hist[:, 2], ".", ms=3, label="cost")
+        ax.semilogy(hist[:, 0], np.fmin.accumulate(hist[:, 2]), label="best")
+    ax.set_xlabel("cost-and-gradient evaluation")
+    ax.set_ylabel("cost")
+    ax.legend()
+    paths += _save(fig, out_dir / "cost")
+    return paths

@@ -1,0 +1,173 @@
+"""Replaying solved controls: a Drake Simulator with a controller LeafSystem, and MuJoCo.
+
+The controller implements paper eq. 2 from the plant's state at every step:
+its "tau" output (7) drives the arm's actuation input with
+u_l + C_hat - J_E^T lambda_c, and its "virtual_force" output applies
+lambda_c = gamma n_W to the cube at its candidate through the plant's
+externally-applied spatial force input. It shares no code path with the
+optimizer's engine (which writes generalized forces), so the replay checks it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+from drake_cito.contact import make_contact_model
+from drake_cito.engines.drake_scene import add_scene
+
+
+class VirtualForceController(LeafSystem):
+    """tau = u_l + C_hat(q, v) - J_E^T lambda_c and lambda_c on the cube, from the state."""
+
+    def __init__(self, plant, task, settings, u: np.ndarray, p: np.ndarray | None):
+        super().__init__()
+        self._plant = plant
+        self._ctx = plant.CreateDefaultContext()
+        self._u = np.asarray(u, dtype=float)
+        self._p = p
+        self._tc = task.control_period_s
+        self._contact = make_contact_model(task)
+        self._reaction = settings.apply_reaction_on_robot
+        self._n_O = np.asarray(task.object_normal_O, dtype=float)
+        self._ee = plant.GetFrameByName(task.ee_candidate.frame)
+        self._obj = plant.GetFrameByName(task.object_candidate.frame)
+        self._cube = plant.GetBodyByName("cube")
+        self._p_EC = np.asarray(task.ee_candidate.p_FC, dtype=float)
+        self._p_OC = np.asarray(task.object_candidate.p_FC, dtype=float)
+        self._state = self.DeclareVectorInputPort("state", plant.num_multibody_states())
+        self.DeclareVectorOutputPort("tau", 7, self._calc_tau)
+        self.DeclareAbstractOutputPort(
+            "virtual_force", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._calc_force)
+        #: (t, gamma) of every evaluation, for plots and recordings.
+        self.gamma_log: list[tuple[float, float]] = []
+
+    def _step_index(self, t: float) -> int:
+        return min(int(t / self._tc + 1e-9), self._u.shape[0] - 1)
+
+    def _gamma(self, context):
+        x = self._state.Eval(context)
+        self._plant.SetPositionsAndVelocities(self._ctx, x)
+        world = self._plant.world_frame()
+        p_WE = self._plant.CalcPointsPositions(self._ctx, self._ee, self._p_EC, world)[:, 0]
+        p_WC = self._plant.CalcPointsPositions(self._ctx, self._obj, self._p_OC, world)[:, 0]
+        l = self._step_index(context.get_time())
+        param = self._p[l] if self._p is not None else 0.0
+        gamma = self._contact.gamma(float(np.linalg.norm(p_WE - p_WC)), param)[0]
+        n_W = self._plant.EvalBodyPoseInWorld(self._ctx, self._cube).rotation().multiply(self._n_O)
+        return gamma, n_W, l
+
+    def _calc_tau(self, context, output):
+        gamma, n_W, l = self._gamma(context)
+        plant, ctx = self._plant, self._ctx
+        bias = plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
+        tau = self._u[l] + bias[:7]
+        if self._reaction:
+            J_E = plant.CalcJacobianTranslationalVelocity(
+                ctx, JacobianWrtVariable.kV, self._ee, self._p_EC, plant.world_frame(),
+                plant.world_frame())
+            tau = tau - J_E[:, :7].T @ (gamma * n_W)
+        output.SetFromVector(tau)
+
+    def _calc_force(self, context, output):
+        gamma, n_W, _ = self._gamma(context)
+        self.gamma_log.append((context.get_time(), gamma))
+        f = ExternallyAppliedSpatialForce()
+        f.body_index = self._cube.index()
+        f.p_BoBq_B = self._p_OC
+        f.F_Bq_W = SpatialForce(np.zeros(3), gamma * n_W)
+        output.set_value([f])
+
+
+def drake_replay(task, settings, u, p, x0: np.ndarray) -> dict:
+    """Simulates the controls in a Drake Simulator from canonical state x0 (27,).
+
+    Returns t (K+1,) s, x (K+1, 27) canonical states, contact_time_s (the first
+    time a robot geometry touches the cube, None if never), and per step the
+    robot-on-cube contact force contact_force_W (K, 3) N and its mean point
+    contact_point_W (K, 3) m (NaN without contact).
+    """
+    builder = DiagramBuilder()
+    scene = add_scene(builder, task, settings)
+    plant = scene.plant
+    ctrl = builder.AddSystem(VirtualForceController(plant, task, settings, u, p))
+    builder.Connect(plant.get_state_output_port(), ctrl.get_input_port(0))
+    builder.Connect(ctrl.GetOutputPort("tau"), plant.get_actuation_input_port())
+    builder.Connect(ctrl.GetOutputPort("virtual_force"),
+                    plant.get_applied_spatial_force_input_port())
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    context = sim.get_mutable_context()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    plant.SetPositionsAndVelocities(plant_context, x0)
+    h = settings.time_step_s
+    K = int(round(task.horizon_s / h))
+    xs = np.empty((K + 1, 27))
+    xs[0] = x0
+    robot_bodies = {plant.get_body(b).name() for b in plant.GetBodyIndices(scene.robot)}
+    contact_time = None
+    force = np.zeros((K, 3))   # robot-on-cube contact force, world [N]
+    point = np.full((K, 3), np.nan)  # where it acts (mean contact point) [m]
+    sim.Initialize()
+    for k in range(1, K + 1):
+        results = plant.get_contact_results_output_port().Eval(plant_context)
+        pts = []
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            a = plant.get_body(info.bodyA_index()).name()
+            b = plant.get_body(info.bodyB_index()).name()
+            if {a, b} & {"cube"} and {a, b} & robot_bodies:
+                # contact_force() acts on body B; make it the force on the cube.
+                f = info.contact_force() if b == "cube" else -info.contact_force()
+                force[k - 1] += f
+                pts.append(info.contact_point())
+        if pts:
+            point[k - 1] = np.mean(pts, axis=0)
+            if contact_time is None:
+                contact_time = (k - 1) * h
+        sim.AdvanceTo(k * h)
+        xs[k] = plant.GetPositionsAndVelocities(plant_context)
+    gamma = np.array([g for _, g in ctrl.gamma_log])
+    return {"t": np.arange(K + 1) * h, "x": xs, "contact_time_s": contact_time,
+            "contact_force_W": force, "contact_point_W": point,
+            "gamma_evaluations": gamma}
+
+
+def mujoco_replay(task, settings, u, p, x0: np.ndarray) -> dict:
+    """The same controls in MuJoCo from canonical state x0, the control law computed
+    from MuJoCo's own state."""
+    import mujoco
+
+    from drake_cito.engines.mujoco import MujocoEngine
+    from drake_cito.rollout import rollout
+
+    engine = MujocoEngine(task, settings)
+    contact = make_contact_model(task)
+    spc = settings.steps_per_control(task.control_period_s)
+    r = rollout(engine, contact, u, p if contact.has_parameter else None,
+                steps_per_control=spc, x0=engine.from_canonical(x0))
+    m, d = engine.model, mujoco.MjData(engine.model)
+    cube_box = [i for i in range(m.ngeom) if m.geom_bodyid[i] == engine.cube_body
+                and m.geom_type[i] == mujoco.mjtGeom.mjGEOM_BOX]
+    robot_bodies = {m.body(n).id for n in ("right_l3", "right_l4", "right_l5", "right_l6",
+                                           "right_hand")}
+    contact_time = None
+    for k, xc in enumerate(r.x):
+        x = engine.from_canonical(xc)
+        d.qpos[:], d.qvel[:] = x[:14], x[14:]
+        mujoco.mj_forward(m, d)
+        for c in d.contact[:d.ncon]:
+            g = {int(c.geom1), int(c.geom2)}
+            if g & set(cube_box) and {int(m.geom_bodyid[i]) for i in g} & robot_bodies \
+                    and c.dist < 0:
+                contact_time = k * settings.time_step_s
+                break
+        if contact_time is not None:
+            break
+    return {"t": r.t, "x": r.x, "contact_time_s": contact_time, "rollout": r}

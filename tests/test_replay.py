@@ -1,0 +1,106 @@
+"""Engine comparison, recordings, figures and the report, on a short solve."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from drake_cito.settings import Settings, SolverSettings
+from drake_cito.task import Task
+
+
+@pytest.fixture(scope="module")
+def solved(tmp_path_factory):
+    """A VSCM beta = 7 result after a few SNOPT iterations on Drake (the arm moves)."""
+    from drake_cito.run import run
+
+    out = tmp_path_factory.mktemp("vscm7")
+    settings = Settings(solver=SolverSettings(max_iterations=3))
+    run(task=Task(beta=7.0, contact_model="vscm"), settings=settings, engine="drake",
+        output=out, progress=False)
+    return out
+
+
+def test_simulator_replay_matches_the_optimizer_rollout(solved, tmp_path):
+    from drake_cito.compare import compare
+
+    c = compare(solved, tmp_path)
+    # Same physics, different code path (LeafSystem + spatial force vs generalized forces).
+    assert c["replay_gap_m"] < 1e-3
+    assert c["engine_gap_m"] < 0.05
+    assert set(c["engines"]) == {"drake", "mujoco"}
+    assert (tmp_path / "comparison.png").stat().st_size > 0
+    assert json.loads((tmp_path / "comparison.json").read_text())["replay_gap_m"] < 1e-3
+
+
+def test_recording_is_self_contained_html(solved, tmp_path):
+    from drake_cito.recording import record
+
+    out = record(solved, tmp_path / "rec.html", engine="both")
+    text = out.read_text()
+    assert text.startswith("<!DOCTYPE html>") or "<html" in text[:200]
+    assert 1e6 < len(text) < 2e7
+    assert 'src="http' not in text and "src='http" not in text  # nothing fetched
+
+
+def test_plots_and_report(solved, tmp_path):
+    from drake_cito.cli import main
+
+    assert main(["plot", "--result", str(solved), "--output", str(tmp_path)]) == 0
+    for stem in ("forces", "cube_pose", "cost", "fig2_gamma_vs_phi"):
+        assert (tmp_path / f"{stem}.png").is_file() and (tmp_path / f"{stem}.pdf").is_file()
+    assert main(["report", "--from", str(tmp_path), "--output", str(tmp_path / "r.html")]) == 0
+    assert "data:image/png;base64" in (tmp_path / "r.html").read_text()
+
+
+def _cli(*args):
+    p = subprocess.run([sys.executable, "-m", "drake_cito.cli", *args], capture_output=True,
+                       text=True, timeout=300)
+    return p.returncode, p.stderr
+
+
+def test_bad_result_directories(solved, tmp_path):
+    code, err = _cli("compare-engines", "--result", str(tmp_path))
+    assert code == 2 and "no result" in err and "Traceback" not in err
+    broken = tmp_path / "broken"
+    shutil.copytree(solved, broken)
+    (broken / "trajectory.npz").write_bytes(b"not a zip")
+    code, err = _cli("record", "--result", str(broken), "--output", str(tmp_path / "x.html"))
+    assert code == 2 and "corrupt" in err and "Traceback" not in err
+    old = tmp_path / "old"
+    shutil.copytree(solved, old)
+    info = json.loads((old / "result.json").read_text())
+    info["task_version"] = 0
+    (old / "result.json").write_text(json.dumps(info))
+    code, err = _cli("plot", "--result", str(old))
+    assert code == 2 and "task version" in err and "Traceback" not in err
+
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (.ci/run installs it)")
+def test_recording_and_report_render_in_a_real_browser(solved, tmp_path):
+    from drake_cito.recording import record
+    from drake_cito.report import build_report
+
+    pytest.importorskip("matplotlib")
+    from matplotlib.image import imread
+
+    rec = record(solved, tmp_path / "rec.html", engine="drake")
+    report = build_report(solved, tmp_path / "report.html")
+    for page, name in ((rec, "rec"), (report, "report")):
+        shot = tmp_path / f"{name}.png"
+        subprocess.run(
+            [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+             "--no-first-run", "--disable-background-networking", "--disable-component-update",
+             "--disable-sync", f"--user-data-dir={tmp_path / ('profile_' + name)}",
+             "--window-size=800,600", "--virtual-time-budget=8000",
+             f"--screenshot={shot}", page.resolve().as_uri()],
+            capture_output=True, timeout=120, check=False)
+        assert shot.is_file(), f"no screenshot of {page}"
+        pixels = imread(shot)[..., :3]
+        # A rendered page is not one colour: the 3D canvas draws the arm, cube and table.
+        assert pixels.reshape(-1, 3).std(axis=0).max() > 0.02
