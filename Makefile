@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-all lint bench clean
+.PHONY: run test test-all lint bench reproduce clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -14,9 +14,15 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
+# The main job: the paper's VSCM case (beta = 7) solved on Drake from zero torques,
+# replayed in both engines, plotted and recorded; everything lands in out/vscm_beta7.
 run: $(STAMP)
 	$(BIN)/drake-cito task --beta 7
-	$(BIN)/drake-cito zero-torque --beta 7
+	$(BIN)/drake-cito solve --contact-model vscm --beta 7 --engine drake --output out/vscm_beta7
+	$(BIN)/drake-cito compare-engines --result out/vscm_beta7
+	$(BIN)/drake-cito plot --result out/vscm_beta7
+	$(BIN)/drake-cito record --result out/vscm_beta7 --engine both --output out/vscm_beta7/recording.html
+	$(BIN)/drake-cito report --from out/vscm_beta7 --output out/vscm_beta7/report.html
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
@@ -29,6 +35,11 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python scripts/bench_rollout.py
+	$(BIN)/python scripts/bench_solve.py --output out/bench
+
+reproduce: $(STAMP)
+	$(BIN)/drake-cito reproduce --engine drake --output out/reproduce_drake
+	$(BIN)/drake-cito reproduce --engine mujoco --output out/reproduce_mujoco
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -50,7 +50,7 @@ def _viz_diagram(task, settings, meshcat, prefix, offset):
 def _arrow(meshcat, path, rgba):
     """An arrow at `path`: its pose is set on `path`, its length as the z scale of
     `path`/length, and the unit shaft spans z in [0, 1] below that."""
-    meshcat.SetObject(f"{path}/length/shaft", Cylinder(0.006, 1.0), rgba)
+    meshcat.SetObject(f"{path}/length/shaft", Cylinder(0.008, 1.0), rgba)
     meshcat.SetTransform(f"{path}/length/shaft", RigidTransform([0, 0, 0.5]))
     meshcat.SetObject(f"{path}/length/tip", Sphere(0.012), rgba)
     meshcat.SetTransform(f"{path}/length/tip", RigidTransform([0, 0, 1.0]))
@@ -100,7 +100,10 @@ def record(result_dir: Path, output: Path, engine: str = "drake") -> Path:
     gamma = np.append(arrays["gamma_sim"], arrays["gamma_sim"][-1])
     n_O = np.asarray(task.object_normal_O, dtype=float)
     y_mid = 0.5 * SIDE_BY_SIDE_M if engine == "both" else 0.0
-    meshcat.SetCameraPose(np.array([0.9, y_mid - 2.2, 1.6]), np.array([0.9, y_mid, 0.1]))
+    if engine == "both":
+        meshcat.SetCameraPose(np.array([0.9, y_mid - 2.2, 1.6]), np.array([0.9, y_mid, 0.1]))
+    else:
+        meshcat.SetCameraPose(np.array([0.75, -1.25, 0.75]), np.array([0.95, 0.0, 0.1]))
     meshcat.StartRecording(frames_per_second=FPS, set_visualizations_while_recording=True)
     for k, tk in enumerate(t):
         for name, xs in runs.items():

@@ -5,6 +5,8 @@ rollout and per full derivative pass (rollout with sensitivities of every
 output to every decision variable), and the Drake / MuJoCo ratio of each.
 """
 
+import drake_cito  # noqa: F401, I001  (first: it limits BLAS threads before numpy loads)
+
 import argparse
 import time
 

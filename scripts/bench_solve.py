@@ -6,12 +6,15 @@ simulating, computing derivatives, and in the solver (with Python glue).
 Then the median solve time per engine and the Drake / MuJoCo ratio.
 """
 
+import drake_cito  # noqa: F401, I001  (first: it limits BLAS threads before numpy loads)
+
 import argparse
 import statistics
 import tempfile
 from pathlib import Path
 
-from drake_cito.reproduce import BETAS, MODELS, run_cases
+from drake_cito.reproduce import BETAS, MODELS, run_cases, tables
+from drake_cito.result import write_text
 from drake_cito.settings import Settings
 
 
@@ -37,6 +40,9 @@ def main():
                       f"{r['evaluations']:5d} {r['ms_per_evaluation']:7.1f} "
                       f"{100 * sh['simulation']:5.1f} {100 * sh['derivatives']:5.1f} "
                       f"{100 * sh['solver_and_python']:5.1f}  {r['position_error_m']:.4f}")
+        md, table_csv = tables(res, engine)
+        write_text(out / engine / "table.md", md)
+        write_text(out / engine / "table.csv", table_csv)
         medians[engine] = statistics.median(r["solve_time_s"] for r in res.values())
         print(f"  median solve time: {medians[engine]:.1f} s")
     if {"drake", "mujoco"} <= set(medians):

@@ -5,6 +5,8 @@ each case is replayed with `compare-engines`; a folder without results is
 solved first on --engine. Writes DIR/engines.md and DIR/engines.csv.
 """
 
+import drake_cito  # noqa: F401, I001  (first: it limits BLAS threads before numpy loads)
+
 import argparse
 import csv
 from pathlib import Path

@@ -6,8 +6,12 @@ Each step sets the applied generalized forces of paper eq. 2 on the plant,
     cube rows:  J_O^T lambda_c,                    lambda_c = gamma n_W,
 
 where C_hat = C(q, v) v - tau_g(q) is the plant's own bias and gravity for the
-robot's velocities, J_E and J_O are the translational Jacobians of the two
-contact candidates and n_W the cube face's inward normal. The step itself is
+robot's velocities. Its gravity part cancels the plant's gravity on the arm
+exactly, so this plant leaves gravity off the arm and compensates C(q, v) v
+only: the same step, a quarter less AutoDiffXd work (the Simulator replay in
+``replay.py`` keeps both and checks the equivalence). J_E and J_O are the
+translational Jacobians of the two contact candidates and n_W the cube face's
+inward normal. The step itself is
 the plant's discrete update (``CalcForcedDiscreteVariableUpdate``), with its
 own contacts and friction. For derivatives the same computation runs on the
 AutoDiffXd-converted Diagram, seeded with x (27), u (7) and gamma (1).
@@ -59,7 +63,7 @@ class DrakeEngine(Engine):
 
     def __init__(self, task: Task, settings: Settings):
         builder = DiagramBuilder()
-        scene = add_scene(builder, task, settings)
+        scene = add_scene(builder, task, settings, robot_gravity=False)
         diagram = builder.Build()
         plant = scene.plant
         self.scene = scene
@@ -152,7 +156,7 @@ class DrakeEngine(Engine):
     def _generalized_forces(self, s: _Side, u, gamma):
         """Applied generalized forces of paper eq. 2, shape (13,)."""
         plant, ctx = s.plant, s.plant_context
-        bias = plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
+        bias = plant.CalcBiasTerm(ctx)  # gravity is off for the arm, see the module notes
         R_WO = plant.EvalBodyPoseInWorld(ctx, s.cube_body).rotation()
         lam_W = R_WO.multiply(self.n_O) * gamma
         J_O = plant.CalcJacobianTranslationalVelocity(

@@ -39,13 +39,15 @@ class DrakeScene:
 
 
 def add_scene(builder, task: Task, settings: Settings,
-              offset_W: np.ndarray | None = None) -> DrakeScene:
+              offset_W: np.ndarray | None = None, robot_gravity: bool = True) -> DrakeScene:
     """Adds the plant and scene graph to a DiagramBuilder and finalises the plant.
 
     Each arm joint gets an actuator only to carry its reflected rotor inertia;
     all torques enter through the applied generalized force port, and the
     actuation port must be fixed to zero by the caller. offset_W [m] shifts the
     arm base and the table (recordings show two engines side by side with it).
+    robot_gravity=False leaves gravity off the arm (the cube keeps it), for a
+    caller that would otherwise cancel it exactly with its own compensation.
     """
     off = np.zeros(3) if offset_W is None else np.asarray(offset_W, dtype=float)
     config = MultibodyPlantConfig(
@@ -70,6 +72,9 @@ def add_scene(builder, task: Task, settings: Settings,
         actuator = plant.AddJointActuator(f"right_j{i}", joint)
         actuator.set_default_rotor_inertia(armature)
         actuator.set_default_gear_ratio(1.0)
+
+    if not robot_gravity:
+        plant.mutable_gravity_field().set_enabled(robot, False)
 
     inspector = scene_graph.model_inspector()
     mu_r, mu_o, mu_t = settings.friction_robot, settings.friction_object, settings.friction_table
