@@ -231,6 +231,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def model_script(contact_model: str, argv=None) -> int:
+    """What scripts/<model>.py run: `solve` with the model fixed and out/<model> by default."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--output" not in argv:
+        argv += ["--output", f"out/{contact_model}"]
+    return main(["solve", "--contact-model", contact_model, *argv])
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:

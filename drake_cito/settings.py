@@ -7,10 +7,11 @@ options and the solver's. Treat instances as immutable
 """
 
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from drake_cito.yaml_io import load_dataclass
 
 ENGINES = ("drake", "mujoco")
 SOLVERS = ("snopt", "ipopt")
@@ -112,18 +113,4 @@ def validate_settings(settings: Settings) -> Settings:
 
 def load_settings(filename: str | Path | None = None, **overrides) -> Settings:
     """Loads Settings: the defaults, overridden by a YAML file, then by keywords."""
-    from pydrake.common.yaml import yaml_load_typed
-
-    settings = Settings()
-    if filename is not None:
-        path = Path(filename)
-        if not path.is_file():
-            raise ValueError(f"settings file {path} does not exist")
-        try:
-            settings = yaml_load_typed(schema=Settings, filename=str(path), defaults=settings)
-        except Exception as e:
-            msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-            raise ValueError(f"settings file {path}: {msg}") from None
-    if overrides:
-        settings = dataclasses.replace(settings, **overrides)
-    return validate_settings(settings)
+    return validate_settings(load_dataclass(Settings(), filename, "settings", **overrides))

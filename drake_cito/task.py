@@ -5,12 +5,16 @@ The defaults are the paper's (Section II-D and III-A). A YAML file read with
 """
 
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from drake_cito.yaml_io import dump_yaml, load_dataclass
+
+__all__ = ["Task", "Weights", "Candidate", "load_task", "validate_task", "dump_yaml",
+           "initial_configuration", "TASK_VERSION", "CONTACT_MODELS"]
 
 #: Bumped whenever a field's meaning changes; results record it.
 TASK_VERSION = 1
@@ -170,25 +174,4 @@ def load_task(filename: str | Path | None = None, **overrides) -> Task:
     Raises ValueError (with the file name) for a missing or malformed file, an
     unknown key or a bad value.
     """
-    from pydrake.common.yaml import yaml_load_typed
-
-    task = Task()
-    if filename is not None:
-        path = Path(filename)
-        if not path.is_file():
-            raise ValueError(f"task file {path} does not exist")
-        try:
-            task = yaml_load_typed(schema=Task, filename=str(path), defaults=task)
-        except Exception as e:  # yaml and schema errors alike
-            msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-            raise ValueError(f"task file {path}: {msg}") from None
-    if overrides:
-        task = dataclasses.replace(task, **overrides)
-    return validate_task(task)
-
-
-def dump_yaml(obj) -> str:
-    """YAML text of a task or settings dataclass (reloadable with yaml_load_typed)."""
-    from pydrake.common.yaml import yaml_dump_typed
-
-    return yaml_dump_typed(obj)
+    return validate_task(load_dataclass(Task(), filename, "task", **overrides))

@@ -1,15 +1,10 @@
 """Solve the paper's SCM program from zero torques (defaults: beta = 7, Drake engine).
 
-Thin wrapper over `drake-cito solve --contact-model scm`; every option of that
-command works here (for example --beta 5 --engine mujoco --output out/scm).
+Every option of `drake-cito solve` works here, for example
+`python scripts/scm.py --beta 5 --engine mujoco --output out/scm_beta5`.
 """
 
-import sys
-
-from drake_cito.cli import main
+from drake_cito.cli import model_script
 
 if __name__ == "__main__":
-    argv = sys.argv[1:]
-    if "--output" not in argv:
-        argv += ["--output", "out/scm"]
-    raise SystemExit(main(["solve", "--contact-model", "scm", *argv]))
+    raise SystemExit(model_script("scm"))
