@@ -134,4 +134,31 @@ def reproduce(*, engine: str, output: Path, settings: Settings, task: Task | Non
     md, table_csv = tables(res, engine)
     write_text(output / "table.md", md)
     write_text(output / "table.csv", table_csv)
+    figures(output)
     return res
+
+
+def figures(output: Path) -> None:
+    """The paper's Fig. 2 and Fig. 7 and each case's own figures, under `output`."""
+    import numpy as np
+
+    from drake_cito.compare import decision_parameter
+    from drake_cito.plots import plot_gamma_vs_phi, plot_k_trajectories, plot_result
+    from drake_cito.replay import drake_replay
+    from drake_cito.result import load_result
+
+    output = Path(output)
+    plot_gamma_vs_phi(output / "fig2_gamma_vs_phi")
+    series = {}
+    for beta in BETAS:
+        for model in MODELS:
+            d = output / f"{model}_beta{beta:g}"
+            info, arrays, task, settings = load_result(d)
+            rep = drake_replay(task, settings, arrays["u"], decision_parameter(task, arrays),
+                               arrays["x"][0])
+            plot_result(arrays, info, d, contact_force=rep["contact_force_W"])
+            if model == "vscm":
+                k = arrays["k"]
+                series[f"phi0 = {PAPER_PHI0[beta]} m (beta = {beta:g})"] = (
+                    arrays["t_ctrl"], np.append(k, k[-1]))
+    plot_k_trajectories(series, output / "fig7_k_trajectories")
