@@ -156,7 +156,6 @@ class Problem:
         if np.isfinite(ev.cost) and ev.violation <= tol and (
                 self.best is None or ev.cost < self.best.cost):
             self.best = ev
-            self._best_at = st.evaluations
         if self.progress is not None:
             self.progress(st.evaluations, elapsed, ev.cost, ev.violation,
                           self.best.cost if self.best else float("nan"))

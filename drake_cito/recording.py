@@ -26,6 +26,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_cito.compare import decision_parameter
+from drake_cito.contact import make_contact_model
 from drake_cito.engines.drake import DrakeEngine
 from drake_cito.engines.drake_scene import add_scene
 from drake_cito.replay import drake_replay, mujoco_replay
@@ -97,6 +98,8 @@ def record(result_dir: Path, output: Path, engine: str = "drake") -> Path:
         if name == "drake":
             _arrow(meshcat, f"/{name}/overlay/contact_force", Rgba(0.1, 0.3, 1.0, 0.9))
     t = dr["t"]
+    contact = make_contact_model(task)
+    spc = settings.steps_per_control(task.control_period_s)
     gamma = np.append(arrays["gamma_sim"], arrays["gamma_sim"][-1])
     n_O = np.asarray(task.object_normal_O, dtype=float)
     y_mid = 0.5 * SIDE_BY_SIDE_M if engine == "both" else 0.0
@@ -116,7 +119,7 @@ def record(result_dir: Path, output: Path, engine: str = "drake") -> Path:
             p_WC = xs[k][11:14] + R_WO.multiply(np.asarray(task.object_candidate.p_FC))
             meshcat.SetTransform(f"/{name}/overlay/ee_candidate", RigidTransform(obs.p_WE), tk)
             meshcat.SetTransform(f"/{name}/overlay/object_candidate", RigidTransform(p_WC), tk)
-            g = gamma[k] if name == "drake" else _gamma_at(task, p, obs.phi, k, settings)
+            g = gamma[k] if name == "drake" else _gamma_at(contact, task, p, obs.phi, k, spc)
             X, length = _arrow_pose(p_WC - R_WO.multiply(n_O) * g * ARROW_M_PER_N,
                                     R_WO.multiply(n_O) * g * ARROW_M_PER_N)
             meshcat.SetTransform(f"/{name}/overlay/virtual_force", X, tk)
@@ -153,10 +156,7 @@ def _quat(q):
     return Quaternion(q / np.linalg.norm(q))
 
 
-def _gamma_at(task, p, phi, k, settings):
-    from drake_cito.contact import make_contact_model
-
-    contact = make_contact_model(task)
-    spc = settings.steps_per_control(task.control_period_s)
+def _gamma_at(contact, task, p, phi, k, spc):
+    """gamma at simulation step k of a replay, from its distance phi [m]."""
     l = min(k // spc, task.num_control_steps - 1)
     return contact.gamma(phi, p[l] if p is not None else 0.0)[0]

@@ -12,9 +12,6 @@ from pydrake.solvers import CommonSolverOption, IpoptSolver, SnoptSolver, Solver
 
 from drake_cito.program import Evaluation, Problem
 
-#: Per-solve options that tests and experiments may add (name -> value).
-EXTRA_OPTIONS: dict = {}
-
 
 @dataclass
 class Solution:
@@ -66,8 +63,6 @@ def _options(problem: Problem, solver, log_file: Path | None) -> SolverOptions:
         options.SetOption(sid, "print_level", 5)
         if cfg.time_limit_s > 0:
             options.SetOption(sid, "max_wall_time", float(cfg.time_limit_s))
-    for key, value in EXTRA_OPTIONS.items():
-        options.SetOption(sid, key, value)
     if log_file is not None:
         options.SetOption(CommonSolverOption.kPrintFileName, str(log_file))
     return options
