@@ -10,6 +10,7 @@ import numpy as np
 from drake_cito.engines import make_engine
 from drake_cito.program import Problem
 from drake_cito.result import write_result
+from drake_cito.rollout import rollout
 from drake_cito.settings import Settings
 from drake_cito.solve import metrics, solve
 from drake_cito.task import Task
@@ -53,8 +54,6 @@ def run(*, task: Task, settings: Settings, engine: str, output: Path,
     N = task.num_control_steps
     # Time split: a plain rollout, timed once, stands for the simulation share.
     t0 = time.perf_counter()
-    from drake_cito.rollout import rollout
-
     rollout(eng, problem.contact, u, p, steps_per_control=problem.spc)
     plain = time.perf_counter() - t0
     evals = problem.stats.evaluations

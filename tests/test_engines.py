@@ -45,6 +45,21 @@ def test_scripted_push_moves_the_cube(engines, name):
     assert abs(r.p_WO[1]) < 1e-3
 
 
+@pytest.mark.parametrize("name", ["drake", "mujoco"])
+def test_scripted_arm_push_moves_the_cube_by_contact(engines, name):
+    # Shoulder down, elbow out for 0.5 s, then braking; no virtual force (gamma = 0).
+    # Measured: the cube slides 0.12 m (Drake) and 0.10 m (MuJoCo).
+    u = np.zeros((N, 7))
+    u[:10, 1], u[:10, 3] = 4.0, -4.0
+    u[10:14, 1], u[10:14, 3] = -4.0, 4.0
+    r = rollout(engines[name], CCCM, u, np.zeros(N), steps_per_control=SPC)
+    assert r.gamma.max() == 0.0
+    assert r.p_WO[0] - r.x[0, 11] > 0.05
+    if name == "drake":
+        touched = {b for x in r.x for _, b in engines["drake"].robot_contacts(x)}
+        assert "cube" in touched
+
+
 def _check_derivatives(engine, contact, u, p, *, rel, rng):
     r = rollout(engine, contact, u, p, steps_per_control=SPC, derivatives=True)
     z = np.concatenate([u.ravel(), p]) if contact.has_parameter else u.ravel()
