@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.solvers import CommonSolverOption, IpoptSolver, SnoptSolver, SolverOptions
 
-from drake_cito.program import Evaluation, Problem
+from drake_cito.program import Evaluation, Problem, StopSolve
 
 
 @dataclass
@@ -60,7 +60,8 @@ def _options(problem: Problem, solver, log_file: Path | None) -> SolverOptions:
         options.SetOption(sid, "tol", cfg.optimality_tolerance)
         options.SetOption(sid, "constr_viol_tol", cfg.feasibility_tolerance)
         options.SetOption(sid, "hessian_approximation", "limited-memory")
-        options.SetOption(sid, "print_level", 5)
+        options.SetOption(sid, "print_level", 0)  # the console shows our progress lines
+        options.SetOption(sid, "file_print_level", 5)
         if cfg.time_limit_s > 0:
             options.SetOption(sid, "max_wall_time", float(cfg.time_limit_s))
     if log_file is not None:
@@ -124,9 +125,11 @@ def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
             status = f"{status} (SNOPT info {int(result.get_solver_details().info)})"
         x = result.GetSolution(problem.variables)
         success = True
+    except StopSolve:  # Ipopt passes the callback's exception through as it is
+        status, success = "stalled", True
     except KeyboardInterrupt:
         status = "interrupted"
-    except RuntimeError as e:
+    except RuntimeError as e:  # SNOPT wraps it in a RuntimeError
         if "StopSolve" in str(e):
             status, success = "stalled", True
         elif "KeyboardInterrupt" in str(e):

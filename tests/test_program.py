@@ -198,3 +198,11 @@ def test_ctrl_c_during_a_solve_writes_the_best_iterate(tmp_path):
     hist = np.load(out / "trajectory.npz")["cost_history"]
     assert info["cost"] == pytest.approx(np.nanmin(hist[:, 2]))  # the best iterate
     assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
+
+
+@pytest.mark.parametrize("solver", ["snopt", "ipopt"])
+def test_stall_rule_ends_the_solve_with_the_best_iterate(mujoco7, solver):
+    problem = _problem(mujoco7, "scm", iterations=150, solver=solver, stall_evaluations=5)
+    sol = solve(problem)
+    assert sol.status == "stalled" and sol.success
+    assert sol.cost == min(c for (_, _, c, _) in problem.stats.history)
