@@ -246,6 +246,9 @@ def main(argv=None) -> int:
     except ValueError as e:
         print(f"drake-cito: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # an output path that cannot be written, for example
+        print(f"drake-cito: error: {e.strerror or e}: {e.filename or ''}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("drake-cito: interrupted", file=sys.stderr)
         return 130
