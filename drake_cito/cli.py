@@ -167,10 +167,9 @@ def cmd_record(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from drake_cito.compare import decision_parameter
     from drake_cito.plots import plot_gamma_vs_phi, plot_result
     from drake_cito.replay import drake_replay
-    from drake_cito.result import load_result
+    from drake_cito.result import decision_parameter, load_result
 
     info, arrays, task, settings = load_result(Path(args.result))
     out = Path(args.output or args.result)
@@ -211,19 +210,19 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "reproduce":
             p.add_argument("--workers", type=int, default=2, help="parallel processes")
         p.set_defaults(func=func)
-    p = sub.add_parser("compare-engines", help="replay a result in Drake and MuJoCo")
-    p.add_argument("--result", required=True)
-    p.add_argument("--output", default=None, help="directory (default: the result's)")
-    p.set_defaults(func=cmd_compare)
-    p = sub.add_parser("record", help="offline meshcat recording of a result")
-    p.add_argument("--result", required=True)
-    p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="drake")
-    p.add_argument("--output", required=True, help="the .html file to write")
-    p.set_defaults(func=cmd_record)
-    p = sub.add_parser("plot", help="figures of a result")
-    p.add_argument("--result", required=True)
-    p.add_argument("--output", default=None, help="directory (default: the result's)")
-    p.set_defaults(func=cmd_plot)
+    # Commands that read one result directory.
+    for name, func, helptext in (
+            ("compare-engines", cmd_compare, "replay a result in Drake and MuJoCo"),
+            ("record", cmd_record, "offline meshcat recording of a result"),
+            ("plot", cmd_plot, "figures of a result")):
+        p = sub.add_parser(name, help=helptext)
+        p.add_argument("--result", required=True)
+        if name == "record":
+            p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="drake")
+            p.add_argument("--output", required=True, help="the .html file to write")
+        else:
+            p.add_argument("--output", default=None, help="directory (default: the result's)")
+        p.set_defaults(func=func)
     p = sub.add_parser("report", help="one static HTML page from a results directory")
     p.add_argument("--from", dest="source", required=True)
     p.add_argument("--output", required=True)

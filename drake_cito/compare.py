@@ -8,26 +8,11 @@ from pathlib import Path
 import numpy as np
 
 from drake_cito.contact import make_contact_model
-from drake_cito.engines.base import quat_to_matrix, rpy_from_matrix
+from drake_cito.engines.base import object_pose_series
 from drake_cito.engines.drake import DrakeEngine
 from drake_cito.replay import drake_replay, mujoco_replay
-from drake_cito.result import load_result, write_text
+from drake_cito.result import decision_parameter, load_result, write_text
 from drake_cito.rollout import rollout
-
-
-def decision_parameter(task, arrays):
-    """The per-step contact parameter of a result: k (VSCM), gamma (CCCM) or None."""
-    if task.contact_model == "vscm":
-        return arrays["k"]
-    if task.contact_model == "cccm":
-        return arrays["gamma_decision"]
-    return None
-
-
-def _pose_series(x: np.ndarray) -> dict:
-    """Cube position (K+1, 3) m and roll-pitch-yaw (K+1, 3) rad from canonical states."""
-    rpy = np.array([rpy_from_matrix(quat_to_matrix(q)) for q in x[:, 7:11]])
-    return {"p_WO": x[:, 11:14], "rpy_WO": rpy}
 
 
 def compare(result_dir: Path, output: Path | None = None) -> dict:
@@ -51,7 +36,7 @@ def compare(result_dir: Path, output: Path | None = None) -> dict:
     runs = {"drake": dr, "mujoco": mj}
     engines = {}
     for name, run in runs.items():
-        pose = _pose_series(run["x"])
+        pose = object_pose_series(run["x"])
         engines[name] = {
             "final_object_position_W": [float(v) for v in pose["p_WO"][-1]],
             "final_object_rpy": [float(v) for v in pose["rpy_WO"][-1]],
@@ -74,6 +59,6 @@ def compare(result_dir: Path, output: Path | None = None) -> dict:
                         contact_point_W=dr["contact_point_W"])
     from drake_cito.plots import plot_engines
 
-    plot_engines(dr["t"], {n: _pose_series(r["x"]) for n, r in runs.items()}, goal,
+    plot_engines(dr["t"], {n: object_pose_series(r["x"]) for n, r in runs.items()}, goal,
                  out / "comparison")
     return comparison

@@ -10,6 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from drake_cito.engines.base import object_pose_series  # noqa: E402
+
 
 def _save(fig, stem: Path) -> list[Path]:
     stem = Path(stem)
@@ -81,16 +83,13 @@ def plot_result(arrays: dict, info: dict, out_dir: Path, contact_force=None) -> 
     ax.set_title(f"{info['contact_model'].upper()} beta = {info['beta']:g} ({info['engine']})")
     paths += _save(fig, out_dir / "forces")
     fig, axes = plt.subplots(2, 1, figsize=(6, 5), sharex=True)
-    x = arrays["x"]
+    pose = object_pose_series(arrays["x"])
     for i, name in enumerate("xyz"):
-        axes[0].plot(t, x[:, 11 + i], label=name)
+        axes[0].plot(t, pose["p_WO"][:, i], label=name)
     axes[0].set_ylabel("cube position [m]")
     axes[0].legend()
-    from drake_cito.engines.base import quat_to_matrix, rpy_from_matrix
-
-    rpy = np.array([rpy_from_matrix(quat_to_matrix(q)) for q in x[:, 7:11]])
     for i, name in enumerate(("roll", "pitch", "yaw")):
-        axes[1].plot(t, rpy[:, i], label=name)
+        axes[1].plot(t, pose["rpy_WO"][:, i], label=name)
     axes[1].set_ylabel("cube orientation [rad]")
     axes[1].set_xlabel("t [s]")
     axes[1].legend()

@@ -25,12 +25,11 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_cito.compare import decision_parameter
 from drake_cito.contact import make_contact_model
 from drake_cito.engines.drake import DrakeEngine
 from drake_cito.engines.drake_scene import add_scene
 from drake_cito.replay import drake_replay, mujoco_replay
-from drake_cito.result import load_result, write_text
+from drake_cito.result import decision_parameter, load_result, write_text
 
 ARROW_M_PER_N = 0.1     # arrow length per newton [m/N]
 SIDE_BY_SIDE_M = 1.0    # offset of the MuJoCo copy along +y [m]

@@ -45,8 +45,6 @@ class VirtualForceController(LeafSystem):
         self.DeclareAbstractOutputPort(
             "virtual_force", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
             self._calc_force)
-        #: (t, gamma) of every evaluation, for plots and recordings.
-        self.gamma_log: list[tuple[float, float]] = []
 
     def _step_index(self, t: float) -> int:
         return min(int(t / self._tc + 1e-9), self._u.shape[0] - 1)
@@ -77,7 +75,6 @@ class VirtualForceController(LeafSystem):
 
     def _calc_force(self, context, output):
         gamma, n_W, _ = self._gamma(context)
-        self.gamma_log.append((context.get_time(), gamma))
         f = ExternallyAppliedSpatialForce()
         f.body_index = self._cube.index()
         f.p_BoBq_B = self._p_OC
@@ -133,17 +130,13 @@ def drake_replay(task, settings, u, p, x0: np.ndarray) -> dict:
                 contact_time = (k - 1) * h
         sim.AdvanceTo(k * h)
         xs[k] = plant.GetPositionsAndVelocities(plant_context)
-    gamma = np.array([g for _, g in ctrl.gamma_log])
     return {"t": np.arange(K + 1) * h, "x": xs, "contact_time_s": contact_time,
-            "contact_force_W": force, "contact_point_W": point,
-            "gamma_evaluations": gamma}
+            "contact_force_W": force, "contact_point_W": point}
 
 
 def mujoco_replay(task, settings, u, p, x0: np.ndarray) -> dict:
     """The same controls in MuJoCo from canonical state x0, the control law computed
-    from MuJoCo's own state."""
-    import mujoco
-
+    from MuJoCo's own state. Returns t, x (canonical) and contact_time_s."""
     from drake_cito.engines.mujoco import MujocoEngine
     from drake_cito.rollout import rollout
 
@@ -152,22 +145,6 @@ def mujoco_replay(task, settings, u, p, x0: np.ndarray) -> dict:
     spc = settings.steps_per_control(task.control_period_s)
     r = rollout(engine, contact, u, p if contact.has_parameter else None,
                 steps_per_control=spc, x0=engine.from_canonical(x0))
-    m, d = engine.model, mujoco.MjData(engine.model)
-    cube_box = [i for i in range(m.ngeom) if m.geom_bodyid[i] == engine.cube_body
-                and m.geom_type[i] == mujoco.mjtGeom.mjGEOM_BOX]
-    robot_bodies = {m.body(n).id for n in ("right_l3", "right_l4", "right_l5", "right_l6",
-                                           "right_hand")}
-    contact_time = None
-    for k, xc in enumerate(r.x):
-        x = engine.from_canonical(xc)
-        d.qpos[:], d.qvel[:] = x[:14], x[14:]
-        mujoco.mj_forward(m, d)
-        for c in d.contact[:d.ncon]:
-            g = {int(c.geom1), int(c.geom2)}
-            if g & set(cube_box) and {int(m.geom_bodyid[i]) for i in g} & robot_bodies \
-                    and c.dist < 0:
-                contact_time = k * settings.time_step_s
-                break
-        if contact_time is not None:
-            break
-    return {"t": r.t, "x": r.x, "contact_time_s": contact_time, "rollout": r}
+    contact_time = next((k * settings.time_step_s for k, xc in enumerate(r.x)
+                         if engine.robot_touches_cube(engine.from_canonical(xc))), None)
+    return {"t": r.t, "x": r.x, "contact_time_s": contact_time}

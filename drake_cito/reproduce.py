@@ -142,10 +142,9 @@ def figures(output: Path) -> None:
     """The paper's Fig. 2 and Fig. 7 and each case's own figures, under `output`."""
     import numpy as np
 
-    from drake_cito.compare import decision_parameter
     from drake_cito.plots import plot_gamma_vs_phi, plot_k_trajectories, plot_result
     from drake_cito.replay import drake_replay
-    from drake_cito.result import load_result
+    from drake_cito.result import decision_parameter, load_result
 
     output = Path(output)
     plot_gamma_vs_phi(output / "fig2_gamma_vs_phi")

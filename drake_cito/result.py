@@ -86,3 +86,12 @@ def load_result(result_dir: Path) -> tuple[dict, dict, Task, Settings]:
     task = load_task(d / "task.yaml")
     settings = load_settings(d / "settings.yaml")
     return info, arrays, task, settings
+
+
+def decision_parameter(task, arrays):
+    """The per-step contact parameter of a result: k (VSCM), gamma (CCCM) or None."""
+    if task.contact_model == "vscm":
+        return arrays["k"]
+    if task.contact_model == "cccm":
+        return arrays["gamma_decision"]
+    return None

@@ -143,3 +143,11 @@ def quat_to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def object_pose_series(x: np.ndarray) -> dict:
+    """Cube position p_WO (K, 3) [m] and roll-pitch-yaw rpy_WO (K, 3) [rad] of
+    canonical states x (K, 27)."""
+    x = np.asarray(x, dtype=float)
+    rpy = np.array([rpy_from_matrix(quat_to_matrix(q)) for q in x[:, 7:11]])
+    return {"p_WO": x[:, 11:14], "rpy_WO": rpy}

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from drake_cito.engines.base import Engine, Observation, StepResult, quat_to_matrix, rpy_from_matrix
-from drake_cito.engines.mujoco_scene import EE_SITE, OBJ_SITE, build_model
+from drake_cito.engines.mujoco_scene import EE_SITE, OBJ_SITE, ROBOT_LINKS, build_model
 from drake_cito.settings import Settings
 from drake_cito.task import Task
 
@@ -55,6 +55,10 @@ class MujocoEngine(Engine):
         self._x0 = x0
         self._A = np.zeros((self.ndx, self.ndx))
         self._B = np.zeros((self.ndx, self.model.nu))
+        self._robot_bodies = {self.model.body(n).id for n in ROBOT_LINKS}
+        self._cube_box = {i for i in range(self.model.ngeom)
+                          if self.model.geom_bodyid[i] == self.cube_body
+                          and self.model.geom_type[i] == mujoco.mjtGeom.mjGEOM_BOX}
         self._jac_p = np.zeros((3, NV))
         self._jac_p2 = np.zeros((3, NV))
 
@@ -107,13 +111,16 @@ class MujocoEngine(Engine):
     def _normal_W(self, d):
         return d.site_xmat[self.obj_site].reshape(3, 3)[:, 0]
 
-    def _robot_law(self, d, gamma):
-        """C_hat - J_E^T n gamma for the robot's dofs (7,), kinematics and velocities current."""
+    def _bias(self, d):
+        """C_hat = qfrc_bias of the robot's dofs (7,) [N m], from d's kinematics and velocities."""
         mujoco.mj_comVel(self.model, d)
         bias = np.empty(NV)
         mujoco.mj_rne(self.model, d, 0, bias)
-        self._bias0 = bias[:7].copy()
-        tau = bias[:7].copy()
+        return bias[:7]
+
+    def _robot_law(self, d, gamma):
+        """C_hat - J_E^T n gamma for the robot's dofs (7,), kinematics current."""
+        tau = self._bias(d)
         if self.reaction:
             mujoco.mj_jacSite(self.model, d, self._jac_p, None, self.ee_site)
             tau -= self._jac_p[:, :7].T @ (self._normal_W(d) * gamma)
@@ -142,12 +149,12 @@ class MujocoEngine(Engine):
         enters only through n_W = R_WO n_O, whose derivative is analytic.
         The law does not see the cube's position or velocity.
         """
-        m, d = self.model, self._scratch
+        d = self._scratch
         J = np.zeros((7, self.ndx))
         self._set(d, x)
         self._kinematics(d)
         base = self._robot_law(d, gamma)
-        bias0 = self._bias0.copy()
+        bias0 = self._bias(d)
         jac_E = self._jac_p[:, :7].copy()
         R_WO = d.xmat[self.cube_body].reshape(3, 3)
         qpos0 = d.qpos.copy()
@@ -157,13 +164,10 @@ class MujocoEngine(Engine):
             J[:, i] = (self._robot_law(d, gamma) - base) / FD_EPS
             d.qpos[i] = qpos0[i]
         self._kinematics(d)
-        bias = np.empty(NV)
         for i in range(7):
             v0 = d.qvel[i]
             d.qvel[i] = v0 + FD_EPS
-            mujoco.mj_comVel(m, d)
-            mujoco.mj_rne(m, d, 0, bias)
-            J[:, NV + i] = (bias[:7] - bias0) / FD_EPS
+            J[:, NV + i] = (self._bias(d) - bias0) / FD_EPS
             d.qvel[i] = v0
         if self.reaction:
             # d n_W / d theta_i = R_WO (e_i x n_O) for a rotation theta about cube axis i.
@@ -231,3 +235,15 @@ class MujocoEngine(Engine):
                 J[:, i] = (self._obs_vector(d, self._perturbed(x, i, FD_EPS)) - y) / FD_EPS
             obs.phi_x, obs.v_WE_x, obs.p_WO_x, obs.rpy_WO_x = J[0], J[4:7], J[7:10], J[10:13]
         return obs
+
+    def robot_touches_cube(self, x) -> bool:
+        """Whether a robot geometry penetrates the cube at x (actual contact)."""
+        d = self._scratch
+        self._set(d, x)
+        mujoco.mj_forward(self.model, d)
+        for c in d.contact[:d.ncon]:
+            g = {int(c.geom1), int(c.geom2)}
+            bodies = {int(self.model.geom_bodyid[i]) for i in g}
+            if c.dist < 0 and g & self._cube_box and bodies & self._robot_bodies:
+                return True
+        return False
