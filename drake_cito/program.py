@@ -51,6 +51,8 @@ class Stats:
 
     evaluations: int = 0
     rollout_time_s: float = 0.0
+    # rollouts that diverged (non-finite state or an engine's instability warning)
+    unstable_rollouts: int = 0
     # (evaluation, elapsed s, cost, violation) per evaluation
     history: list = field(default_factory=list)
 
@@ -58,7 +60,10 @@ class Stats:
 class Problem:
     """The program of one task on one engine."""
 
-    def __init__(self, task: Task, settings: Settings, engine: Engine, *, progress=None):
+    def __init__(self, task: Task, settings: Settings, engine: Engine, *, progress=None,
+                 initial_guess: np.ndarray | None = None):
+        """initial_guess: a decision vector to start from (a warm start), shape
+        (7 N + N_p + N_s,); default: u = 0 and the contact model's initial p, s = 0."""
         self.task, self.settings, self.engine = task, settings, engine
         self.contact = make_contact_model(task)
         self.N = task.num_control_steps
@@ -75,6 +80,13 @@ class Problem:
         self._t0 = time.perf_counter()
         self.prog = MathematicalProgram()
         self._build()
+        if initial_guess is not None:
+            guess = np.asarray(initial_guess, dtype=float)
+            if guess.shape != self.initial_guess.shape:
+                raise ValueError(f"initial_guess must have shape {self.initial_guess.shape}, "
+                                 f"got {guess.shape}")
+            self.initial_guess = guess.copy()
+            self.prog.SetInitialGuess(self.variables, self.initial_guess)
 
     def _build(self):
         N, prog = self.N, self.prog
@@ -120,6 +132,8 @@ class Problem:
         r = rollout(self.engine, self.contact, u, p, steps_per_control=self.spc,
                     derivatives=True)
         self.stats.rollout_time_s += time.perf_counter() - t0
+        if not r.finite:
+            self.stats.unstable_rollouts += 1
         cost, grad = self._cost_and_gradient(r, s)
         violation = 0.0
         if self.ns and r.finite:

@@ -96,6 +96,7 @@ def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
     ndx = engine.ndx
 
     x = engine.initial_state() if x0 is None else np.array(x0, dtype=float)
+    engine.reset()
     xs = np.empty((K + 1, 27))
     xs[0] = engine.to_canonical(x)
     phi_sim = np.empty(K)
@@ -139,6 +140,9 @@ def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
                     S[:, p_col0 + l] += res.G * grad["dp"]
             x = res.x_next
             k += 1
+            if not np.all(np.isfinite(x)):  # diverged: the rest of the rollout is undefined
+                return _diverged(engine, N, K, derivatives, nz, xs[:k], phi_sim[:k],
+                                 gamma_sim[:k])
             xs[k] = engine.to_canonical(x)
         obs = engine.observe(x, derivatives=derivatives)
         g, dg_dphi, dg_dp = contact.gamma(obs.phi, p[l])
@@ -160,4 +164,22 @@ def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
         out.dphi, out.dgamma, out.dv_WE = dphi, dgamma, dv
         out.dp_WO = obs.p_WO_x @ S
         out.drpy_WO = obs.rpy_WO_x @ S
+    return out
+
+
+def _diverged(engine, N, K, derivatives, nz, xs, phi_sim, gamma_sim) -> Rollout:
+    """A rollout that diverged after len(xs) - 1 steps: the states so far, NaN after."""
+    def nan(*shape):
+        return np.full(shape, np.nan)
+
+    x = nan(K + 1, 27)
+    x[:len(xs)] = xs
+    ph, ga = nan(K), nan(K)
+    ph[:len(phi_sim)], ga[:len(gamma_sim)] = phi_sim, gamma_sim
+    out = Rollout(t=np.arange(K + 1) * engine.time_step, x=x, phi_sim=ph, gamma_sim=ga,
+                  x_ctrl=nan(N + 1, 27), phi=nan(N), gamma=nan(N), v_WE=nan(N, 3),
+                  p_WE=nan(N, 3), p_WO=nan(3), rpy_WO=nan(3))
+    if derivatives:
+        out.dphi, out.dgamma, out.dv_WE = nan(N, nz), nan(N, nz), nan(N, 3, nz)
+        out.dp_WO, out.drpy_WO = nan(3, nz), nan(3, nz)
     return out

@@ -60,7 +60,9 @@ def run(*, task: Task, settings: Settings, engine: str, output: Path,
     sim_s = min(plain * evals, problem.stats.rollout_time_s)
     summary = {
         "contact_model": task.contact_model, "beta": task.beta, "solver": sol.solver,
-        "solver_status": sol.status, "success": sol.success, "iterations": sol.iterations,
+        "solver_status": sol.status, "solver_code": sol.solver_code,
+        "solver_message": sol.solver_message, "success": sol.success,
+        "iterations": sol.iterations, "unstable_rollouts": problem.stats.unstable_rollouts,
         "evaluations": evals, "solve_time_s": sol.solve_time_s,
         "phi0": float(r.phi_sim[0]), **m, "cost": sol.cost,
         "task_success": m["position_error_m"] < SUCCESS_POSITION_ERROR_M,

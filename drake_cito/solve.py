@@ -13,14 +13,41 @@ from pydrake.solvers import CommonSolverOption, IpoptSolver, SnoptSolver, Solver
 from drake_cito.program import Evaluation, Problem, StopSolve
 
 
+#: The outcomes a solve can report (Solution.status).
+STATUSES = ("converged", "stalled", "iteration_limit", "time_limit", "interrupted", "failed",
+            "numerical_error")
+#: The outcomes that count as success when the reported iterate is feasible.
+SUCCESS_STATUSES = ("converged", "stalled")
+
+# SNOPT's exit information codes (SNOPT 7 manual, section 8.6), by outcome.
+_SNOPT_CODES = {1: "converged", 2: "converged", 31: "iteration_limit", 32: "iteration_limit",
+                34: "time_limit", 41: "numerical_error", 42: "numerical_error",
+                43: "numerical_error", 44: "numerical_error", 45: "numerical_error",
+                3: "numerical_error", 61: "numerical_error", 62: "numerical_error",
+                63: "numerical_error", 71: "interrupted", 72: "interrupted",
+                73: "interrupted", 74: "interrupted"}
+# Ipopt's SolverReturn codes as Drake reports them (IpoptSolverDetails.status).
+_IPOPT_CODES = {0: "converged", 4: "converged", 1: "iteration_limit", 2: "time_limit",
+                17: "time_limit", 3: "numerical_error", 9: "numerical_error",
+                10: "numerical_error", 11: "numerical_error", 6: "interrupted"}
+
+
+def classify(solver: str, code: int) -> str:
+    """The outcome (one of STATUSES) of a solver's own exit code."""
+    table = _SNOPT_CODES if solver == "snopt" else _IPOPT_CODES
+    return table.get(int(code), "failed")
+
+
 @dataclass
 class Solution:
     """The outcome of a solve: the chosen iterate and how the solver ended."""
 
     solver: str
-    status: str          # the solver's result, "stalled" or "interrupted"
-    success: bool        # the solver ran to its end (converged, stalled, at a limit or
-                         # stuck) and the reported iterate is feasible
+    status: str          # one of STATUSES
+    solver_code: int | None  # the solver's own exit code (SNOPT info, Ipopt status);
+                         # None when the solve ended by our stall rule or an interrupt
+    solver_message: str  # the solver's own wording of its exit
+    success: bool        # status in SUCCESS_STATUSES and the reported iterate is feasible
     solve_time_s: float  # wall-clock of the solve [s]
     iterations: int      # major iterations (SNOPT) or iterations (Ipopt); -1 if unknown
     evaluation: Evaluation
@@ -85,23 +112,25 @@ def _iterations(name: str, log_file: Path | None) -> int:
     return int(rows[-1]) if rows else -1
 
 
-def _choose(problem: Problem, x: np.ndarray | None) -> Evaluation:
-    """The iterate to report: the solver's final one if it is feasible and no worse than
-    the best feasible iterate seen; the best feasible one otherwise; and the solver's
-    final one, infeasible as it is (its violation is reported), when no feasible iterate
-    improved on the initial guess."""
+def _choose(problem: Problem, x: np.ndarray | None, initial: Evaluation) -> Evaluation:
+    """The iterate to report.
+
+    The best feasible iterate seen (the initial guess included, so a solve never
+    returns a plan worse than a feasible one it was given), or the solver's final
+    one if it is feasible and no worse. When no iterate was feasible, the solver's
+    final one (its violation is reported), or the initial guess if there is none.
+    """
     tol = problem.settings.solver.feasibility_tolerance
-    initial = problem.stats.history[0][2] if problem.stats.history else np.inf
     best = problem.best
     final = problem.evaluate(x) if x is not None else None
-    if final is not None and np.isfinite(final.cost):
-        if final.violation <= tol and (best is None or final.cost <= best.cost):
-            return final
-        if best is None or best.cost >= initial:
-            return final
+    if final is not None and np.isfinite(final.cost) and final.violation <= tol and (
+            best is None or final.cost <= best.cost):
+        return final
     if best is not None:
         return best
-    return problem.evaluate(problem.initial_guess)
+    if final is not None and np.isfinite(final.cost):
+        return final
+    return initial
 
 
 def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
@@ -116,30 +145,37 @@ def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
     if log_file is not None and Path(log_file).exists():
         Path(log_file).unlink()  # SNOPT appends to its print file
     t0 = time.perf_counter()
-    status, success, x = "interrupted", False, None
+    initial = problem.evaluate(problem.initial_guess)
+    status, code, message, x = "interrupted", None, "", None
     try:
         result = solver.Solve(problem.prog, problem.initial_guess, options)
-        status = result.get_solution_result().name
-        success = bool(result.is_success())
+        details = result.get_solver_details()
         if cfg.solver == "snopt":
-            status = f"{status} (SNOPT info {int(result.get_solver_details().info)})"
+            code = int(details.info)
+            message = f"{result.get_solution_result().name} (SNOPT info {code})"
+        else:
+            code = int(details.status)
+            message = details.ConvertStatusToString()
+        status = classify(cfg.solver, code)
         x = result.GetSolution(problem.variables)
-        success = True
     except StopSolve:  # Ipopt passes the callback's exception through as it is
-        status, success = "stalled", True
+        status, message = "stalled", "stall rule"
     except KeyboardInterrupt:
-        status = "interrupted"
+        status, message = "interrupted", "KeyboardInterrupt"
     except RuntimeError as e:  # SNOPT wraps it in a RuntimeError
         if "StopSolve" in str(e):
-            status, success = "stalled", True
+            status, message = "stalled", "stall rule"
         elif "KeyboardInterrupt" in str(e):
-            status = "interrupted"
+            status, message = "interrupted", "KeyboardInterrupt"
         else:
             raise
     elapsed = time.perf_counter() - t0
-    ev = _choose(problem, x)
-    success = success and ev.violation <= cfg.feasibility_tolerance
-    return Solution(solver=cfg.solver, status=status, success=success, solve_time_s=elapsed,
+    ev = _choose(problem, x, initial)
+    if not np.isfinite(ev.cost) and status in SUCCESS_STATUSES:
+        status = "numerical_error"
+    success = status in SUCCESS_STATUSES and ev.violation <= cfg.feasibility_tolerance
+    return Solution(solver=cfg.solver, status=status, solver_code=code,
+                    solver_message=message, success=success, solve_time_s=elapsed,
                     iterations=_iterations(cfg.solver, log_file), evaluation=ev)
 
 

@@ -206,3 +206,87 @@ def test_stall_rule_ends_the_solve_with_the_best_iterate(mujoco7, solver):
     sol = solve(problem)
     assert sol.status == "stalled" and sol.success
     assert sol.cost == min(c for (_, _, c, _) in problem.stats.history)
+
+
+def test_a_solve_cut_at_two_iterations_is_not_a_success(mujoco7):
+    problem = _problem(mujoco7, "vscm", iterations=2, stall_evaluations=0)
+    sol = solve(problem)
+    assert sol.status == "iteration_limit" and sol.solver_code == 32
+    assert sol.success is False
+
+
+def test_solver_codes_map_to_outcomes():
+    from drake_cito.solve import STATUSES, classify
+
+    assert classify("snopt", 1) == "converged"
+    assert classify("snopt", 32) == "iteration_limit"
+    assert classify("snopt", 34) == "time_limit"
+    assert classify("snopt", 41) == "numerical_error"
+    assert classify("snopt", 13) == "failed"  # infeasible
+    assert classify("ipopt", 0) == "converged"
+    assert classify("ipopt", 1) == "iteration_limit"
+    assert classify("ipopt", 5) == "failed"  # local infeasibility
+    assert {classify(s, c) for s in ("snopt", "ipopt") for c in range(100)} <= set(STATUSES)
+
+
+def test_a_warm_start_never_comes_back_worse(mujoco7):
+    """A feasible initial guess is a floor: whatever SNOPT does, the plan reported costs
+    no more than the one it was given."""
+    task = Task(beta=7.0, contact_model="vscm")
+    settings = Settings(solver=SolverSettings(max_iterations=3, stall_evaluations=0))
+    first = solve(Problem(task, settings, mujoco7))
+    warm = Problem(task, settings, mujoco7, initial_guess=first.evaluation.x)
+    # A bad final iterate from the solver: the choice must still be the warm start.
+    from drake_cito import solve as solve_module
+
+    given = warm.evaluate(warm.initial_guess)
+    worse = warm.initial_guess.copy()
+    worse[:7] += 5.0
+    assert warm.evaluate(worse).cost > given.cost
+    chosen = solve_module._choose(warm, worse, given)
+    assert chosen.cost <= given.cost
+    sol = solve(Problem(task, settings, mujoco7, initial_guess=first.evaluation.x))
+    assert sol.cost <= first.cost
+
+
+def test_a_diverging_mujoco_rollout_is_unstable_not_finite(mujoco7):
+    from drake_cito.contact import make_contact_model
+    from drake_cito.rollout import rollout
+
+    x0 = mujoco7.initial_state()
+    x0[14 + 3] = 1e200  # MuJoCo would reset this silently with its auto-reset on
+    task = Task(beta=7.0, contact_model="scm")
+    r = rollout(mujoco7, make_contact_model(task), np.zeros((20, 7)), steps_per_control=5,
+                x0=x0)
+    assert not r.finite
+    assert np.isnan(r.p_WO).all()
+    # The next rollout is clean again: nothing of the blow-up is inherited.
+    r2 = rollout(mujoco7, make_contact_model(task), np.zeros((20, 7)), steps_per_control=5)
+    assert r2.finite
+
+
+def test_unstable_rollouts_are_counted(mujoco7, monkeypatch):
+    problem = _problem(mujoco7, "scm", iterations=5)
+    x = problem.initial_guess.copy()
+    x[:7] = 1e300  # torques no engine survives
+    ev = problem.evaluate(x)
+    assert np.isnan(ev.cost) and problem.stats.unstable_rollouts == 1
+
+
+def test_two_identical_solves_give_identical_files(tmp_path):
+    from drake_cito.run import run
+
+    task = Task(beta=7.0, contact_model="vscm")
+    settings = Settings(solver=SolverSettings(max_iterations=4))
+    infos, arrays = [], []
+    for name in ("a", "b"):
+        run(task=task, settings=settings, engine="mujoco", output=tmp_path / name,
+            progress=False)
+        info, arr, _, _ = load_result(tmp_path / name)
+        infos.append(info)
+        arrays.append(arr)
+    np.testing.assert_array_equal(arrays[0]["u"], arrays[1]["u"])
+    np.testing.assert_array_equal(arrays[0]["x"], arrays[1]["x"])
+    timing = ("solve_time_s", "time_share", "ms_per_evaluation", "stages", "total_time_s")
+    assert {k: v for k, v in infos[0].items() if k not in timing} == \
+        {k: v for k, v in infos[1].items() if k not in timing}

@@ -105,6 +105,10 @@ class Engine(ABC):
             self._x0_settled = self.from_canonical(xc)
         return self._x0_settled.copy()
 
+    def reset(self) -> None:
+        """Clears any state a step can inherit from earlier steps (solver warm starts,
+        time); rollouts call it first so equal inputs give bit-identical results."""
+
     @abstractmethod
     def step(self, x: np.ndarray, u: np.ndarray, gamma_of_phi: GammaFn, *,
              derivatives: bool = False) -> StepResult:

@@ -13,6 +13,8 @@ derivatives are in MuJoCo's tangent space (ndx = 26).
 
 from __future__ import annotations
 
+import logging
+
 import mujoco
 import numpy as np
 
@@ -29,6 +31,18 @@ FD_EPS = 1e-6
 TRANSITION_EPS = 1e-8
 #: Entries of a step Jacobian above this are checked for a discontinuity.
 JUMP_THRESHOLD = 1e4
+#: MuJoCo's warnings that mean a step diverged (or, for CTRL, that MuJoCo replaced a
+#: non-finite or huge control by zero and went on).
+_UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
+             mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADCTRL)
+_log = logging.getLogger("drake_cito.mujoco")
+
+
+def _route_warnings() -> None:
+    """Sends MuJoCo's text warnings to Python logging instead of MUJOCO_LOG.TXT in the
+    working directory (MuJoCo's default). Process-wide; idempotent."""
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(lambda msg: _log.warning("MuJoCo: %s", msg))
 
 
 class MujocoEngine(Engine):
@@ -39,6 +53,7 @@ class MujocoEngine(Engine):
     ndx = 2 * NV
 
     def __init__(self, task: Task, settings: Settings):
+        _route_warnings()
         self.model = build_model(task, settings)
         self.data = mujoco.MjData(self.model)
         self._scratch = mujoco.MjData(self.model)
@@ -61,6 +76,12 @@ class MujocoEngine(Engine):
                           and self.model.geom_type[i] == mujoco.mjtGeom.mjGEOM_BOX}
         self._jac_p = np.zeros((3, NV))
         self._jac_p2 = np.zeros((3, NV))
+
+    def reset(self) -> None:
+        """Clears everything a step can inherit from the previous one (time, the
+        constraint solver's warm start, warnings), so equal inputs give equal steps."""
+        mujoco.mj_resetData(self.model, self.data)
+        mujoco.mj_resetData(self.model, self._scratch)
 
     # -- state conversions ----------------------------------------------------
 
@@ -208,8 +229,12 @@ class MujocoEngine(Engine):
             out.B = Bt.copy()
             out.G = G
             out.phi_x = phi_x
+        for w in _UNSTABLE:
+            d.warning[w].number = 0
         mujoco.mj_step(m, d)
         out.x_next = np.concatenate([d.qpos, d.qvel])
+        if any(d.warning[w].number for w in _UNSTABLE) or not np.all(np.isfinite(out.x_next)):
+            out.x_next[:] = np.nan  # diverged: never a finite state
         return out
 
     def _obs_vector(self, d, x):

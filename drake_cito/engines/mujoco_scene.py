@@ -52,6 +52,9 @@ def build_model(task: Task, settings: Settings) -> mujoco.MjModel:
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
     # A tight solver tolerance keeps finite-difference noise below the derivatives.
     spec.option.tolerance = 1e-12
+    # No silent reset to qpos0 on divergence: the engine reads d.warning after each step
+    # and reports a diverged step as non-finite.
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
 
     cube_spec = mujoco.MjSpec.from_file(str(models.resolve(models.CUBE_URL)))
     table_spec = mujoco.MjSpec.from_file(str(models.resolve(models.TABLE_URL)))
