@@ -5,6 +5,7 @@ Subcommands:
   zero-torque  roll out u = 0 in both engines and print where everything ends
   solve        solve one contact model's program from zero torques; write the result
   reproduce    solve the paper's nine cases; write its Tables I-IV beside ours
+  execute      play a result's controls with the virtual force off, in both engines
   compare-engines  replay a result in a Drake Simulator and in MuJoCo
   record       write an offline meshcat recording (HTML) of a result
   plot         write the figures of a result (and the paper's Fig. 2)
@@ -18,6 +19,8 @@ import json
 import math
 import sys
 from pathlib import Path
+
+import numpy as np
 
 
 class _Parser(argparse.ArgumentParser):
@@ -112,7 +115,11 @@ def _solver_overrides(args, settings):
     from drake_cito.settings import validate_settings
     from drake_cito.solve import make_solver
 
-    settings = validate_settings(dataclasses.replace(settings, solver=solver))
+    settings = dataclasses.replace(settings, solver=solver)
+    if getattr(args, "robust", None) is not None:
+        settings = dataclasses.replace(settings, physical=dataclasses.replace(
+            settings.physical, robust=args.robust))
+    settings = validate_settings(settings)
     make_solver(settings.solver.solver)  # fails early, naming the other solver
     return settings
 
@@ -124,15 +131,42 @@ def cmd_solve(args) -> int:
     task, settings = _load(args)
     settings = _solver_overrides(args, settings)
     describe(task, settings)  # rejects a q0 in collision before the solve
-    res = run(task=task, settings=settings, engine=args.engine, output=args.output)
-    print(f"{task.contact_model} beta={task.beta:g} on {args.engine}: {res['solver_status']}, "
-          f"{res['solve_time_s']:.1f} s, {res['evaluations']} evaluations; position error "
-          f"{res['position_error_m']:.4f} m, orientation error "
-          f"{res['orientation_error_rad']:.4f} rad, physical inaccuracy "
+    res = run(task=task, settings=settings, engine=args.engine, output=args.output,
+              method=args.method)
+    print(f"{task.contact_model} beta={task.beta:g} on {args.engine}, {args.method} method: "
+          f"discovery {res['solver_status']}, plan from {res['produced_by']}, "
+          f"{res['total_time_s']:.1f} s in all; optimizer's position error "
+          f"{res['position_error_m']:.4f} m, physical inaccuracy "
           f"{res['physical_inaccuracy_Ns']:.4f} N s -> {args.output}/result.json")
-    if res["solver_status"] == "interrupted":
+    _print_execution(res["execution"])
+    if res["interrupted"]:
         print("drake-cito: interrupted; result.json holds the best iterate", file=sys.stderr)
         return 130
+    return 0
+
+
+def _print_execution(ex: dict) -> None:
+    for name, e in ex.items():
+        t_c = e["first_contact_time_s"]
+        print(f"executed in {name:6s} (virtual force off): cube {e['execution_error_m']:.4f} m "
+              f"and {e['execution_orientation_error_rad']:.4f} rad from the goal; first contact "
+              f"{'none' if t_c is None else f'{t_c:.2f} s'}, contact impulse "
+              f"{e['contact_impulse_Ns']:.3f} N s")
+
+
+def cmd_execute(args) -> int:
+    from drake_cito.execute import ENGINES, execute
+    from drake_cito.result import load_result
+
+    info, arrays, task, settings = load_result(Path(args.result))
+    engines = ENGINES if args.engine == "both" else (args.engine,)
+    h = settings.time_step_s
+    ex = execute(task=task, settings=settings, u=arrays["u"], x0=arrays["x"][0],
+                 engines=engines, virtual_impulse_Ns=float(h * np.nansum(arrays["gamma_sim"])))
+    if args.json:
+        print(json.dumps(ex, indent=2))
+    else:
+        _print_execution(ex)
     return 0
 
 
@@ -169,12 +203,12 @@ def cmd_record(args) -> int:
 def cmd_plot(args) -> int:
     from drake_cito.plots import plot_gamma_vs_phi, plot_result
     from drake_cito.replay import drake_replay
-    from drake_cito.result import decision_parameter, load_result
+    from drake_cito.result import decision_parameter, load_result, plan_contact_model
 
     info, arrays, task, settings = load_result(Path(args.result))
     out = Path(args.output or args.result)
-    rep = drake_replay(task, settings, arrays["u"], decision_parameter(task, arrays),
-                       arrays["x"][0])
+    rep = drake_replay(task, settings, arrays["u"], decision_parameter(task, arrays, info),
+                       arrays["x"][0], contact=plan_contact_model(task, info))
     paths = plot_result(arrays, info, out, contact_force=rep["contact_force_W"])
     paths += plot_gamma_vs_phi(out / "fig2_gamma_vs_phi")
     print("\n".join(str(p) for p in paths))
@@ -209,7 +243,19 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--output", required=True, help="result directory")
         if name == "reproduce":
             p.add_argument("--workers", type=int, default=2, help="parallel processes")
+        else:
+            p.add_argument("--method", choices=("physical", "paper"), default="physical",
+                           help="physical (default): discovery, then stages with the virtual "
+                                "force off; paper: the published program alone")
+            p.add_argument("--robust", action=argparse.BooleanOptionalAction, default=None,
+                           help="physical method: end with the worse of both engines as the "
+                                "cost (default: on)")
         p.set_defaults(func=func)
+    p = sub.add_parser("execute", help="play a result's controls with the virtual force off")
+    p.add_argument("--result", required=True)
+    p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="both")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.set_defaults(func=cmd_execute)
     # Commands that read one result directory.
     for name, func, helptext in (
             ("compare-engines", cmd_compare, "replay a result in Drake and MuJoCo"),

@@ -7,11 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_cito.contact import make_contact_model
 from drake_cito.engines.base import object_pose_series
 from drake_cito.engines.drake import DrakeEngine
 from drake_cito.replay import drake_replay, mujoco_replay
-from drake_cito.result import decision_parameter, load_result, write_text
+from drake_cito.result import decision_parameter, load_result, plan_contact_model, write_text
 from drake_cito.rollout import rollout
 
 
@@ -20,7 +19,8 @@ def compare(result_dir: Path, output: Path | None = None) -> dict:
     info, arrays, task, settings = load_result(result_dir)
     out = Path(output or result_dir)
     out.mkdir(parents=True, exist_ok=True)
-    u, p = arrays["u"], decision_parameter(task, arrays)
+    u, p = arrays["u"], decision_parameter(task, arrays, info)
+    contact = plan_contact_model(task, info)
     x0 = arrays["x"][0]
     goal = task.goal_position_W()
     engine = DrakeEngine(task, settings)
@@ -28,11 +28,11 @@ def compare(result_dir: Path, output: Path | None = None) -> dict:
     if info["engine"] == "drake":
         x_opt = arrays["x"]
     else:
-        x_opt = rollout(engine, make_contact_model(task), u, p,
+        x_opt = rollout(engine, contact, u, p,
                         steps_per_control=settings.steps_per_control(task.control_period_s),
                         x0=x0).x
-    dr = drake_replay(task, settings, u, p, x0)
-    mj = mujoco_replay(task, settings, u, p, x0)
+    dr = drake_replay(task, settings, u, p, x0, contact=contact)
+    mj = mujoco_replay(task, settings, u, p, x0, contact=contact)
     runs = {"drake": dr, "mujoco": mj}
     engines = {}
     for name, run in runs.items():

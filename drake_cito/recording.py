@@ -29,7 +29,7 @@ from drake_cito.contact import make_contact_model
 from drake_cito.engines.drake import DrakeEngine
 from drake_cito.engines.drake_scene import add_scene
 from drake_cito.replay import drake_replay, mujoco_replay
-from drake_cito.result import decision_parameter, load_result, write_text
+from drake_cito.result import decision_parameter, load_result, plan_contact_model, write_text
 
 ARROW_M_PER_N = 0.1     # arrow length per newton [m/N]
 SIDE_BY_SIDE_M = 1.0    # offset of the MuJoCo copy along +y [m]
@@ -69,13 +69,14 @@ def record(result_dir: Path, output: Path, engine: str = "drake") -> Path:
     if engine not in ("drake", "mujoco", "both"):
         raise ValueError(f"engine must be drake, mujoco or both, got {engine!r}")
     info, arrays, task, settings = load_result(result_dir)
-    u, p, x0 = arrays["u"], decision_parameter(task, arrays), arrays["x"][0]
-    dr = drake_replay(task, settings, u, p, x0)
+    u, p, x0 = arrays["u"], decision_parameter(task, arrays, info), arrays["x"][0]
+    contact = plan_contact_model(task, info)
+    dr = drake_replay(task, settings, u, p, x0, contact=contact)
     runs = {}
     if engine in ("drake", "both"):
         runs["drake"] = dr["x"]
     if engine in ("mujoco", "both"):
-        runs["mujoco"] = mujoco_replay(task, settings, u, p, x0)["x"]
+        runs["mujoco"] = mujoco_replay(task, settings, u, p, x0, contact=contact)["x"]
     meshcat = Meshcat()
     offsets = {"drake": 0.0, "mujoco": SIDE_BY_SIDE_M if engine == "both" else 0.0}
     shift = {name: np.array([0.0, offsets[name], 0.0]) for name in runs}
@@ -97,7 +98,6 @@ def record(result_dir: Path, output: Path, engine: str = "drake") -> Path:
         if name == "drake":
             _arrow(meshcat, f"/{name}/overlay/contact_force", Rgba(0.1, 0.3, 1.0, 0.9))
     t = dr["t"]
-    contact = make_contact_model(task)
     spc = settings.steps_per_control(task.control_period_s)
     gamma = np.append(arrays["gamma_sim"], arrays["gamma_sim"][-1])
     n_O = np.asarray(task.object_normal_O, dtype=float)

@@ -25,14 +25,15 @@ from drake_cito.engines.drake_scene import add_scene
 class VirtualForceController(LeafSystem):
     """tau = u_l + C_hat(q, v) - J_E^T lambda_c and lambda_c on the cube, from the state."""
 
-    def __init__(self, plant, task, settings, u: np.ndarray, p: np.ndarray | None):
+    def __init__(self, plant, task, settings, u: np.ndarray, p: np.ndarray | None,
+                 contact=None):
         super().__init__()
         self._plant = plant
         self._ctx = plant.CreateDefaultContext()
         self._u = np.asarray(u, dtype=float)
         self._p = p
         self._tc = task.control_period_s
-        self._contact = make_contact_model(task)
+        self._contact = make_contact_model(task) if contact is None else contact
         self._reaction = settings.apply_reaction_on_robot
         self._n_O = np.asarray(task.object_normal_O, dtype=float)
         self._ee = plant.GetFrameByName(task.ee_candidate.frame)
@@ -82,8 +83,11 @@ class VirtualForceController(LeafSystem):
         output.set_value([f])
 
 
-def drake_replay(task, settings, u, p, x0: np.ndarray) -> dict:
+def drake_replay(task, settings, u, p, x0: np.ndarray, *, contact=None) -> dict:
     """Simulates the controls in a Drake Simulator from canonical state x0 (27,).
+
+    contact: the contact model giving the virtual force (default: the task's;
+    ``NoForce()`` executes the plan as a robot would, tau = u + C_hat).
 
     Returns t (K+1,) s, x (K+1, 27) canonical states, contact_time_s (the first
     time a robot geometry touches the cube, None if never), and per step the
@@ -93,7 +97,7 @@ def drake_replay(task, settings, u, p, x0: np.ndarray) -> dict:
     builder = DiagramBuilder()
     scene = add_scene(builder, task, settings)
     plant = scene.plant
-    ctrl = builder.AddSystem(VirtualForceController(plant, task, settings, u, p))
+    ctrl = builder.AddSystem(VirtualForceController(plant, task, settings, u, p, contact))
     builder.Connect(plant.get_state_output_port(), ctrl.get_input_port(0))
     builder.Connect(ctrl.GetOutputPort("tau"), plant.get_actuation_input_port())
     builder.Connect(ctrl.GetOutputPort("virtual_force"),
@@ -134,17 +138,27 @@ def drake_replay(task, settings, u, p, x0: np.ndarray) -> dict:
             "contact_force_W": force, "contact_point_W": point}
 
 
-def mujoco_replay(task, settings, u, p, x0: np.ndarray) -> dict:
+def mujoco_replay(task, settings, u, p, x0: np.ndarray, *, contact=None) -> dict:
     """The same controls in MuJoCo from canonical state x0, the control law computed
-    from MuJoCo's own state. Returns t, x (canonical) and contact_time_s."""
+    from MuJoCo's own state (contact as for ``drake_replay``). Returns t, x
+    (canonical), contact_time_s and the robot-on-cube contact force
+    contact_force_W (K, 3) N at the start of each step."""
     from drake_cito.engines.mujoco import MujocoEngine
     from drake_cito.rollout import rollout
 
     engine = MujocoEngine(task, settings)
-    contact = make_contact_model(task)
+    contact = make_contact_model(task) if contact is None else contact
     spc = settings.steps_per_control(task.control_period_s)
     r = rollout(engine, contact, u, p if contact.has_parameter else None,
                 steps_per_control=spc, x0=engine.from_canonical(x0))
-    contact_time = next((k * settings.time_step_s for k, xc in enumerate(r.x)
-                         if engine.robot_touches_cube(engine.from_canonical(xc))), None)
-    return {"t": r.t, "x": r.x, "contact_time_s": contact_time}
+    force = np.zeros((len(r.t) - 1, 3))
+    contact_time = None
+    for k, xc in enumerate(r.x[1:]):
+        if not np.all(np.isfinite(xc)):
+            force[k:] = np.nan
+            break
+        touching, f = engine.robot_cube_contact(engine.from_canonical(xc))
+        force[k] = f
+        if touching and contact_time is None:
+            contact_time = (k + 1) * settings.time_step_s
+    return {"t": r.t, "x": r.x, "contact_time_s": contact_time, "contact_force_W": force}

@@ -49,7 +49,8 @@ def _case(args):
     from drake_cito.run import run
 
     task, settings, engine, out = args
-    return run(task=task, settings=settings, engine=engine, output=out, progress=True)
+    return run(task=task, settings=settings, engine=engine, output=out, method="paper",
+               progress=True)
 
 
 def run_cases(*, engine: str, output: Path, settings: Settings, task: Task | None = None,
@@ -144,7 +145,7 @@ def figures(output: Path) -> None:
 
     from drake_cito.plots import plot_gamma_vs_phi, plot_k_trajectories, plot_result
     from drake_cito.replay import drake_replay
-    from drake_cito.result import decision_parameter, load_result
+    from drake_cito.result import decision_parameter, load_result, plan_contact_model
 
     output = Path(output)
     plot_gamma_vs_phi(output / "fig2_gamma_vs_phi")
@@ -153,8 +154,9 @@ def figures(output: Path) -> None:
         for model in MODELS:
             d = output / f"{model}_beta{beta:g}"
             info, arrays, task, settings = load_result(d)
-            rep = drake_replay(task, settings, arrays["u"], decision_parameter(task, arrays),
-                               arrays["x"][0])
+            rep = drake_replay(task, settings, arrays["u"],
+                               decision_parameter(task, arrays, info), arrays["x"][0],
+                               contact=plan_contact_model(task, info))
             plot_result(arrays, info, d, contact_force=rep["contact_force_W"])
             if model == "vscm":
                 k = arrays["k"]

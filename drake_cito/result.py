@@ -88,8 +88,19 @@ def load_result(result_dir: Path) -> tuple[dict, dict, Task, Settings]:
     return info, arrays, task, settings
 
 
-def decision_parameter(task, arrays):
-    """The per-step contact parameter of a result: k (VSCM), gamma (CCCM) or None."""
+def plan_contact_model(task, info):
+    """The contact model a result's plan is played with: the task's, or ``NoForce`` for a
+    plan made to run without the virtual force (the physical method's)."""
+    from drake_cito.contact import NoForce, make_contact_model
+
+    return make_contact_model(task) if info.get("virtual_force", True) else NoForce()
+
+
+def decision_parameter(task, arrays, info=None):
+    """The per-step contact parameter of a result: k (VSCM), gamma (CCCM) or None
+    (also for a plan without the virtual force)."""
+    if info is not None and not info.get("virtual_force", True):
+        return None
     if task.contact_model == "vscm":
         return arrays["k"]
     if task.contact_model == "cccm":

@@ -1,4 +1,4 @@
-"""One solve, start to finish: build the engine and program, solve, write the result."""
+"""One solve, start to finish: run the method's stages, execute the plan, write the result."""
 
 from __future__ import annotations
 
@@ -7,16 +7,18 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_cito.engines import make_engine
-from drake_cito.program import Problem
+from drake_cito.contact import NoForce
+from drake_cito.execute import ENGINES, execute
+from drake_cito.method import run_method
 from drake_cito.result import write_result
 from drake_cito.rollout import rollout
 from drake_cito.settings import Settings
-from drake_cito.solve import metrics, solve
+from drake_cito.solve import metrics
 from drake_cito.task import Task
 
-#: A push "succeeds" in the paper's sense below this final position error [m].
-SUCCESS_POSITION_ERROR_M = 0.10
+#: The paper's success criterion: final position error below this, measured on the
+#: optimizer's own rollout (virtual force on) [m].
+PAPER_SUCCESS_POSITION_ERROR_M = 0.10
 
 
 class Progress:
@@ -38,53 +40,75 @@ class Progress:
 
 
 def run(*, task: Task, settings: Settings, engine: str, output: Path,
-        progress: bool = True) -> dict:
-    """Solves the task on the engine and writes the result to `output`; returns result.json."""
+        method: str = "physical", progress: bool = True) -> dict:
+    """Solves the task on the engine with the method, executes the plan in both engines
+    (virtual force off) and writes the result to `output`; returns result.json."""
     output = Path(output)
     output.mkdir(parents=True, exist_ok=True)
-    eng = make_engine(engine, task, settings)
+    t_start = time.perf_counter()
     label = f"{task.contact_model} beta={task.beta:g} {engine}"
-    problem = Problem(task, settings, eng, progress=Progress(label) if progress else None)
-    log = output / "solver.log"
-    sol = solve(problem, log_file=log)
-    ev = sol.evaluation
-    r = ev.rollout
-    m = metrics(problem, ev)
-    u, p, s = problem.split(ev.x)
+    out = run_method(method=method, task=task, settings=settings, engine=engine,
+                     log_file=output / "solver.log",
+                     progress=Progress(label) if progress else None, say=progress)
+    problem, sol = out.discovery.problem, out.discovery.solution
+    eng = problem.engine
+    plan = out.plan
+    if plan.virtual_force:  # the paper's plan: its own rollout, with the virtual force
+        r = sol.evaluation.rollout
+        _, _, s = problem.split(sol.evaluation.x)
+    else:  # a physical plan: its rollout is its execution on the solving engine
+        r = rollout(eng, NoForce(), plan.u, steps_per_control=problem.spc)
+        s = np.zeros(0)
+    m = metrics(problem, r)
     N = task.num_control_steps
-    # Time split: a plain rollout, timed once, stands for the simulation share.
+    # Time split of discovery: a plain rollout, timed once, stands for the simulation share.
     t0 = time.perf_counter()
-    rollout(eng, problem.contact, u, p, steps_per_control=problem.spc)
+    rollout(eng, problem.contact, *problem.split(sol.evaluation.x)[:2],
+            steps_per_control=problem.spc)
     plain = time.perf_counter() - t0
     evals = problem.stats.evaluations
     sim_s = min(plain * evals, problem.stats.rollout_time_s)
+    h = settings.time_step_s
+    ex = execute(task=task, settings=settings, u=plan.u, x0=r.x[0], engines=ENGINES,
+                 virtual_impulse_Ns=float(h * np.nansum(r.gamma_sim)))
+    total = time.perf_counter() - t_start
+    own = ex[engine]
     summary = {
-        "contact_model": task.contact_model, "beta": task.beta, "solver": sol.solver,
-        "solver_status": sol.status, "solver_code": sol.solver_code,
+        "method": method, "contact_model": task.contact_model, "beta": task.beta,
+        "solver": sol.solver, "solver_status": sol.status, "solver_code": sol.solver_code,
         "solver_message": sol.solver_message, "success": sol.success,
-        "iterations": sol.iterations, "unstable_rollouts": problem.stats.unstable_rollouts,
-        "evaluations": evals, "solve_time_s": sol.solve_time_s,
+        "iterations": sol.iterations, "evaluations": evals,
+        "unstable_rollouts": problem.stats.unstable_rollouts,
+        "solve_time_s": sol.solve_time_s, "total_time_s": total,
+        "virtual_force": plan.virtual_force, "produced_by": out.produced_by,
+        "interrupted": out.interrupted,
         "phi0": float(r.phi_sim[0]), **m, "cost": sol.cost,
-        "task_success": m["position_error_m"] < SUCCESS_POSITION_ERROR_M,
+        "task_success": bool(own["finite"]
+                             and own["execution_error_m"] <= task.success_tolerance_m),
+        "paper_success": m["position_error_m"] < PAPER_SUCCESS_POSITION_ERROR_M,
+        "execution": ex,
+        "stages": out.stages_json(),
         "final_object_position_W": [float(v) for v in r.p_WO],
         "final_object_rpy": [float(v) for v in r.rpy_WO],
         "goal_position_W": [float(v) for v in problem.p_goal],
-        "max_constraint_violation": ev.violation,
+        "max_constraint_violation": sol.evaluation.violation,
         "time_share": {
             "simulation": sim_s / sol.solve_time_s,
             "derivatives": (problem.stats.rollout_time_s - sim_s) / sol.solve_time_s,
             "solver_and_python": 1 - problem.stats.rollout_time_s / sol.solve_time_s},
         "ms_per_evaluation": 1e3 * problem.stats.rollout_time_s / max(evals, 1),
     }
-    k = p if task.contact_model == "vscm" else np.full(N, np.nan)
-    gamma_param = p if task.contact_model == "cccm" else np.full(N, np.nan)
+    p = plan.p if plan.virtual_force else None
+    k = p if (p is not None and task.contact_model == "vscm") else np.full(N, np.nan)
+    gamma_param = p if (p is not None and task.contact_model == "cccm") else np.full(N, np.nan)
     hist = np.array(problem.stats.history, dtype=float).reshape(-1, 4)
     arrays = {
         "t": r.t, "x": r.x, "q": r.x[:, :14], "v": r.x[:, 14:], "phi_sim": r.phi_sim,
         "gamma_sim": r.gamma_sim, "t_ctrl": np.arange(N + 1) * task.control_period_s,
-        "x_ctrl": r.x_ctrl, "u": u, "gamma": r.gamma, "phi": r.phi, "k": k,
+        "x_ctrl": r.x_ctrl, "u": plan.u, "gamma": r.gamma, "phi": r.phi, "k": k,
         "gamma_decision": gamma_param, "s": s if s.size else np.full(N, np.nan),
         "v_WE": r.v_WE, "p_WE": r.p_WE, "cost_history": hist,
+        "u_discovery": problem.split(sol.evaluation.x)[0],
     }
     write_result(output, task=task, settings=settings, engine=engine, summary=summary,
                  arrays=arrays)

@@ -43,6 +43,48 @@ class SolverSettings:
 
 
 @dataclass
+class SearchSettings:
+    """Options of one cross-entropy search over u (``stages/search.py``)."""
+
+    # Samples per iteration (the current mean is always one of them).
+    samples: int = 48
+    # Best samples that define the next mean and spread.
+    elites: int = 8
+    # Iteration limit.
+    iterations: int = 60
+    # Initial standard deviation of each torque, as a fraction of its limit.
+    sigma_fraction: float = 0.1
+    # Smallest standard deviation, as a fraction of the limit (keeps the search alive).
+    sigma_min_fraction: float = 0.002
+    # Weight of the previous mean and spread in each update (0: the elites only).
+    smoothing: float = 0.3
+    # Stop when the best cost improved by less than 0.1 % over this many iterations
+    # (0: never).
+    stall_iterations: int = 20
+    # Seed of the sampler; equal seeds give equal searches.
+    seed: int = 0
+
+
+@dataclass
+class PhysicalSettings:
+    """The physical method's stages after discovery (``stages/``), virtual force off."""
+
+    # Engine of the reach and polish searches ("mujoco": about 3 ms a rollout, ten
+    # times cheaper than Drake's; "solving": the solve's own engine).
+    search_engine: str = "mujoco"
+    # Weight of the reach term sum_l phi_l^2 [1/m^2] of the reach stage.
+    reach_weight: float = 300.0
+    # The reach stage runs when the discovered plan, executed, never touches the cube.
+    reach: SearchSettings = field(default_factory=lambda: SearchSettings(iterations=40))
+    # The polish stage: the task cost only, on the search engine.
+    polish: SearchSettings = field(default_factory=SearchSettings)
+    # The robust stage: the worse of the two engines' costs (False: leave it out).
+    robust: bool = True
+    robust_search: SearchSettings = field(default_factory=lambda: SearchSettings(
+        iterations=30, sigma_fraction=0.03, stall_iterations=10))
+
+
+@dataclass
 class Settings:
     """How the task is simulated and solved."""
 
@@ -75,6 +117,8 @@ class Settings:
     apply_reaction_on_robot: bool = True
     # Options of the nonlinear program solver.
     solver: SolverSettings = field(default_factory=SolverSettings)
+    # The physical method's stages (solve --method physical).
+    physical: PhysicalSettings = field(default_factory=PhysicalSettings)
 
     def pair_friction(self, a: str, b: str) -> float:
         """Combined friction coefficient of two bodies ("robot", "object", "table")."""

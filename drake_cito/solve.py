@@ -179,10 +179,9 @@ def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
                     iterations=_iterations(cfg.solver, log_file), evaluation=ev)
 
 
-def metrics(problem: Problem, evaluation: Evaluation) -> dict:
-    """The paper's metrics: physical inaccuracy t_c sum_l gamma_l [N s], the final
-    position error of the cube's centre [m] and its orientation error [rad]."""
-    r = evaluation.rollout
+def metrics(problem: Problem, r) -> dict:
+    """The paper's metrics of a rollout r: physical inaccuracy t_c sum_l gamma_l [N s],
+    the final position error of the cube's centre [m] and its orientation error [rad]."""
     return {
         "physical_inaccuracy_Ns": float(problem.task.control_period_s * np.sum(r.gamma)),
         "position_error_m": float(np.linalg.norm(r.p_WO - problem.p_goal)),

@@ -91,6 +91,9 @@ class Task:
     stiffness_N: float = 100.0
     # Curvature constant c [N/m]: gamma = k exp(-(c/k) phi).
     curvature_c: float = 5e3
+    # A plan succeeds when its execution (virtual force off) in the solving engine ends
+    # with the cube's centre this close to the goal [m].
+    success_tolerance_m: float = 0.02
     # Paper weights for the CCCM program.
     cccm_weights: Weights = field(
         default_factory=lambda: Weights(w1=1e4, w2=1e4, w3=0.2, w4=0.2, w5=1e3))

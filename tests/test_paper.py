@@ -20,7 +20,7 @@ def _solve(engine_name, beta):
     settings = Settings()
     problem = Problem(task, settings, make_engine(engine_name, task, settings))
     sol = solve(problem)
-    return sol, metrics(problem, sol.evaluation)
+    return sol, metrics(problem, sol.evaluation.rollout)
 
 
 def test_vscm_beta7_on_mujoco_discovers_the_push():

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from drake_cito.contact.base import ContactModel
 from drake_cito.contact.cccm import Cccm
+from drake_cito.contact.off import NoForce
 from drake_cito.contact.scm import Scm
 from drake_cito.contact.vscm import Vscm
 
-__all__ = ["ContactModel", "Cccm", "Scm", "Vscm", "make_contact_model"]
+__all__ = ["ContactModel", "Cccm", "NoForce", "Scm", "Vscm", "make_contact_model"]
 
 
 def make_contact_model(task) -> ContactModel:

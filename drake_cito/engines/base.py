@@ -119,6 +119,30 @@ class Engine(ABC):
         dx_next/dgamma comes back as G.
         """
 
+    def execute(self, u: np.ndarray, *, steps_per_control: int,
+                x0: np.ndarray | None = None, data=None) -> dict:
+        """The plan u (N, 7) [N m] with the virtual force off (tau = u + C_hat).
+
+        Returns phi (N,) [m] and v_WE (N, 3) [m/s] at the end of each control step,
+        the final p_WO (3,) [m] and rpy_WO (3,) [rad]; NaN if the rollout diverged.
+        Engines may override this with a faster path of the same physics; data is
+        the override's per-thread scratch and is ignored here.
+        """
+        self.reset()
+        x = self.initial_state() if x0 is None else np.array(x0, dtype=float)
+        N = u.shape[0]
+        phi, v_WE = np.full(N, np.nan), np.full((N, 3), np.nan)
+        nan = {"phi": phi, "v_WE": v_WE, "p_WO": np.full(3, np.nan),
+               "rpy_WO": np.full(3, np.nan)}
+        for l in range(N):
+            for _ in range(steps_per_control):
+                x = self.step(x, u[l], lambda _phi: 0.0).x_next
+            if not np.all(np.isfinite(x)):
+                return nan
+            obs = self.observe(x)
+            phi[l], v_WE[l] = obs.phi, obs.v_WE
+        return {"phi": phi, "v_WE": v_WE, "p_WO": obs.p_WO, "rpy_WO": obs.rpy_WO}
+
     @abstractmethod
     def observe(self, x: np.ndarray, *, derivatives: bool = False) -> Observation:
         """The quantities the costs use at state x."""

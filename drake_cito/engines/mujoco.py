@@ -237,6 +237,44 @@ class MujocoEngine(Engine):
             out.x_next[:] = np.nan  # diverged: never a finite state
         return out
 
+    def execute(self, u: np.ndarray, *, steps_per_control: int,
+                x0: np.ndarray | None = None, data=None) -> dict:
+        """The plan u (N, 7) [N m] with the virtual force off, tau = u + C_hat: the
+        same physics as ``rollout`` with ``NoForce`` (the bias comes from MuJoCo's own
+        mj_step1, the torques are applied in mj_step2), without its Python per step.
+
+        Returns phi (N,) [m] and v_WE (N, 3) [m/s] at the end of each control step,
+        the final p_WO (3,) [m] and rpy_WO (3,) [rad], all NaN if the rollout diverged.
+        data: an MjData of this model to work in (for threads); default: the engine's.
+        """
+        m = self.model
+        d = mujoco.MjData(m) if data is None else data
+        mujoco.mj_resetData(m, d)
+        x = self.initial_state() if x0 is None else x0
+        self._set(d, x)
+        N = u.shape[0]
+        phi, v_WE = np.empty(N), np.empty((N, 3))
+        vel = np.zeros(6)
+        for l in range(N):
+            for _ in range(steps_per_control):
+                mujoco.mj_step1(m, d)
+                d.ctrl[:7] = u[l] + d.qfrc_bias[:7]
+                d.ctrl[7] = 0.0
+                mujoco.mj_step2(m, d)
+            if any(d.warning[w].number for w in _UNSTABLE):
+                nan = np.full(3, np.nan)
+                return {"phi": np.full(N, np.nan), "v_WE": np.full((N, 3), np.nan),
+                        "p_WO": nan, "rpy_WO": nan}
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_comVel(m, d)
+            phi[l] = np.linalg.norm(self._gap(d))
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self.ee_site, vel, 0)
+            v_WE[l] = vel[3:]
+        R = d.xmat[self.cube_body].reshape(3, 3)
+        return {"phi": phi, "v_WE": v_WE, "p_WO": d.xpos[self.cube_body].copy(),
+                "rpy_WO": rpy_from_matrix(R)}
+
     def _obs_vector(self, d, x):
         self._set(d, x)
         self._kinematics(d)
@@ -261,14 +299,26 @@ class MujocoEngine(Engine):
             obs.phi_x, obs.v_WE_x, obs.p_WO_x, obs.rpy_WO_x = J[0], J[4:7], J[7:10], J[10:13]
         return obs
 
+    def robot_cube_contact(self, x) -> tuple[bool, np.ndarray]:
+        """(whether a robot geometry penetrates the cube at x, the robot's contact force
+        on the cube (3,) in world [N]), from MuJoCo's constraint solve at x."""
+        m, d = self.model, self._scratch
+        self._set(d, x)
+        mujoco.mj_forward(m, d)
+        touching, f_W = False, np.zeros(3)
+        f_C = np.zeros(6)
+        for i, c in enumerate(d.contact[:d.ncon]):
+            g = (int(c.geom1), int(c.geom2))
+            if not (set(g) & self._cube_box
+                    and {int(m.geom_bodyid[j]) for j in g} & self._robot_bodies):
+                continue
+            touching = touching or c.dist < 0
+            mujoco.mj_contactForce(m, d, i, f_C)
+            # f_C is in the contact frame (rows of c.frame), acting on geom2 from geom1.
+            f = c.frame.reshape(3, 3).T @ f_C[:3]
+            f_W += f if g[1] in self._cube_box else -f
+        return touching, f_W
+
     def robot_touches_cube(self, x) -> bool:
         """Whether a robot geometry penetrates the cube at x (actual contact)."""
-        d = self._scratch
-        self._set(d, x)
-        mujoco.mj_forward(self.model, d)
-        for c in d.contact[:d.ncon]:
-            g = {int(c.geom1), int(c.geom2)}
-            bodies = {int(self.model.geom_bodyid[i]) for i in g}
-            if c.dist < 0 and g & self._cube_box and bodies & self._robot_bodies:
-                return True
-        return False
+        return self.robot_cube_contact(x)[0]

@@ -1,0 +1,82 @@
+"""Execution: a plan played as a robot would play it, the virtual force off.
+
+A robot has no lambda_c. What it can execute is tau = u + C_hat(q, qdot) with
+the engine's own contacts (no force on the cube, no reaction on the arm). This
+module replays a plan's controls that way in a Drake Simulator (the controller
+of ``replay.py`` with gamma = 0) and in MuJoCo, and reports what happened to
+the cube. It is the honest test of a plan: the optimizer's own rollout, with
+its virtual force, is not.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drake_cito.contact import NoForce
+from drake_cito.engines.base import object_pose_series
+from drake_cito.replay import drake_replay, mujoco_replay
+
+ENGINES = ("drake", "mujoco")
+#: The cube counts as moved once its centre is this far from where it started [m].
+MOVED_M = 1e-3
+
+
+def _summary(run: dict, goal: np.ndarray, h: float) -> dict:
+    x = run["x"]
+    if not np.all(np.isfinite(x)):
+        return {"finite": False, "execution_error_m": float("nan"),
+                "execution_orientation_error_rad": float("nan"),
+                "final_object_position_W": None, "final_object_rpy": None,
+                "first_contact_time_s": run["contact_time_s"],
+                "cube_moved_time_s": None, "contact_impulse_Ns": float("nan")}
+    pose = object_pose_series(x)
+    p, rpy = pose["p_WO"], pose["rpy_WO"]
+    moved = np.flatnonzero(np.linalg.norm(p - p[0], axis=1) > MOVED_M)
+    force = np.asarray(run["contact_force_W"])
+    return {
+        "finite": True,
+        "execution_error_m": float(np.linalg.norm(p[-1] - goal)),
+        "execution_orientation_error_rad": float(np.linalg.norm(rpy[-1])),
+        "final_object_position_W": [float(v) for v in p[-1]],
+        "final_object_rpy": [float(v) for v in rpy[-1]],
+        "first_contact_time_s": run["contact_time_s"],
+        # When the cube first moved (None: it never did) [s].
+        "cube_moved_time_s": float(run["t"][moved[0]]) if moved.size else None,
+        # The impulse real robot-cube contact delivered, h sum_k ||f_k|| [N s].
+        "contact_impulse_Ns": float(h * np.linalg.norm(force, axis=1).sum()),
+    }
+
+
+def execute(*, task, settings, u: np.ndarray, x0: np.ndarray,
+            engines=ENGINES, virtual_impulse_Ns: float | None = None) -> dict:
+    """Plays the controls u (N, 7) [N m] with the virtual force off from canonical
+    state x0 (27,) in each engine of `engines`.
+
+    Returns {engine: summary} with execution_error_m (cube centre to goal, m),
+    execution_orientation_error_rad, the final cube pose, first_contact_time_s
+    (first real robot-cube contact, None if never), cube_moved_time_s,
+    contact_impulse_Ns (real contact) and, if given, virtual_impulse_Ns (the
+    virtual force's impulse in the optimized rollout, for comparison).
+    """
+    bad = [e for e in engines if e not in ENGINES]
+    if bad:
+        raise ValueError(f"engines must be among {', '.join(ENGINES)}, got {bad}")
+    u = np.asarray(u, dtype=float)
+    if u.shape != (task.num_control_steps, 7):
+        raise ValueError(f"u must have shape ({task.num_control_steps}, 7), got {u.shape}")
+    goal = task.goal_position_W()
+    replays = {"drake": drake_replay, "mujoco": mujoco_replay}
+    out = {}
+    for name in engines:
+        run = replays[name](task, settings, u, None, np.asarray(x0, dtype=float),
+                            contact=NoForce())
+        out[name] = _summary(run, goal, settings.time_step_s)
+        if virtual_impulse_Ns is not None:
+            out[name]["virtual_impulse_Ns"] = float(virtual_impulse_Ns)
+    return out
+
+
+def contact_before_motion(summary: dict) -> bool:
+    """Whether the arm touched the cube before (or when) the cube started to move."""
+    t_c, t_m = summary.get("first_contact_time_s"), summary.get("cube_moved_time_s")
+    return t_c is not None and (t_m is None or t_c <= t_m + 1e-9)

@@ -1,0 +1,77 @@
+"""What every stage takes and gives: a plan in, a plan and a record out."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drake_cito.engines import make_engine
+
+
+@dataclass
+class Plan:
+    """Controls and, while a contact model still acts, its parameters.
+
+    u: (N, 7) torques [N m] on top of C_hat; p: (N,) the contact model's
+    parameter (k or gamma) or None; virtual_force: whether lambda_c acts in
+    this plan (False: the plan is meant to be executed as it is).
+    """
+
+    u: np.ndarray
+    p: np.ndarray | None = None
+    virtual_force: bool = True
+
+
+@dataclass
+class StageRecord:
+    """One stage's log entry (result.json "stages")."""
+
+    name: str
+    status: str            # converged, stalled, iteration_limit, interrupted, failed, skipped
+    time_s: float = 0.0    # wall-clock [s]
+    rollouts: int = 0      # rollouts (or cost evaluations) it ran
+    engines: list = field(default_factory=list)  # the engines its cost used
+    cost_before: float = float("nan")  # its own objective at the plan it was given
+    cost_after: float = float("nan")   # and at the plan it returned
+    # Execution errors of the plan it returned, per engine of its cost [m]
+    position_error_m: dict = field(default_factory=dict)
+    orientation_error_rad: dict = field(default_factory=dict)
+    note: str = ""
+
+
+class StageContext:
+    """The task, settings and engines shared by the stages of one solve.
+
+    Engines are built on first use and kept (a Drake engine takes about a second).
+    """
+
+    def __init__(self, *, task, settings, engine: str, progress: bool = True):
+        self.task, self.settings, self.engine_name = task, settings, engine
+        self.progress = progress
+        self._engines = {}
+
+    def engine(self, name: str):
+        if name not in self._engines:
+            self._engines[name] = make_engine(name, self.task, self.settings)
+        return self._engines[name]
+
+    def say(self, text: str) -> None:
+        if self.progress:
+            print(text, flush=True)
+
+
+class Stage(ABC):
+    """One optimization stage."""
+
+    #: Its name in logs and result.json.
+    name: str = ""
+
+    @abstractmethod
+    def run(self, plan: Plan, ctx: StageContext) -> tuple[Plan, StageRecord]:
+        """Improves the plan; never returns one worse under its own objective.
+
+        KeyboardInterrupt inside a stage ends it with status "interrupted" and the
+        best plan it had; the caller decides whether to go on.
+        """

@@ -1,0 +1,48 @@
+"""Discovery: the paper's program from zero torques (``program.py``, ``solve.py``)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drake_cito.program import Problem
+from drake_cito.stages.base import Plan, Stage, StageContext, StageRecord
+
+
+class Discovery(Stage):
+    """Solves the task's contact-model program; the contact model finds the push.
+
+    After run(), ``problem`` and ``solution`` hold the program and its outcome
+    (the paper's metrics come from them).
+    """
+
+    name = "discovery"
+
+    def __init__(self, *, log_file=None, progress=None):
+        self.log_file, self._progress = log_file, progress
+        self.problem = self.solution = None
+
+    def run(self, plan: Plan | None, ctx: StageContext) -> tuple[Plan, StageRecord]:
+        from drake_cito.solve import solve
+
+        engine = ctx.engine(ctx.engine_name)
+        guess = None
+        if plan is not None:  # a warm start: u, then p and zero slacks as the model needs
+            base = Problem(ctx.task, ctx.settings, engine)
+            guess = base.initial_guess.copy()
+            guess[:plan.u.size] = plan.u.ravel()
+            if plan.p is not None and base.contact.has_parameter:
+                guess[plan.u.size:base.nz] = plan.p
+        self.problem = Problem(ctx.task, ctx.settings, engine, progress=self._progress,
+                               initial_guess=guess)
+        self.solution = sol = solve(self.problem, log_file=self.log_file)
+        u, p, _ = self.problem.split(sol.evaluation.x)
+        r = sol.evaluation.rollout
+        record = StageRecord(
+            name=self.name, status=sol.status, time_s=sol.solve_time_s,
+            rollouts=self.problem.stats.evaluations, engines=[ctx.engine_name],
+            cost_before=float(self.problem.stats.history[0][2]), cost_after=sol.cost,
+            position_error_m={ctx.engine_name: float(np.linalg.norm(
+                r.p_WO - self.problem.p_goal))},
+            orientation_error_rad={ctx.engine_name: float(np.linalg.norm(r.rpy_WO))},
+            note="with the virtual force (the optimizer's rollout)")
+        return Plan(u=u.copy(), p=None if p is None else p.copy(), virtual_force=True), record

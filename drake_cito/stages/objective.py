@@ -1,0 +1,56 @@
+"""The cost of a plan as a robot would execute it: the virtual force off.
+
+    J(u) = w1 ||p_err / ||p_err,0|| ||^2 + w2 ||theta_err||^2
+           + (t_c / N) w3 sum_l ||xdot_l||^2 + w_reach sum_l phi_l^2
+
+with the paper's weights of the task's contact model, the rollout that of
+tau = u + C_hat and the engine's own contacts. w_reach [1/m^2] pulls the arm's
+candidate toward the cube's (a stage that must bring the arm into contact
+uses it; 0 elsewhere). Over several engines, the worse of them counts.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+
+class ExecutionObjective:
+    """J(u) on one or more engines; callable on a batch U (S, N, 7)."""
+
+    def __init__(self, task, settings, engines, *, reach_weight: float = 0.0):
+        if not engines:
+            raise ValueError("engines must name at least one engine")
+        self.task, self.engines = task, list(engines)
+        self.reach_weight = float(reach_weight)
+        self.w = task.weights()
+        self.spc = settings.steps_per_control(task.control_period_s)
+        self.goal = task.goal_position_W()
+        self.p0_norm = float(np.linalg.norm(self.goal - np.asarray(task.object_position_W)))
+        self._x0 = [e.initial_state() for e in self.engines]
+        self.rollouts = 0
+
+    def terms(self, u: np.ndarray, i: int = 0) -> dict:
+        """The cost's parts for one plan u (N, 7) on engine i (errors included)."""
+        r = self.engines[i].execute(np.asarray(u, dtype=float), steps_per_control=self.spc,
+                                    x0=self._x0[i])
+        self.rollouts += 1
+        if not np.all(np.isfinite(r["p_WO"])):
+            return {"cost": np.inf, "task_cost": np.inf, "reach": np.nan,
+                    "position_error_m": np.nan, "orientation_error_rad": np.nan}
+        w, a = self.w, self.task.control_period_s / self.task.num_control_steps
+        e = (r["p_WO"] - self.goal) / self.p0_norm
+        rpy = r["rpy_WO"]
+        task_cost = w.w1 * e @ e + w.w2 * rpy @ rpy + a * w.w3 * np.sum(r["v_WE"] ** 2)
+        reach = self.reach_weight * float(r["phi"] @ r["phi"])
+        return {"cost": float(task_cost + reach), "task_cost": float(task_cost),
+                "reach": reach,
+                "position_error_m": float(np.linalg.norm(r["p_WO"] - self.goal)),
+                "orientation_error_rad": float(np.linalg.norm(rpy))}
+
+    def cost(self, u: np.ndarray) -> float:
+        """The worse engine's cost of one plan u (N, 7)."""
+        return max(self.terms(u, i)["cost"] for i in range(len(self.engines)))
+
+    def __call__(self, U: np.ndarray) -> np.ndarray:
+        return np.array([self.cost(u) for u in np.asarray(U, dtype=float)])

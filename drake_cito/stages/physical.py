@@ -1,0 +1,98 @@
+"""The stages that hand the push from the virtual force to the arm.
+
+Each is a cross-entropy search over u with the virtual force off
+(``objective.ExecutionObjective``), warm-started from the plan before it:
+
+* reach: task cost + w_reach sum phi_l^2 on the search engine, run only when the
+  plan it is given never touches the cube when executed;
+* polish: the task cost alone on the search engine;
+* robust: the worse of both engines' task costs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drake_cito.stages.base import Plan, Stage, StageContext, StageRecord
+from drake_cito.stages.objective import ExecutionObjective
+from drake_cito.stages.search import cross_entropy
+from drake_cito.task import TORQUE_LIMITS_NM
+
+
+class SearchStage(Stage):
+    """A cross-entropy search on the named engines ("solving" is the solve's own)."""
+
+    def __init__(self, name: str, *, engines, search, reach_weight: float = 0.0):
+        self.name, self._engines, self.search = name, list(engines), search
+        self.reach_weight = float(reach_weight)
+
+    def engine_names(self, ctx: StageContext) -> list[str]:
+        names = [ctx.engine_name if e == "solving" else e for e in self._engines]
+        return list(dict.fromkeys(names))
+
+    def skip(self, plan: Plan, ctx: StageContext) -> str:
+        """A reason to leave the plan as it is, or "" to run."""
+        return ""
+
+    def run(self, plan: Plan, ctx: StageContext) -> tuple[Plan, StageRecord]:
+        names = self.engine_names(ctx)
+        reason = self.skip(plan, ctx)
+        if reason:
+            return plan, StageRecord(name=self.name, status="skipped", engines=names,
+                                     note=reason)
+        objective = ExecutionObjective(ctx.task, ctx.settings,
+                                       [ctx.engine(n) for n in names],
+                                       reach_weight=self.reach_weight)
+
+        def progress(it, elapsed, best):
+            if it % 10 == 0:
+                ctx.say(f"[{self.name} on {'+'.join(names)}] iteration {it:3d}  "
+                        f"{elapsed:6.1f} s  best cost {best:10.4f}")
+
+        res = cross_entropy(objective, plan.u, TORQUE_LIMITS_NM, settings=self.search,
+                            progress=progress)
+        terms = [objective.terms(res.u, i) for i in range(len(names))]
+        record = StageRecord(
+            name=self.name, status=res.status, time_s=res.time_s, rollouts=res.rollouts,
+            engines=names, cost_before=res.initial_cost, cost_after=res.cost,
+            position_error_m={n: t["position_error_m"] for n, t in zip(names, terms)},
+            orientation_error_rad={n: t["orientation_error_rad"] for n, t in zip(names, terms)})
+        return Plan(u=res.u, p=None, virtual_force=False), record
+
+
+class Reach(SearchStage):
+    """Brings the arm into contact; skipped when the plan already touches the cube."""
+
+    def skip(self, plan: Plan, ctx: StageContext) -> str:
+        name = self.engine_names(ctx)[0]
+        engine = ctx.engine(name)
+        spc = ctx.settings.steps_per_control(ctx.task.control_period_s)
+        if _touches(engine, plan.u, spc):
+            return f"the plan already touches the cube in {name}"
+        return ""
+
+
+def _touches(engine, u: np.ndarray, spc: int) -> bool:
+    """Whether the arm touches the cube when u is executed on the engine."""
+    from drake_cito.contact import NoForce
+    from drake_cito.rollout import rollout
+
+    r = rollout(engine, NoForce(), u, steps_per_control=spc)
+    if not r.finite:
+        return False
+    if engine.name == "mujoco":
+        return any(engine.robot_touches_cube(engine.from_canonical(x)) for x in r.x)
+    return any(("cube" in pair) for x in r.x for pair in engine.robot_contacts(x))
+
+
+def physical_stages(settings) -> list[Stage]:
+    """reach, polish and (unless settings.physical.robust is False) robust."""
+    cfg = settings.physical
+    search = "solving" if cfg.search_engine == "solving" else cfg.search_engine
+    stages = [Reach("reach", engines=[search], search=cfg.reach,
+                    reach_weight=cfg.reach_weight),
+              SearchStage("polish", engines=[search], search=cfg.polish)]
+    if cfg.robust:
+        stages.append(SearchStage("robust", engines=["solving", "drake", "mujoco"],
+                                  search=cfg.robust_search))
+    return stages

@@ -1,0 +1,85 @@
+"""A cross-entropy search over the controls u, for costs without useful gradients.
+
+Real contact makes the execution cost (virtual force off) piecewise smooth at
+best: SNOPT on its gradients jumps off contact. A sampling search needs only
+cost values, and a batch of rollouts is cheap (MuJoCo: milliseconds each).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drake_cito.settings import SearchSettings
+
+__all__ = ["SearchSettings", "SearchResult", "cross_entropy"]
+
+
+@dataclass
+class SearchResult:
+    """The best controls found and what it took."""
+
+    u: np.ndarray          # (N, 7) [N m]
+    cost: float
+    initial_cost: float
+    iterations: int
+    rollouts: int
+    time_s: float
+    status: str            # "converged" (spread collapsed), "stalled", "iteration_limit"
+                           # or "interrupted"
+    history: list = field(default_factory=list)  # (iteration, elapsed s, best cost)
+
+
+def cross_entropy(cost_batch, u0: np.ndarray, limits: np.ndarray, *,
+                  settings: SearchSettings, progress=None) -> SearchResult:
+    """Minimises cost_batch over u within |u| <= limits, starting around u0.
+
+    Args:
+      cost_batch: maps U (S, N, 7) to costs (S,); non-finite costs lose.
+      u0: (N, 7) starting controls [N m].
+      limits: (7,) torque limits [N m].
+      settings: the search options.
+      progress: called as progress(iteration, elapsed_s, best_cost) after each iteration.
+    """
+    u0 = np.asarray(u0, dtype=float)
+    lim = np.broadcast_to(np.asarray(limits, dtype=float), u0.shape)
+    if settings.elites < 1 or settings.elites > settings.samples:
+        raise ValueError("elites must be in 1 ... samples")
+    rng = np.random.default_rng(settings.seed)
+    t0 = time.perf_counter()
+    mean = np.clip(u0, -lim, lim)
+    sigma = settings.sigma_fraction * lim
+    sigma_min = settings.sigma_min_fraction * lim
+    best_u = mean.copy()
+    best = initial = float(np.nan_to_num(cost_batch(mean[None])[0], nan=np.inf))
+    rollouts, history, status, it = 1, [], "iteration_limit", 0
+    try:
+        for it in range(1, settings.iterations + 1):
+            eps = rng.standard_normal((settings.samples - 1, *mean.shape))
+            U = np.concatenate([mean[None], np.clip(mean + sigma * eps, -lim, lim)])
+            c = np.nan_to_num(np.asarray(cost_batch(U), dtype=float), nan=np.inf)
+            rollouts += len(U)
+            order = np.argsort(c, kind="stable")
+            if c[order[0]] < best:
+                best, best_u = float(c[order[0]]), U[order[0]].copy()
+            elite = U[order[:settings.elites]]
+            a = settings.smoothing
+            mean = a * mean + (1 - a) * elite.mean(axis=0)
+            sigma = np.maximum(a * sigma + (1 - a) * elite.std(axis=0), sigma_min)
+            history.append((it, time.perf_counter() - t0, best))
+            if progress is not None:
+                progress(it, time.perf_counter() - t0, best)
+            w = settings.stall_iterations
+            if w > 0 and len(history) > w and history[-1 - w][2] - best <= 1e-3 * abs(best):
+                status = "stalled"
+                break
+            if np.all(sigma <= sigma_min * (1 + 1e-12)):
+                status = "converged"
+                break
+    except KeyboardInterrupt:
+        status = "interrupted"
+    return SearchResult(u=best_u, cost=best, initial_cost=initial, iterations=it,
+                        rollouts=rollouts, time_s=time.perf_counter() - t0, status=status,
+                        history=history)
