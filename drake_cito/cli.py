@@ -79,14 +79,21 @@ def cmd_task(args) -> int:
     return 0
 
 
-def cmd_zero_torque(args) -> int:
-    import numpy as np
+def _load_checked(args):
+    """_load, then the start-in-collision check of `task` (and both scenes built)."""
+    from drake_cito.describe import describe
 
+    task, settings = _load(args)
+    describe(task, settings)
+    return task, settings
+
+
+def cmd_zero_torque(args) -> int:
     from drake_cito.contact import make_contact_model
     from drake_cito.engines import make_engine
     from drake_cito.rollout import rollout
 
-    task, settings = _load(args)
+    task, settings = _load_checked(args)
     contact = make_contact_model(task)
     u = np.zeros((task.num_control_steps, 7))
     p = np.full(task.num_control_steps, contact.parameter_initial())
@@ -125,12 +132,10 @@ def _solver_overrides(args, settings):
 
 
 def cmd_solve(args) -> int:
-    from drake_cito.describe import describe
     from drake_cito.run import run
 
-    task, settings = _load(args)
+    task, settings = _load_checked(args)  # rejects a q0 in collision before the solve
     settings = _solver_overrides(args, settings)
-    describe(task, settings)  # rejects a q0 in collision before the solve
     res = run(task=task, settings=settings, engine=args.engine, output=args.output,
               method=args.method)
     print(f"{task.contact_model} beta={task.beta:g} on {args.engine}, {args.method} method: "
@@ -173,7 +178,7 @@ def cmd_execute(args) -> int:
 def cmd_reproduce(args) -> int:
     from drake_cito.reproduce import reproduce
 
-    task, settings = _load(args)
+    task, settings = _load_checked(args)
     settings = _solver_overrides(args, settings)
     reproduce(engine=args.engine, output=args.output, settings=settings, task=task,
               workers=args.workers)
@@ -186,9 +191,14 @@ def cmd_compare(args) -> int:
 
     c = compare(Path(args.result), Path(args.output) if args.output else None)
     d, m = c["engines"]["drake"], c["engines"]["mujoco"]
-    print(f"replay gap {c['replay_gap_m']:.2e} m (Simulator vs optimizer rollout); engine gap "
-          f"{c['engine_gap_m'] * 1e3:.2f} mm; position error Drake {d['position_error_m']:.4f} m,"
-          f" MuJoCo {m['position_error_m']:.4f} m")
+    print(f"replay gap (Simulator vs optimizer rollout, whole trajectory): cube "
+          f"{c['replay_gap_m']:.2e} m at {c['replay_gap_time_s']:.2f} s, any state "
+          f"{c['replay_gap_state']:.2e} ({c['replay_gap_state_entry']} at "
+          f"{c['replay_gap_state_time_s']:.2f} s); engine gap {c['engine_gap_m'] * 1e3:.2f} mm; "
+          f"position error Drake {d['position_error_m']:.4f} m, MuJoCo "
+          f"{m['position_error_m']:.4f} m")
+    if c.get("execution"):
+        _print_execution(c["execution"])
     return 0
 
 

@@ -10,8 +10,35 @@ import numpy as np
 from drake_cito.engines.base import object_pose_series
 from drake_cito.engines.drake import DrakeEngine
 from drake_cito.replay import drake_replay, mujoco_replay
-from drake_cito.result import decision_parameter, load_result, plan_contact_model, write_text
+from drake_cito.result import (
+    atomic_write,
+    decision_parameter,
+    load_result,
+    plan_contact_model,
+    write_text,
+)
 from drake_cito.rollout import rollout
+
+
+#: Names of the canonical state's entries (engines/base.py), for the replay gap.
+STATE_NAMES = ([f"q{j}" for j in range(7)] + ["quat_w", "quat_x", "quat_y", "quat_z",
+               "p_x", "p_y", "p_z"] + [f"v{j}" for j in range(7)]
+               + ["w_x", "w_y", "w_z", "v_x", "v_y", "v_z"])
+
+
+def replay_gap(t: np.ndarray, x_a: np.ndarray, x_b: np.ndarray) -> dict:
+    """The largest gap between two state trajectories (K+1, 27), over every time and entry.
+
+    replay_gap_m: the cube centre's largest gap over time [m]; replay_gap_state: the
+    largest entry-wise gap of any state (rad, m, rad/s or m/s as the entry is), with
+    the entry's name and its time [s].
+    """
+    diff = np.abs(np.asarray(x_a) - np.asarray(x_b))
+    k, i = np.unravel_index(int(np.argmax(diff)), diff.shape)
+    cube = np.linalg.norm(np.asarray(x_a)[:, 11:14] - np.asarray(x_b)[:, 11:14], axis=1)
+    return {"replay_gap_m": float(cube.max()), "replay_gap_time_s": float(t[int(cube.argmax())]),
+            "replay_gap_state": float(diff[k, i]), "replay_gap_state_entry": STATE_NAMES[i],
+            "replay_gap_state_time_s": float(t[k])}
 
 
 def compare(result_dir: Path, output: Path | None = None) -> dict:
@@ -48,15 +75,16 @@ def compare(result_dir: Path, output: Path | None = None) -> dict:
           for name, run in runs.items()}
     comparison = {
         "result": str(result_dir), "contact_model": task.contact_model, "beta": task.beta,
-        "solved_on": info["engine"], "engines": engines,
-        "replay_gap_m": float(np.linalg.norm(dr["x"][-1, 11:14] - x_opt[-1, 11:14])),
+        "solved_on": info["engine"], "method": info.get("method", "paper"),
+        "engines": engines, "execution": info.get("execution"),
+        **replay_gap(dr["t"], dr["x"], x_opt),
         "engine_gap_m": float(np.linalg.norm(dr["x"][-1, 11:14] - mj["x"][-1, 11:14])),
         "max_end_effector_gap_m": float(np.linalg.norm(ee["drake"] - ee["mujoco"], axis=1).max()),
     }
     write_text(out / "comparison.json", json.dumps(comparison, indent=2) + "\n")
-    np.savez_compressed(out / "comparison.npz", t=dr["t"], x_drake=dr["x"], x_mujoco=mj["x"],
-                        contact_force_W=dr["contact_force_W"],
-                        contact_point_W=dr["contact_point_W"])
+    atomic_write(out / "comparison.npz", lambda f: np.savez_compressed(
+        f, t=dr["t"], x_drake=dr["x"], x_mujoco=mj["x"], contact_force_W=dr["contact_force_W"],
+        contact_point_W=dr["contact_point_W"], contact_force_mujoco_W=mj["contact_force_W"]))
     from drake_cito.plots import plot_engines
 
     plot_engines(dr["t"], {n: object_pose_series(r["x"]) for n, r in runs.items()}, goal,

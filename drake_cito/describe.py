@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_cito.engines.drake import DrakeEngine
+from drake_cito.engines import make_engine
 from drake_cito.settings import Settings
 from drake_cito.task import Task
 
@@ -14,7 +14,8 @@ def describe(task: Task, settings: Settings) -> dict:
 
     Raises ValueError when q0 puts the robot in contact with the cube or the table.
     """
-    engine = DrakeEngine(task, settings)
+    engine = make_engine("drake", task, settings)
+    make_engine("mujoco", task, settings)  # its scene must build too
     x = engine.nominal_state()
     contacts = engine.robot_contacts(x)
     if contacts:

@@ -11,14 +11,16 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from drake_cito.engines.base import object_pose_series  # noqa: E402
+from drake_cito.result import atomic_write  # noqa: E402
 
 
 def _save(fig, stem: Path) -> list[Path]:
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
     paths = [stem.with_suffix(".png"), stem.with_suffix(".pdf")]
-    for path in paths:
-        fig.savefig(path, dpi=120, bbox_inches="tight")
+    for path in paths:  # through a temporary file: never a half-written figure
+        atomic_write(path, lambda f, fmt=path.suffix[1:]: fig.savefig(
+            f, format=fmt, dpi=120, bbox_inches="tight"))
     plt.close(fig)
     return paths
 

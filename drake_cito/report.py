@@ -1,5 +1,9 @@
-"""One static HTML page (no network needed) with the tables, figures, engine
-comparisons and links to the recordings found under a directory."""
+"""One static HTML page (no network needed) of the results found under a directory.
+
+It leads with the results themselves: the execution table (each plan played with
+the virtual force off, in both engines), the outcome and the paper's metrics,
+the stages and times; then the reproduction tables, engine comparisons,
+figures and links to the recordings."""
 
 from __future__ import annotations
 
@@ -45,24 +49,89 @@ def _img(path: Path) -> str:
             "</figure>")
 
 
+def _fmt(v, spec=".4f"):
+    if v is None:
+        return "none"
+    if isinstance(v, (int, float)):
+        return format(v, spec)
+    return html.escape(str(v))
+
+
+def _row(cells) -> str:
+    return "<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>"
+
+
+def _results_section(results: list[tuple[Path, dict]], source: Path) -> list[str]:
+    parts = ["<h2>Execution: each plan played with the virtual force off</h2>",
+             "<table><tr><th>case</th><th>method</th><th>solved on</th>"
+             "<th>task success</th><th>execution error Drake / MuJoCo [m]</th>"
+             "<th>orientation error Drake / MuJoCo [rad]</th>"
+             "<th>first contact Drake / MuJoCo [s]</th>"
+             "<th>contact impulse Drake / MuJoCo [N s]</th>"
+             "<th>virtual impulse of the optimized rollout [N s]</th></tr>"]
+    for d, r in results:
+        ex = r.get("execution", {})
+        dr, mj = ex.get("drake", {}), ex.get("mujoco", {})
+
+        def pair(key, spec=".4f", a=dr, b=mj):
+            return f"{_fmt(a.get(key), spec)} / {_fmt(b.get(key), spec)}"
+
+        parts.append(_row([
+            html.escape(str(d.relative_to(source)) if d != source else d.name),
+            _fmt(r.get("method", "paper")), _fmt(r["engine"]), _fmt(r.get("task_success")),
+            pair("execution_error_m"), pair("execution_orientation_error_rad"),
+            pair("first_contact_time_s", ".2f"), pair("contact_impulse_Ns", ".3f"),
+            _fmt(dr.get("virtual_impulse_Ns", mj.get("virtual_impulse_Ns")), ".3f")]))
+    parts.append("</table>")
+    parts += ["<h2>Outcome and the paper's metrics (optimized rollout)</h2>",
+              "<table><tr><th>case</th><th>discovery status</th><th>success</th>"
+              "<th>plan from</th><th>position error [m]</th><th>orientation error [rad]</th>"
+              "<th>physical inaccuracy [N s]</th><th>discovery [s]</th><th>total [s]</th>"
+              "<th>stages (status, s)</th></tr>"]
+    for d, r in results:
+        stages = ", ".join(f"{html.escape(st['name'])} ({html.escape(st['status'])}, "
+                           f"{st['time_s']:.1f})" for st in r.get("stages", []))
+        parts.append(_row([
+            html.escape(str(d.relative_to(source)) if d != source else d.name),
+            _fmt(r["solver_status"]), _fmt(r["success"]), _fmt(r.get("produced_by")),
+            _fmt(r["position_error_m"]), _fmt(r["orientation_error_rad"]),
+            _fmt(r["physical_inaccuracy_Ns"]), _fmt(r["solve_time_s"], ".1f"),
+            _fmt(r.get("total_time_s", r["solve_time_s"]), ".1f"), stages]))
+    parts.append("</table>")
+    return parts
+
+
 def build_report(source: Path, output: Path) -> Path:
-    """Writes the report of everything under `source` (reproduce output) to `output`."""
+    """Writes the report of everything under `source` (one result or many) to `output`."""
     source, output = Path(source), Path(output)
     if not source.is_dir():
         raise ValueError(f"{source} is not a directory")
+    results = []
+    for f in sorted(source.rglob("result.json")):
+        try:
+            results.append((f.parent, json.loads(f.read_text())))
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise ValueError(f"{f} is not valid JSON") from None
+    tables = sorted(source.rglob("table.md"))
+    if not results and not tables:
+        raise ValueError(f"{source} holds no result (no result.json or table.md below it)")
     parts = ["<h1>drake_cito report</h1>"]
-    for table in sorted(source.rglob("table.md")):
+    if results:
+        parts += _results_section(results, source)
+    for table in tables:
         parts.append(_md_table_to_html(table.read_text()))
     comparisons = sorted(source.rglob("comparison.json"))
     if comparisons:
-        parts.append("<h2>Engine comparison</h2><table><tr><th>case</th><th>replay gap [m]</th>"
+        parts.append("<h2>Engine comparison (each plan as solved)</h2><table><tr><th>case</th>"
+                     "<th>replay gap [m] (at t [s])</th>"
                      "<th>engine gap [m]</th><th>largest end-effector gap [m]</th>"
                      "<th>first contact Drake / MuJoCo [s]</th></tr>")
         for f in comparisons:
             c = json.loads(f.read_text())
             e = c["engines"]
             parts.append(
-                f"<tr><td>{html.escape(f.parent.name)}</td><td>{c['replay_gap_m']:.2e}</td>"
+                f"<tr><td>{html.escape(f.parent.name)}</td><td>{c['replay_gap_m']:.2e} "
+                f"({_fmt(c.get('replay_gap_time_s'), '.2f')})</td>"
                 f"<td>{c['engine_gap_m']:.4f}</td><td>{c['max_end_effector_gap_m']:.4f}</td>"
                 f"<td>{e['drake']['first_contact_time_s']} / "
                 f"{e['mujoco']['first_contact_time_s']}</td></tr>")

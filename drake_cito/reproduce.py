@@ -67,31 +67,45 @@ def run_cases(*, engine: str, output: Path, settings: Settings, task: Task | Non
     return {(j[0].contact_model, j[0].beta): r for j, r in zip(jobs, results)}
 
 
-def findings(res: dict) -> list[tuple[str, bool, str]]:
-    """The paper's five findings, each (claim, held, evidence)."""
+def findings(res: dict) -> list[tuple[str, str, str]]:
+    """The paper's five findings, each (claim, "held" | "not held" | "vacuous", evidence).
+
+    A comparison "holds" only between models that pushed the cube (moved it at least
+    PUSH_DISCOVERED_M toward the goal): a model that did nothing has no physical
+    inaccuracy to speak of, and a finding that holds only through it is vacuous.
+    """
     def val(metric, model, beta):
         return res[(model, beta)][metric]
+
+    def verdict(held, pushed):
+        return "vacuous" if held and not pushed else ("held" if held else "not held")
 
     out = []
     moved = {key: r["final_object_position_W"][0] - (r["goal_position_W"][0] - 0.25)
              for key, r in res.items()}
-    held = all(m >= PUSH_DISCOVERED_M for m in moved.values())
-    out.append(("every model discovers a push from zero torques", held,
+    pushed = {key: m >= PUSH_DISCOVERED_M for key, m in moved.items()}
+    held = all(pushed.values())
+    out.append(("every model discovers a push from zero torques", verdict(held, True),
                 "cube moved " + ", ".join(f"{k[0]} b={k[1]:g}: {v:.3f} m"
                                          for k, v in sorted(moved.items()))))
     ok = {m: all(val("position_error_m", m, b) < 0.10 for b in BETAS) for m in MODELS}
     out.append(("VSCM is the only model with position error < 0.10 m for all beta",
-                ok["vscm"] and not ok["cccm"] and not ok["scm"],
+                verdict(ok["vscm"] and not ok["cccm"] and not ok["scm"], True),
                 ", ".join(f"{m}: {'all' if v else 'not all'}" for m, v in ok.items())))
     held = all(val("physical_inaccuracy_Ns", "cccm", b)
                <= min(val("physical_inaccuracy_Ns", m, b) for m in MODELS) for b in (6.0, 7.0))
-    out.append(("CCCM has the smallest physical inaccuracy for beta = 6 and 7", held, ""))
+    cccm_pushed = all(pushed[("cccm", b)] for b in (6.0, 7.0))
+    out.append(("CCCM has the smallest physical inaccuracy for beta = 6 and 7",
+                verdict(held, cccm_pushed),
+                "" if cccm_pushed else "CCCM did not push the cube in every one of these cases"))
     held = all(val("physical_inaccuracy_Ns", "vscm", b) < val("physical_inaccuracy_Ns", "scm", b)
                for b in BETAS)
-    out.append(("VSCM has less physical inaccuracy than SCM in every case", held, ""))
+    vscm_pushed = all(pushed[("vscm", b)] for b in BETAS)
+    out.append(("VSCM has less physical inaccuracy than SCM in every case",
+                verdict(held, vscm_pushed), ""))
     held = all(val("solve_time_s", "scm", b) <= min(val("solve_time_s", m, b) for m in MODELS)
                for b in (5.0, 7.0))
-    out.append(("SCM converges fastest except for beta = 6", held, ""))
+    out.append(("SCM converges fastest except for beta = 6", verdict(held, True), ""))
     return out
 
 
@@ -113,10 +127,24 @@ def tables(res: dict, engine: str) -> tuple[str, str]:
             phi0 = res[("vscm", b)]["phi0"]
             md.append(f"| {PAPER_PHI0[b]} | {b:g} | {phi0:.3f} | " + " | ".join(cells) + " |")
         md.append("")
+    md += ["## Execution error [m]: the plan played with the virtual force off, Drake / MuJoCo",
+           "", "| beta | " + " | ".join(f"{m.upper()} Drake | {m.upper()} MuJoCo"
+                                       for m in MODELS) + " |",
+           "|---" * (1 + 2 * len(MODELS)) + "|"]
+    for b in BETAS:
+        cells = []
+        for m in MODELS:
+            ex = res[(m, b)].get("execution", {})
+            for e in ("drake", "mujoco"):
+                err = ex.get(e, {}).get("execution_error_m", float("nan"))
+                cells.append(f"{err:.4g}")
+                rows.append(["execution_error_m", b, f"{m} {e}", "", err])
+        md.append(f"| {b:g} | " + " | ".join(cells) + " |")
+    md.append("")
     md += ["## The paper's findings", "", "| finding | held here | evidence |", "|---|---|---|"]
-    for claim, held, evidence in findings(res):
-        md.append(f"| {claim} | {'held' if held else 'not held'} | {evidence} |")
-        rows.append(["finding", "", claim, "", "held" if held else "not held"])
+    for claim, verdict, evidence in findings(res):
+        md.append(f"| {claim} | {verdict} | {evidence} |")
+        rows.append(["finding", "", claim, "", verdict])
     md.append("")
     buf = io.StringIO()
     w = csv.writer(buf)
@@ -127,7 +155,15 @@ def tables(res: dict, engine: str) -> tuple[str, str]:
 
 def reproduce(*, engine: str, output: Path, settings: Settings, task: Task | None = None,
               workers: int = 2) -> dict:
-    """Runs the nine cases and writes table.md and table.csv into `output`."""
+    """Runs the nine cases and writes table.md and table.csv into `output`.
+
+    Every beta's start is checked first (joint limits, collision): ValueError names it.
+    """
+    from drake_cito.describe import describe
+    from drake_cito.task import validate_task
+
+    for beta in BETAS:
+        describe(validate_task(dataclasses.replace(task or Task(), beta=beta)), settings)
     output = Path(output)
     output.mkdir(parents=True, exist_ok=True)
     res = run_cases(engine=engine, output=output, settings=settings, task=task,

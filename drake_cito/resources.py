@@ -29,3 +29,10 @@ def resolve(url: str) -> Path:
     if not path.is_file():
         raise FileNotFoundError(path)
     return path
+
+
+def link_names(url: str) -> list[str]:
+    """The <link> names of a URDF file."""
+    import xml.etree.ElementTree as ET
+
+    return [e.get("name") for e in ET.parse(resolve(url)).getroot().iter("link")]

@@ -27,7 +27,7 @@ RESULT_KEYS = ("contact_model", "beta", "engine", "solver", "solver_status", "su
                "orientation_error_rad", "physical_inaccuracy_Ns", "cost")
 
 
-def _atomic_write(path: Path, write) -> None:
+def atomic_write(path: Path, write) -> None:
     """Writes through a temporary file in the same folder, then renames it into place."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -42,7 +42,7 @@ def _atomic_write(path: Path, write) -> None:
 
 
 def write_text(path: Path, text: str) -> None:
-    _atomic_write(path, lambda f: f.write(text.encode()))
+    atomic_write(path, lambda f: f.write(text.encode()))
 
 
 def write_result(out_dir: Path, *, task: Task, settings: Settings, engine: str,
@@ -52,7 +52,7 @@ def write_result(out_dir: Path, *, task: Task, settings: Settings, engine: str,
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "task.yaml", dump_yaml(task))
     write_text(out / "settings.yaml", dump_yaml(settings))
-    _atomic_write(out / "trajectory.npz", lambda f: np.savez_compressed(f, **arrays))
+    atomic_write(out / "trajectory.npz", lambda f: np.savez_compressed(f, **arrays))
     info = {"task_version": TASK_VERSION, "drake_cito_version": __version__,
             "engine": engine, **summary}
     missing = [k for k in RESULT_KEYS if k not in info]
@@ -106,3 +106,7 @@ def decision_parameter(task, arrays, info=None):
     if task.contact_model == "cccm":
         return arrays["gamma_decision"]
     return None
+
+
+#: The name used before it became public (tests import it).
+_atomic_write = atomic_write

@@ -58,9 +58,20 @@ class SearchSettings:
     sigma_min_fraction: float = 0.002
     # Weight of the previous mean and spread in each update (0: the elites only).
     smoothing: float = 0.3
-    # Stop when the best cost improved by less than 0.1 % over this many iterations
-    # (0: never).
+    # "cem": the mean and spread follow the elites; "elitist": the mean is the best plan
+    # so far and the spread grows (x1.2) after an improving iteration, shrinks (x0.8)
+    # after one without, between sigma_min_fraction and sigma_fraction.
+    update: str = "cem"
+    # When the best cost improved by less than 0.1 % over this many iterations (0:
+    # never), restart around the best plan with the spread divided by restart_shrink,
+    # at most `restarts` times; then stop.
     stall_iterations: int = 20
+    restarts: int = 2
+    restart_shrink: float = 3.0
+    # Share of each sample's noise that is smooth in time (linear between `knots`
+    # evenly spaced control steps); the rest is independent per control step.
+    smooth_fraction: float = 0.5
+    knots: int = 5
     # Seed of the sampler; equal seeds give equal searches.
     seed: int = 0
 
@@ -74,14 +85,23 @@ class PhysicalSettings:
     search_engine: str = "mujoco"
     # Weight of the reach term sum_l phi_l^2 [1/m^2] of the reach stage.
     reach_weight: float = 300.0
-    # The reach stage runs when the discovered plan, executed, never touches the cube.
-    reach: SearchSettings = field(default_factory=lambda: SearchSettings(iterations=40))
+    # The reach stage: in the first start it runs only when the discovered plan, executed,
+    # never touches the cube; in later starts always.
+    reach: SearchSettings = field(default_factory=lambda: SearchSettings(
+        iterations=60, update="elitist", stall_iterations=20, restarts=0))
     # The polish stage: the task cost only, on the search engine.
-    polish: SearchSettings = field(default_factory=SearchSettings)
+    polish: SearchSettings = field(default_factory=lambda: SearchSettings(
+        iterations=100, update="elitist", stall_iterations=25, restarts=0))
+    # Independent starts of reach and polish (sampler seeds 0, 1, ...); the best polished
+    # plan goes on. A later start is left out once one meets the task's tolerances with
+    # this margin (a fraction of success_tolerance_m and orientation_tolerance_rad).
+    starts: int = 2
+    start_margin: float = 0.5
     # The robust stage: the worse of the two engines' costs (False: leave it out).
     robust: bool = True
     robust_search: SearchSettings = field(default_factory=lambda: SearchSettings(
-        iterations=30, sigma_fraction=0.03, stall_iterations=10))
+        iterations=25, sigma_fraction=0.03, update="elitist", stall_iterations=10,
+        restarts=0))
 
 
 @dataclass
@@ -110,11 +130,17 @@ class Settings:
     hunt_crossley_dissipation_s_per_m: float = 10.0
     # MuJoCo contact solref (time constant [s], damping ratio); timeconst >= 2 time steps.
     mujoco_solref: list[float] = field(default_factory=lambda: [0.02, 1.0])
+    # MuJoCo friction cone: "elliptic" (the Coulomb cone; a scripted push then ends within
+    # 3 mm of Drake's, against 17 mm with "pyramidal", MuJoCo's default) or "pyramidal".
+    mujoco_cone: str = "elliptic"
     # MuJoCo contact solimp (dmin, dmax, width [m], midpoint, power).
     mujoco_solimp: list[float] = field(default_factory=lambda: [0.9, 0.95, 0.001, 0.5, 2.0])
     # Apply the virtual force's reaction -J_c^T lambda_c to the robot (paper eq. 2 read
     # literally); False applies lambda_c to the cube only.
     apply_reaction_on_robot: bool = True
+    # Worker processes for batches of rollouts (0: one per available core; 1: none, all
+    # in this process). Results do not depend on it.
+    workers: int = 0
     # Options of the nonlinear program solver.
     solver: SolverSettings = field(default_factory=SolverSettings)
     # The physical method's stages (solve --method physical).
@@ -136,22 +162,83 @@ class Settings:
         return n
 
 
+def _check_search(name: str, s: SearchSettings) -> None:
+    from drake_cito.task import check_number
+
+    if not isinstance(s.samples, int) or s.samples < 2:
+        raise ValueError(f"{name}.samples must be an integer >= 2, got {s.samples!r}")
+    if not isinstance(s.elites, int) or not 1 <= s.elites <= s.samples:
+        raise ValueError(f"{name}.elites must be an integer in 1 ... samples, got {s.elites!r}")
+    for key in ("iterations", "stall_iterations", "seed"):
+        if not isinstance(getattr(s, key), int) or getattr(s, key) < 0:
+            raise ValueError(f"{name}.{key} must be an integer >= 0, got {getattr(s, key)!r}")
+    check_number(f"{name}.sigma_fraction", s.sigma_fraction, lo=0, lo_open=True)
+    check_number(f"{name}.sigma_min_fraction", s.sigma_min_fraction, lo=0, lo_open=True)
+    check_number(f"{name}.smoothing", s.smoothing, lo=0, hi=1, hi_open=True)
+    if s.update not in ("cem", "elitist"):
+        raise ValueError(f"{name}.update must be cem or elitist, got {s.update!r}")
+
+
+def _check_list(name: str, value, size: int) -> list:
+    from drake_cito.task import check_number
+
+    if not isinstance(value, (list, tuple)) or len(value) != size:
+        raise ValueError(f"{name} must be a list of {size} numbers, got {value!r}")
+    for i, v in enumerate(value):
+        check_number(f"{name}[{i}]", v)
+    return [float(v) for v in value]
+
+
 def validate_settings(settings: Settings) -> Settings:
-    """Checks the fields; raises ValueError naming the first bad one."""
-    if not (math.isfinite(settings.time_step_s) and settings.time_step_s > 0):
-        raise ValueError(f"time_step_s must be positive, got {settings.time_step_s}")
+    """Checks every field; raises ValueError naming the first bad one."""
+    from drake_cito.task import check_number
+
+    check_number("time_step_s", settings.time_step_s, lo=0, lo_open=True)
     if settings.discrete_contact_approximation not in ("sap", "lagged", "similar"):
-        raise ValueError("discrete_contact_approximation must be sap, lagged or similar")
+        raise ValueError("discrete_contact_approximation must be sap, lagged or similar, "
+                         f"got {settings.discrete_contact_approximation!r}")
     for name in ("friction_robot", "friction_object", "friction_table"):
-        if not getattr(settings, name) > 0:
-            raise ValueError(f"{name} must be > 0")
-    if len(settings.joint_armature_kg_m2) != 7 or min(settings.joint_armature_kg_m2) < 0:
-        raise ValueError("joint_armature_kg_m2 must be 7 numbers >= 0")
-    if settings.solver.solver not in SOLVERS:
-        raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, "
-                         f"got {settings.solver.solver!r}")
-    if settings.solver.max_iterations < 0:
-        raise ValueError("max_iterations must be >= 0")
+        check_number(name, getattr(settings, name), lo=0, lo_open=True)
+    armature = _check_list("joint_armature_kg_m2", settings.joint_armature_kg_m2, 7)
+    for i, a in enumerate(armature):
+        check_number(f"joint_armature_kg_m2[{i}]", a, lo=0)
+    check_number("point_contact_stiffness_N_per_m", settings.point_contact_stiffness_N_per_m,
+                 lo=0, lo_open=True)
+    check_number("hunt_crossley_dissipation_s_per_m",
+                 settings.hunt_crossley_dissipation_s_per_m, lo=0)
+    solref = _check_list("mujoco_solref", settings.mujoco_solref, 2)
+    check_number("mujoco_solref[0] (time constant)", solref[0], lo=0, lo_open=True)
+    check_number("mujoco_solref[1] (damping ratio)", solref[1], lo=0, lo_open=True)
+    if settings.mujoco_cone not in ("elliptic", "pyramidal"):
+        raise ValueError(f"mujoco_cone must be elliptic or pyramidal, got {settings.mujoco_cone!r}")
+    solimp = _check_list("mujoco_solimp", settings.mujoco_solimp, 5)
+    check_number("mujoco_solimp[0] (dmin)", solimp[0], lo=0, hi=1, lo_open=True, hi_open=True)
+    check_number("mujoco_solimp[1] (dmax)", solimp[1], lo=0, hi=1, lo_open=True, hi_open=True)
+    check_number("mujoco_solimp[2] (width)", solimp[2], lo=0, lo_open=True)
+    check_number("mujoco_solimp[3] (midpoint)", solimp[3], lo=0, hi=1)
+    check_number("mujoco_solimp[4] (power)", solimp[4], lo=1)
+    if not isinstance(settings.workers, int) or settings.workers < 0:
+        raise ValueError(f"workers must be an integer >= 0, got {settings.workers!r}")
+    cfg = settings.solver
+    if cfg.solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {cfg.solver!r}")
+    for key in ("max_iterations", "stall_evaluations"):
+        if not isinstance(getattr(cfg, key), int) or getattr(cfg, key) < 0:
+            raise ValueError(f"solver.{key} must be an integer >= 0, got {getattr(cfg, key)!r}")
+    check_number("solver.optimality_tolerance", cfg.optimality_tolerance, lo=0, lo_open=True)
+    check_number("solver.feasibility_tolerance", cfg.feasibility_tolerance, lo=0, lo_open=True)
+    check_number("solver.time_limit_s", cfg.time_limit_s, lo=0)
+    check_number("solver.stall_tolerance", cfg.stall_tolerance, lo=0)
+    ph = settings.physical
+    if ph.search_engine not in (*ENGINES, "solving"):
+        raise ValueError(f"physical.search_engine must be drake, mujoco or solving, "
+                         f"got {ph.search_engine!r}")
+    check_number("physical.reach_weight", ph.reach_weight, lo=0)
+    if not isinstance(ph.starts, int) or ph.starts < 1:
+        raise ValueError(f"physical.starts must be an integer >= 1, got {ph.starts!r}")
+    check_number("physical.start_margin", ph.start_margin, lo=0)
+    for key in ("reach", "polish", "robust_search"):
+        _check_search(f"physical.{key}", getattr(ph, key))
     return settings
 
 

@@ -141,9 +141,14 @@ def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
     """
     cfg = problem.settings.solver
     solver = make_solver(cfg.solver)
-    options = _options(problem, solver, log_file)
-    if log_file is not None and Path(log_file).exists():
-        Path(log_file).unlink()  # SNOPT appends to its print file
+    # The solver writes its print file as it goes: into a temporary name beside the
+    # log, renamed into place at the end, so log_file is never half-written.
+    tmp_log = None
+    if log_file is not None:
+        log_file = Path(log_file)
+        tmp_log = log_file.with_name(f".{log_file.name}.tmp")
+        tmp_log.unlink(missing_ok=True)  # SNOPT appends to its print file
+    options = _options(problem, solver, tmp_log)
     t0 = time.perf_counter()
     initial = problem.evaluate(problem.initial_guess)
     status, code, message, x = "interrupted", None, "", None
@@ -170,6 +175,8 @@ def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
         else:
             raise
     elapsed = time.perf_counter() - t0
+    if tmp_log is not None and tmp_log.exists():
+        tmp_log.replace(log_file)
     ev = _choose(problem, x, initial)
     if not np.isfinite(ev.cost) and status in SUCCESS_STATUSES:
         status = "numerical_error"
@@ -180,10 +187,21 @@ def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
 
 
 def metrics(problem: Problem, r) -> dict:
-    """The paper's metrics of a rollout r: physical inaccuracy t_c sum_l gamma_l [N s],
-    the final position error of the cube's centre [m] and its orientation error [rad]."""
+    """The paper's metrics of a rollout r.
+
+    physical_inaccuracy_Ns: the impulse of the virtual force acting from a distance,
+    h sum_k gamma_k over the simulation steps k whose start state has the arm apart
+    from the cube (no real robot-cube contact) [N s]; the paper writes it
+    t_c sum_l gamma_l over control steps. position_error_m: the cube centre's final
+    distance to the goal [m]; orientation_error_rad: the norm of its final
+    roll-pitch-yaw [rad].
+    """
+    engine, h = problem.engine, problem.engine.time_step
+    apart = np.array([np.all(np.isfinite(x)) and not engine.robot_touches_cube(
+        engine.from_canonical(x)) for x in r.x[:-1]])
+    gamma = np.nan_to_num(np.asarray(r.gamma_sim, dtype=float), nan=0.0)
     return {
-        "physical_inaccuracy_Ns": float(problem.task.control_period_s * np.sum(r.gamma)),
+        "physical_inaccuracy_Ns": float(h * np.sum(gamma * apart)),
         "position_error_m": float(np.linalg.norm(r.p_WO - problem.p_goal)),
         "orientation_error_rad": float(np.linalg.norm(r.rpy_WO)),
     }

@@ -13,7 +13,8 @@ import numpy as np
 
 from drake_cito.yaml_io import dump_yaml, load_dataclass
 
-__all__ = ["Task", "Weights", "Candidate", "load_task", "validate_task", "dump_yaml",
+__all__ = ["Task", "Weights", "Candidate", "load_task", "validate_task", "check_number",
+           "dump_yaml",
            "initial_configuration", "TASK_VERSION", "CONTACT_MODELS"]
 
 #: Bumped whenever a field's meaning changes; results record it.
@@ -94,6 +95,11 @@ class Task:
     # A plan succeeds when its execution (virtual force off) in the solving engine ends
     # with the cube's centre this close to the goal [m].
     success_tolerance_m: float = 0.02
+    # The execution error a plan should also stay within in the other engine [m]
+    # (the robust stage weighs the engines by these tolerances).
+    cross_engine_tolerance_m: float = 0.03
+    # The cube's final orientation error a good execution stays within [rad].
+    orientation_tolerance_rad: float = 0.05
     # Paper weights for the CCCM program.
     cccm_weights: Weights = field(
         default_factory=lambda: Weights(w1=1e4, w2=1e4, w3=0.2, w4=0.2, w5=1e3))
@@ -130,12 +136,38 @@ def initial_configuration(beta: float) -> np.ndarray:
 
 
 def _check_vector(name: str, value, size: int) -> None:
-    if len(value) != size or not all(math.isfinite(float(v)) for v in value):
+    try:
+        ok = len(value) == size and all(math.isfinite(float(v)) for v in value)
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
         raise ValueError(f"{name} must be {size} finite numbers, got {value!r}")
 
 
+def check_number(name: str, value, *, lo: float | None = None, hi: float | None = None,
+                 lo_open: bool = False, hi_open: bool = False) -> None:
+    """Raises ValueError naming `name` unless value is a finite number within the bounds."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    bad = not math.isfinite(v)
+    if lo is not None:
+        bad = bad or (v <= lo if lo_open else v < lo)
+    if hi is not None:
+        bad = bad or (v >= hi if hi_open else v > hi)
+    if bad:
+        lo_s = "" if lo is None else f"{'>' if lo_open else '>='} {lo:g}"
+        hi_s = "" if hi is None else f"{'<' if hi_open else '<='} {hi:g}"
+        rng = " and ".join(x for x in (lo_s, hi_s) if x)
+        raise ValueError(f"{name} must be a finite number{' ' + rng if rng else ''}, "
+                         f"got {value!r}")
+
+
 def validate_task(task: Task) -> Task:
-    """Checks a task's fields; raises ValueError naming the first bad one."""
+    """Checks every field of a task; raises ValueError naming the first bad one."""
+    from drake_cito import resources
+
     if task.version != TASK_VERSION:
         raise ValueError(
             f"version: this task has format version {task.version}; "
@@ -150,10 +182,10 @@ def validate_task(task: Task) -> Task:
         raise ValueError(
             f"beta={task.beta:g}: q0[{j}] = {q0[j]:.4f} rad is outside the limits "
             f"[{lo[j]}, {hi[j]}] of right_j{j}")
-    if not (math.isfinite(task.horizon_s) and task.horizon_s > 0):
-        raise ValueError(f"horizon_s must be positive, got {task.horizon_s}")
-    if task.num_control_steps < 1:
-        raise ValueError(f"num_control_steps must be >= 1, got {task.num_control_steps}")
+    check_number("horizon_s", task.horizon_s, lo=0, lo_open=True)
+    if not isinstance(task.num_control_steps, int) or task.num_control_steps < 1:
+        raise ValueError(f"num_control_steps must be an integer >= 1, "
+                         f"got {task.num_control_steps!r}")
     if task.contact_model not in CONTACT_MODELS:
         raise ValueError(
             f"contact_model must be one of {', '.join(CONTACT_MODELS)}, "
@@ -164,10 +196,26 @@ def validate_task(task: Task) -> Task:
     _check_vector("ee_candidate.p_FC", task.ee_candidate.p_FC, 3)
     _check_vector("object_candidate.p_FC", task.object_candidate.p_FC, 3)
     _check_vector("object_normal_O", task.object_normal_O, 3)
+    for name, url, frame in (
+            ("ee_candidate.frame", resources.SAWYER_URL, task.ee_candidate.frame),
+            ("object_candidate.frame", resources.CUBE_URL, task.object_candidate.frame)):
+        links = resources.link_names(url)
+        if frame not in links:
+            raise ValueError(f"{name} must name a link of {url.rsplit('/', 1)[-1]} "
+                             f"({', '.join(links)}), got {frame!r}")
     if abs(np.linalg.norm(task.object_normal_O) - 1.0) > 1e-9:
         raise ValueError("object_normal_O must be a unit vector")
-    if not (task.stiffness_N > 0 and task.curvature_c > 0):
-        raise ValueError("stiffness_N and curvature_c must be positive")
+    check_number("stiffness_N", task.stiffness_N, lo=0, lo_open=True)
+    check_number("curvature_c", task.curvature_c, lo=0, lo_open=True)
+    check_number("success_tolerance_m", task.success_tolerance_m, lo=0, lo_open=True)
+    check_number("cross_engine_tolerance_m", task.cross_engine_tolerance_m, lo=0,
+                 lo_open=True)
+    check_number("orientation_tolerance_rad", task.orientation_tolerance_rad, lo=0,
+                 lo_open=True)
+    for model in CONTACT_MODELS:
+        w = getattr(task, f"{model}_weights")
+        for key in ("w1", "w2", "w3", "w4", "w5"):
+            check_number(f"{model}_weights.{key}", getattr(w, key), lo=0)
     return task
 
 

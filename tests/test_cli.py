@@ -48,3 +48,61 @@ def test_start_in_collision(tmp_path):
     f.write_text("table_top_W: [1.0, 0.0, 0.15]\nobject_position_W: [0.979, 0.0, 0.2]\n")
     code, err = _run("task", "--task", str(f))
     assert code == 2 and "collision" in err and "Traceback" not in err
+
+
+_BAD_FILES = {
+    "unknown ee frame": ("task", "ee_candidate:\n  frame: no_such_link\n  p_FC: [0, 0, 0.035]\n",
+                         "ee_candidate.frame"),
+    "negative stiffness": ("settings", "point_contact_stiffness_N_per_m: -1\n",
+                           "point_contact_stiffness_N_per_m"),
+    "NaN armature": ("settings", "joint_armature_kg_m2: [.nan, 0.5, 0.3, 0.3, 0.1, 0.1, 0.1]\n",
+                     "joint_armature_kg_m2[0]"),
+    "short solref": ("settings", "mujoco_solref: [0.02]\n", "mujoco_solref"),
+    "short solimp": ("settings", "mujoco_solimp: [0.9, 0.95, 0.001]\n", "mujoco_solimp"),
+    "NaN time step": ("settings", "time_step_s: .nan\n", "time_step_s"),
+    "bad search": ("settings", "physical:\n  polish:\n    elites: 0\n", "physical.polish.elites"),
+    "NaN weight": ("task", "vscm_weights:\n  w1: .nan\n", "vscm_weights.w1"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(_BAD_FILES))
+def test_solve_rejects_bad_fields_with_one_line(tmp_path, capsys, case):
+    kind, text, field = _BAD_FILES[case]
+    f = tmp_path / f"{kind}.yaml"
+    f.write_text(text)
+    code = main(["solve", "--engine", "mujoco", f"--{kind}", str(f),
+                 "--output", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert field in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out" / "result.json").exists()
+
+
+def test_bad_field_from_a_subprocess_has_no_traceback(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("mujoco_solref: [0.02]\n")
+    code, err = _run("solve", "--engine", "mujoco", "--settings", str(f), "--output",
+                     str(tmp_path / "o"))
+    assert code == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("command", ["zero-torque", "solve", "reproduce"])
+def test_every_solving_command_checks_the_start(tmp_path, capsys, command):
+    f = tmp_path / "t.yaml"
+    f.write_text("table_top_W: [1.0, 0.0, 0.15]\nobject_position_W: [0.979, 0.0, 0.2]\n")
+    args = [command, "--task", str(f)]
+    if command != "zero-torque":
+        args += ["--output", str(tmp_path / "out")]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "collision" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("command", ["execute", "compare-engines", "plot", "record", "report"])
+def test_every_result_command_rejects_a_directory_without_a_result(tmp_path, capsys, command):
+    args = [command, "--from" if command == "report" else "--result", str(tmp_path)]
+    if command in ("record", "report"):
+        args += ["--output", str(tmp_path / "x.html")]
+    code = main(args)
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1

@@ -91,3 +91,132 @@ def test_rollout_derivatives_match_central_differences(engines, name):
     p = np.full(N, 40.0)
     _check_derivatives(engines[name], VSCM, u, p, rel=1e-4,
                        rng=rng)
+
+
+
+
+#: Absolute noise of central differences of whole rollouts in contact, per output and
+#: unit of z: while the cube slides its pitch stays near 3e-10 rad, and Drake's SAP
+#: leaves differences of +-4e-6 rad per unit over h = 1e-4 around a sensitivity of
+#: 1.5e-5 (physically nil). Errors count only beyond it.
+NOISE = {"phi": 1e-8, "v_WE": 1e-7, "p_WO": 1e-8, "rpy_WO": 1e-5}
+
+
+def _per_element_errors(engine, contact, u, p, *, h, directions, rng):
+    """Largest error of the forward sensitivities against central differences of whole
+    rollouts, element by element, per output: (|analytic - fd| - NOISE) relative to
+    that output's largest difference quotient."""
+    r = rollout(engine, contact, u, p, steps_per_control=SPC, derivatives=True)
+    z = np.concatenate([u.ravel(), p]) if contact.has_parameter else u.ravel()
+    worst = {}
+    for _ in range(directions):
+        dz = rng.standard_normal(z.size)
+        dz /= np.linalg.norm(dz)
+
+        def run(zz):
+            return rollout(engine, contact, zz[:7 * N].reshape(N, 7),
+                           zz[7 * N:] if contact.has_parameter else None,
+                           steps_per_control=SPC)
+
+        rp, rm = run(z + h * dz), run(z - h * dz)
+        for name in ("phi", "v_WE", "p_WO", "rpy_WO"):
+            fd = (getattr(rp, name) - getattr(rm, name)) / (2 * h)
+            an = getattr(r, "d" + name) @ dz
+            excess = max(0.0, float(np.abs(an - fd).max()) - NOISE[name])
+            worst[name] = max(worst.get(name, 0.0), excess / max(np.abs(fd).max(), 1e-12))
+    return worst, r
+
+
+def _arm_push():
+    u = np.zeros((N, 7))
+    u[:10, 1], u[:10, 3] = 4.0, -4.0
+    u[10:14, 1], u[10:14, 3] = -4.0, 4.0
+    return u
+
+
+@pytest.mark.parametrize("name", ["drake", "mujoco"])
+def test_derivatives_while_the_cube_slides_under_the_virtual_force(engines, name):
+    """A 0.7 N virtual force through the cube's centre for 0.4 s (above mu m g = 0.49 N)
+    slides the cube about 0.24 m on kinetic friction, then friction stops it (a longer
+    push would carry it off the table's edge) while the arm turns."""
+    u = np.zeros((N, 7))
+    u[:, 0] = 0.3
+    gamma = np.where(np.arange(N) < 8, 0.7, 0.0)
+    worst, r = _per_element_errors(engines[name], CCCM, u, gamma, h=1e-4,
+                                   directions=2, rng=np.random.default_rng(3))
+    assert r.p_WO[0] - r.x[0, 11] > 0.1  # it slid
+    assert np.abs(r.rpy_WO).max() < 0.1  # and did not tip
+    for out, err in worst.items():
+        assert err < 1e-3, (out, err)
+
+
+@pytest.mark.parametrize("name", ["drake", "mujoco"])
+def test_derivatives_while_the_arm_pushes_the_cube(engines, name):
+    """No virtual force: the arm reaches the cube at speed and pushes it through real
+    contact with friction.
+    Measured worst relative errors of phi, v_WE and p_WO: MuJoCo 1.2e-4, Drake 6e-5.
+
+    Where they disagree: in MuJoCo this push tips the cube onto its side (pitch reaches
+    pi/2, where roll-pitch-yaw is singular), and there the roll and yaw sensitivities
+    differ from central differences by 5 % (7.35 against 7.02 rad per unit of z); in
+    Drake the cube does not tip and rpy agrees to 1.3e-4. The tolerance of rpy_WO in
+    MuJoCo is set to show that, not to hide it."""
+    from drake_cito.contact import NoForce
+
+    worst, r = _per_element_errors(engines[name], NoForce(), _arm_push(), None, h=1e-6,
+                                   directions=2, rng=np.random.default_rng(4))
+    assert r.p_WO[0] - r.x[0, 11] > 0.08  # the arm moved it
+    for out in ("phi", "v_WE", "p_WO"):
+        assert worst[out] < 1e-3, (out, worst[out])
+    if name == "drake":
+        assert worst["rpy_WO"] < 1e-3
+    else:
+        assert abs(r.rpy_WO[1]) > 1.5  # tipped: near the singularity of roll-pitch-yaw
+        assert worst["rpy_WO"] < 0.1
+
+
+def test_mujoco_jump_correction_across_a_joint_limit(engines, monkeypatch):
+    """A state 5e-9 rad short of right_j6's limit, moving into it: mjd_transitionFD's step
+    (1e-8) crosses the limit's activation, so its raw differences jump like 1/eps. The
+    correction must remove the jump and give the slope of the branch the state moves
+    onto: the one of a state 2e-8 rad past the limit.
+
+    Where they disagree: the corrected Jacobian differs from that branch's by up to 0.95
+    (entries of order 25), against 1e6 and more without the correction. (Contacts did
+    not trigger the correction in any case we tried with the elliptic cone: strikes up
+    to 20 N m kept entries below its 1e4 threshold.)"""
+    import drake_cito.engines.mujoco as mj
+
+    e = engines["mujoco"]
+    lim = e.model.jnt_range[e.model.joint("right_j6").id][1]
+
+    def jacobian(off):
+        x = e.initial_state()
+        x[6], x[14 + 6] = lim - off, 5.0
+        return e.step(x, np.zeros(7), lambda _phi: 0.0, derivatives=True).A
+
+    active = jacobian(-2e-8)
+    corrected = jacobian(5e-9)
+    monkeypatch.setattr(mj, "JUMP_THRESHOLD", np.inf)  # the raw differences
+    raw = jacobian(5e-9)
+    assert np.abs(raw - active).max() > 1e6
+    assert np.abs(corrected - active).max() < 1.0
+
+
+def test_drake_cost_gradient_in_contact_matches_central_differences(engines):
+    """The paper's cost on Drake (VSCM parameters fixed at a small k, the arm pushing
+    through real contact): gradient against central differences along two directions."""
+    from drake_cito.program import Problem
+    from drake_cito.settings import Settings
+
+    task = Task(beta=7.0, contact_model="vscm")
+    problem = Problem(task, Settings(), engines["drake"])
+    x = np.concatenate([_arm_push().ravel(), np.full(N, 5.0)])
+    ev = problem.evaluate(x)
+    rng = np.random.default_rng(5)
+    for _ in range(2):
+        d = rng.standard_normal(x.size)
+        d /= np.linalg.norm(d)
+        h = 1e-6
+        fd = (problem.evaluate(x + h * d).cost - problem.evaluate(x - h * d).cost) / (2 * h)
+        assert ev.grad @ d == pytest.approx(fd, rel=1e-3, abs=1e-6)

@@ -89,7 +89,8 @@ def test_result_files_have_every_key_and_reload(tmp_path):
 
     task = Task(beta=7.0, contact_model="vscm")
     settings = Settings(solver=SolverSettings(max_iterations=2))
-    run(task=task, settings=settings, engine="mujoco", output=tmp_path, progress=False)
+    run(task=task, settings=settings, engine="mujoco", output=tmp_path, method="paper",
+        progress=False)
     info = json.loads((tmp_path / "result.json").read_text())
     assert all(k in info for k in RESULT_KEYS)
     assert load_task(tmp_path / "task.yaml") == task
@@ -187,7 +188,8 @@ def test_ctrl_c_during_a_solve_writes_the_best_iterate(tmp_path):
          "7", "--engine", "mujoco", "--output", str(out)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
-    while time.time() < deadline and not (out / "solver.log").exists():
+    # SNOPT's print file grows under a temporary name while discovery runs.
+    while time.time() < deadline and not (out / ".solver.log.tmp").exists():
         time.sleep(0.2)
     time.sleep(1.5)
     proc.send_signal(signal.SIGINT)
@@ -195,6 +197,8 @@ def test_ctrl_c_during_a_solve_writes_the_best_iterate(tmp_path):
     assert proc.returncode == 130, err
     info = json.loads((out / "result.json").read_text())
     assert info["solver_status"] == "interrupted" and info["success"] is False
+    assert info["interrupted"] is True and info["produced_by"] == "discovery"
+    assert (out / "solver.log").is_file()  # renamed into place, complete
     hist = np.load(out / "trajectory.npz")["cost_history"]
     assert info["cost"] == pytest.approx(np.nanmin(hist[:, 2]))  # the best iterate
     assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
@@ -280,7 +284,7 @@ def test_two_identical_solves_give_identical_files(tmp_path):
     settings = Settings(solver=SolverSettings(max_iterations=4))
     infos, arrays = [], []
     for name in ("a", "b"):
-        run(task=task, settings=settings, engine="mujoco", output=tmp_path / name,
+        run(task=task, settings=settings, engine="mujoco", output=tmp_path / name, method="paper",
             progress=False)
         info, arr, _, _ = load_result(tmp_path / name)
         infos.append(info)

@@ -18,7 +18,7 @@ def solved(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("vscm7")
     settings = Settings(solver=SolverSettings(max_iterations=3))
-    run(task=Task(beta=7.0, contact_model="vscm"), settings=settings, engine="drake",
+    run(task=Task(beta=7.0, contact_model="vscm"), settings=settings, engine="drake", method="paper",
         output=out, progress=False)
     return out
 
@@ -48,11 +48,18 @@ def test_recording_is_self_contained_html(solved, tmp_path):
 def test_plots_and_report(solved, tmp_path):
     from drake_cito.cli import main
 
-    assert main(["plot", "--result", str(solved), "--output", str(tmp_path)]) == 0
+    case = tmp_path / "case"
+    shutil.copytree(solved, case)
+    assert main(["plot", "--result", str(case)]) == 0
     for stem in ("forces", "cube_pose", "cost", "fig2_gamma_vs_phi"):
-        assert (tmp_path / f"{stem}.png").is_file() and (tmp_path / f"{stem}.pdf").is_file()
+        assert (case / f"{stem}.png").is_file() and (case / f"{stem}.pdf").is_file()
+    assert not [p for p in case.iterdir() if p.name.endswith(".tmp")]
     assert main(["report", "--from", str(tmp_path), "--output", str(tmp_path / "r.html")]) == 0
-    assert "data:image/png;base64" in (tmp_path / "r.html").read_text()
+    page = (tmp_path / "r.html").read_text()
+    assert "data:image/png;base64" in page
+    # It leads with the result: the execution table comes before any figure.
+    assert page.index("Execution") < page.index("data:image/png")
+    assert "execution error Drake / MuJoCo" in page
 
 
 def _cli(*args):

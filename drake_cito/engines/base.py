@@ -123,7 +123,8 @@ class Engine(ABC):
                 x0: np.ndarray | None = None, data=None) -> dict:
         """The plan u (N, 7) [N m] with the virtual force off (tau = u + C_hat).
 
-        Returns phi (N,) [m] and v_WE (N, 3) [m/s] at the end of each control step,
+        Returns phi (N,) [m], p_WE (N, 3) [m] and v_WE (N, 3) [m/s] at the end of each
+        control step,
         the final p_WO (3,) [m] and rpy_WO (3,) [rad]; NaN if the rollout diverged.
         Engines may override this with a faster path of the same physics; data is
         the override's per-thread scratch and is ignored here.
@@ -131,8 +132,8 @@ class Engine(ABC):
         self.reset()
         x = self.initial_state() if x0 is None else np.array(x0, dtype=float)
         N = u.shape[0]
-        phi, v_WE = np.full(N, np.nan), np.full((N, 3), np.nan)
-        nan = {"phi": phi, "v_WE": v_WE, "p_WO": np.full(3, np.nan),
+        phi, v_WE, p_WE = np.full(N, np.nan), np.full((N, 3), np.nan), np.full((N, 3), np.nan)
+        nan = {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "p_WO": np.full(3, np.nan),
                "rpy_WO": np.full(3, np.nan)}
         for l in range(N):
             for _ in range(steps_per_control):
@@ -140,8 +141,12 @@ class Engine(ABC):
             if not np.all(np.isfinite(x)):
                 return nan
             obs = self.observe(x)
-            phi[l], v_WE[l] = obs.phi, obs.v_WE
-        return {"phi": phi, "v_WE": v_WE, "p_WO": obs.p_WO, "rpy_WO": obs.rpy_WO}
+            phi[l], v_WE[l], p_WE[l] = obs.phi, obs.v_WE, obs.p_WE
+        return {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "p_WO": obs.p_WO, "rpy_WO": obs.rpy_WO}
+
+    @abstractmethod
+    def robot_touches_cube(self, x: np.ndarray) -> bool:
+        """Whether a robot geometry is in contact with the cube at state x."""
 
     @abstractmethod
     def observe(self, x: np.ndarray, *, derivatives: bool = False) -> Observation:

@@ -169,6 +169,10 @@ class DrakeEngine(Engine):
         f[:7] = f[:7] + u + bias[:7]
         return f
 
+    def robot_touches_cube(self, x) -> bool:
+        """Whether a robot geometry penetrates the cube at x (actual contact)."""
+        return any(other == "cube" for _, other in self.robot_contacts(x))
+
     def robot_contacts(self, x) -> list[tuple[str, str]]:
         """Robot geometry contacts at x, as (robot body, other body) names."""
         s = self._double

@@ -243,7 +243,8 @@ class MujocoEngine(Engine):
         same physics as ``rollout`` with ``NoForce`` (the bias comes from MuJoCo's own
         mj_step1, the torques are applied in mj_step2), without its Python per step.
 
-        Returns phi (N,) [m] and v_WE (N, 3) [m/s] at the end of each control step,
+        Returns phi (N,) [m], p_WE (N, 3) [m] and v_WE (N, 3) [m/s] at the end of each
+        control step,
         the final p_WO (3,) [m] and rpy_WO (3,) [rad], all NaN if the rollout diverged.
         data: an MjData of this model to work in (for threads); default: the engine's.
         """
@@ -253,7 +254,7 @@ class MujocoEngine(Engine):
         x = self.initial_state() if x0 is None else x0
         self._set(d, x)
         N = u.shape[0]
-        phi, v_WE = np.empty(N), np.empty((N, 3))
+        phi, v_WE, p_WE = np.empty(N), np.empty((N, 3)), np.empty((N, 3))
         vel = np.zeros(6)
         for l in range(N):
             for _ in range(steps_per_control):
@@ -264,15 +265,16 @@ class MujocoEngine(Engine):
             if any(d.warning[w].number for w in _UNSTABLE):
                 nan = np.full(3, np.nan)
                 return {"phi": np.full(N, np.nan), "v_WE": np.full((N, 3), np.nan),
-                        "p_WO": nan, "rpy_WO": nan}
+                        "p_WE": np.full((N, 3), np.nan), "p_WO": nan, "rpy_WO": nan}
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
             mujoco.mj_comVel(m, d)
             phi[l] = np.linalg.norm(self._gap(d))
+            p_WE[l] = d.site_xpos[self.ee_site]
             mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self.ee_site, vel, 0)
             v_WE[l] = vel[3:]
         R = d.xmat[self.cube_body].reshape(3, 3)
-        return {"phi": phi, "v_WE": v_WE, "p_WO": d.xpos[self.cube_body].copy(),
+        return {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "p_WO": d.xpos[self.cube_body].copy(),
                 "rpy_WO": rpy_from_matrix(R)}
 
     def _obs_vector(self, d, x):

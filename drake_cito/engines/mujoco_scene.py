@@ -55,6 +55,8 @@ def build_model(task: Task, settings: Settings) -> mujoco.MjModel:
     # No silent reset to qpos0 on divergence: the engine reads d.warning after each step
     # and reports a diverged step as non-finite.
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
+    spec.option.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if settings.mujoco_cone == "elliptic"
+                        else mujoco.mjtCone.mjCONE_PYRAMIDAL)
 
     cube_spec = mujoco.MjSpec.from_file(str(models.resolve(models.CUBE_URL)))
     table_spec = mujoco.MjSpec.from_file(str(models.resolve(models.TABLE_URL)))

@@ -39,6 +39,7 @@ class StageRecord:
     position_error_m: dict = field(default_factory=dict)
     orientation_error_rad: dict = field(default_factory=dict)
     note: str = ""
+    start: int | None = None  # which start (sampler seed) of the physical method, if any
 
 
 class StageContext:
@@ -51,11 +52,29 @@ class StageContext:
         self.task, self.settings, self.engine_name = task, settings, engine
         self.progress = progress
         self._engines = {}
+        self._pool = None
 
     def engine(self, name: str):
         if name not in self._engines:
             self._engines[name] = make_engine(name, self.task, self.settings)
         return self._engines[name]
+
+    def pool(self):
+        """The worker pool for batches of rollouts, or None (Settings.workers = 1, or one
+        core). Started on first use; close() ends it."""
+        from drake_cito.stages.pool import RolloutPool, available_cores
+
+        workers = self.settings.workers or available_cores()
+        if workers < 2:
+            return None
+        if self._pool is None:
+            self._pool = RolloutPool(self.task, self.settings, workers)
+        return self._pool
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.close()
+            self._pool = None
 
     def say(self, text: str) -> None:
         if self.progress:

@@ -6,7 +6,9 @@
 with the paper's weights of the task's contact model, the rollout that of
 tau = u + C_hat and the engine's own contacts. w_reach [1/m^2] pulls the arm's
 candidate toward the cube's (a stage that must bring the arm into contact
-uses it; 0 elsewhere). Over several engines, the worse of them counts.
+uses it; 0 elsewhere). Over several engines the worse of them counts, each
+engine's J divided by its tolerance weight (J grows like the square of the
+errors, so a weight (t_e / t_solving)^2 asks for errors within t_e there).
 """
 
 from __future__ import annotations
@@ -18,11 +20,17 @@ import numpy as np
 class ExecutionObjective:
     """J(u) on one or more engines; callable on a batch U (S, N, 7)."""
 
-    def __init__(self, task, settings, engines, *, reach_weight: float = 0.0):
+    def __init__(self, task, settings, engines, *, reach_weight: float = 0.0,
+                 tolerance_weights=None, pool=None):
+        """engines: Engine objects; tolerance_weights: one per engine (default 1);
+        pool: a RolloutPool that runs batches in worker processes (default: here)."""
         if not engines:
             raise ValueError("engines must name at least one engine")
         self.task, self.engines = task, list(engines)
         self.reach_weight = float(reach_weight)
+        self.tolerance_weights = np.ones(len(self.engines)) if tolerance_weights is None \
+            else np.asarray(tolerance_weights, dtype=float)
+        self.pool = pool
         self.w = task.weights()
         self.spc = settings.steps_per_control(task.control_period_s)
         self.goal = task.goal_position_W()
@@ -35,6 +43,9 @@ class ExecutionObjective:
         r = self.engines[i].execute(np.asarray(u, dtype=float), steps_per_control=self.spc,
                                     x0=self._x0[i])
         self.rollouts += 1
+        return self._terms(r)
+
+    def _terms(self, r: dict) -> dict:
         if not np.all(np.isfinite(r["p_WO"])):
             return {"cost": np.inf, "task_cost": np.inf, "reach": np.nan,
                     "position_error_m": np.nan, "orientation_error_rad": np.nan}
@@ -49,8 +60,19 @@ class ExecutionObjective:
                 "orientation_error_rad": float(np.linalg.norm(rpy))}
 
     def cost(self, u: np.ndarray) -> float:
-        """The worse engine's cost of one plan u (N, 7)."""
-        return max(self.terms(u, i)["cost"] for i in range(len(self.engines)))
+        """The cost of one plan u (N, 7): the worst weighted engine's."""
+        return float(self(np.asarray(u, dtype=float)[None])[0])
 
     def __call__(self, U: np.ndarray) -> np.ndarray:
-        return np.array([self.cost(u) for u in np.asarray(U, dtype=float)])
+        """Costs (S,) of a batch of plans U (S, N, 7)."""
+        U = np.asarray(U, dtype=float)
+        costs = np.full((len(self.engines), len(U)), -np.inf)
+        for i, engine in enumerate(self.engines):
+            if self.pool is not None:
+                runs = self.pool.execute(engine.name, U, steps_per_control=self.spc)
+            else:
+                runs = [engine.execute(u, steps_per_control=self.spc, x0=self._x0[i])
+                        for u in U]
+            self.rollouts += len(U)
+            costs[i] = [self._terms(r)["cost"] for r in runs]
+        return np.max(costs / self.tolerance_weights[:, None], axis=0)

@@ -6,10 +6,13 @@ Each is a cross-entropy search over u with the virtual force off
 * reach: task cost + w_reach sum phi_l^2 on the search engine, run only when the
   plan it is given never touches the cube when executed;
 * polish: the task cost alone on the search engine;
-* robust: the worse of both engines' task costs.
+* robust: the worse of both engines' task costs, each weighed by its tolerance
+  (success_tolerance_m in the solving engine, cross_engine_tolerance_m in the other).
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
@@ -40,9 +43,13 @@ class SearchStage(Stage):
         if reason:
             return plan, StageRecord(name=self.name, status="skipped", engines=names,
                                      note=reason)
-        objective = ExecutionObjective(ctx.task, ctx.settings,
-                                       [ctx.engine(n) for n in names],
-                                       reach_weight=self.reach_weight)
+        task = ctx.task
+        weights = [1.0 if n == ctx.engine_name else
+                   (task.cross_engine_tolerance_m / task.success_tolerance_m) ** 2
+                   for n in names]
+        objective = ExecutionObjective(task, ctx.settings, [ctx.engine(n) for n in names],
+                                       reach_weight=self.reach_weight,
+                                       tolerance_weights=weights, pool=ctx.pool())
 
         def progress(it, elapsed, best):
             if it % 10 == 0:
@@ -61,9 +68,14 @@ class SearchStage(Stage):
 
 
 class Reach(SearchStage):
-    """Brings the arm into contact; skipped when the plan already touches the cube."""
+    """Brings the arm into contact; unless `always`, skipped when the plan already
+    touches the cube."""
+
+    always = False
 
     def skip(self, plan: Plan, ctx: StageContext) -> str:
+        if self.always:
+            return ""
         name = self.engine_names(ctx)[0]
         engine = ctx.engine(name)
         spc = ctx.settings.steps_per_control(ctx.task.control_period_s)
@@ -80,19 +92,22 @@ def _touches(engine, u: np.ndarray, spc: int) -> bool:
     r = rollout(engine, NoForce(), u, steps_per_control=spc)
     if not r.finite:
         return False
-    if engine.name == "mujoco":
-        return any(engine.robot_touches_cube(engine.from_canonical(x)) for x in r.x)
-    return any(("cube" in pair) for x in r.x for pair in engine.robot_contacts(x))
+    return any(engine.robot_touches_cube(engine.from_canonical(x)) for x in r.x)
 
 
-def physical_stages(settings) -> list[Stage]:
-    """reach, polish and (unless settings.physical.robust is False) robust."""
+def search_stages(settings, seed: int) -> list[SearchStage]:
+    """reach and polish with the given sampler seed, on the search engine; from the
+    second start (seed >= 1) on, reach always runs."""
     cfg = settings.physical
-    search = "solving" if cfg.search_engine == "solving" else cfg.search_engine
-    stages = [Reach("reach", engines=[search], search=cfg.reach,
-                    reach_weight=cfg.reach_weight),
-              SearchStage("polish", engines=[search], search=cfg.polish)]
-    if cfg.robust:
-        stages.append(SearchStage("robust", engines=["solving", "drake", "mujoco"],
-                                  search=cfg.robust_search))
-    return stages
+    search = cfg.search_engine
+    reach = Reach("reach", engines=[search], search=replace(cfg.reach, seed=seed),
+                  reach_weight=cfg.reach_weight)
+    reach.always = seed >= 1
+    return [reach,
+            SearchStage("polish", engines=[search], search=replace(cfg.polish, seed=seed))]
+
+
+def robust_stage(settings) -> SearchStage:
+    """The worse of both engines' costs."""
+    return SearchStage("robust", engines=["solving", "drake", "mujoco"],
+                       search=settings.physical.robust_search)

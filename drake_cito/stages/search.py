@@ -27,8 +27,8 @@ class SearchResult:
     iterations: int
     rollouts: int
     time_s: float
-    status: str            # "converged" (spread collapsed), "stalled", "iteration_limit"
-                           # or "interrupted"
+    status: str            # "stalled" (no progress after the last restart),
+                           # "iteration_limit" or "interrupted"
     history: list = field(default_factory=list)  # (iteration, elapsed s, best cost)
 
 
@@ -48,36 +48,51 @@ def cross_entropy(cost_batch, u0: np.ndarray, limits: np.ndarray, *,
     if settings.elites < 1 or settings.elites > settings.samples:
         raise ValueError("elites must be in 1 ... samples")
     rng = np.random.default_rng(settings.seed)
+    N = u0.shape[0]
+    knots = max(2, min(settings.knots, N))
+    # Linear interpolation from the knots to the N control steps, (N, knots).
+    basis = np.array([np.interp(np.arange(N), np.linspace(0, N - 1, knots), row)
+                      for row in np.eye(knots)]).T
+    a_s = float(np.clip(settings.smooth_fraction, 0.0, 1.0))
     t0 = time.perf_counter()
     mean = np.clip(u0, -lim, lim)
-    sigma = settings.sigma_fraction * lim
-    sigma_min = settings.sigma_min_fraction * lim
+    sigma0 = settings.sigma_fraction * lim
+    sigma, sigma_min = sigma0.copy(), settings.sigma_min_fraction * lim
     best_u = mean.copy()
     best = initial = float(np.nan_to_num(cost_batch(mean[None])[0], nan=np.inf))
-    rollouts, history, status, it = 1, [], "iteration_limit", 0
+    rollouts, history, status, it, restarts, last_restart = 1, [], "iteration_limit", 0, 0, 0
     try:
         for it in range(1, settings.iterations + 1):
-            eps = rng.standard_normal((settings.samples - 1, *mean.shape))
+            S = settings.samples - 1
+            white = rng.standard_normal((S, *mean.shape))
+            smooth = np.einsum("nk,skj->snj", basis, rng.standard_normal((S, knots, 7)))
+            eps = np.sqrt(1 - a_s ** 2) * white + a_s * smooth
             U = np.concatenate([mean[None], np.clip(mean + sigma * eps, -lim, lim)])
             c = np.nan_to_num(np.asarray(cost_batch(U), dtype=float), nan=np.inf)
             rollouts += len(U)
             order = np.argsort(c, kind="stable")
-            if c[order[0]] < best:
+            improved = c[order[0]] < best
+            if improved:
                 best, best_u = float(c[order[0]]), U[order[0]].copy()
-            elite = U[order[:settings.elites]]
-            a = settings.smoothing
-            mean = a * mean + (1 - a) * elite.mean(axis=0)
-            sigma = np.maximum(a * sigma + (1 - a) * elite.std(axis=0), sigma_min)
+            if settings.update == "elitist":
+                mean = best_u.copy()
+                sigma = np.clip(sigma * (1.2 if improved else 0.8), sigma_min, sigma0)
+            else:
+                elite = U[order[:settings.elites]]
+                a = settings.smoothing
+                mean = a * mean + (1 - a) * elite.mean(axis=0)
+                sigma = np.maximum(a * sigma + (1 - a) * elite.std(axis=0), sigma_min)
             history.append((it, time.perf_counter() - t0, best))
             if progress is not None:
                 progress(it, time.perf_counter() - t0, best)
             w = settings.stall_iterations
-            if w > 0 and len(history) > w and history[-1 - w][2] - best <= 1e-3 * abs(best):
-                status = "stalled"
-                break
-            if np.all(sigma <= sigma_min * (1 + 1e-12)):
-                status = "converged"
-                break
+            if w > 0 and it - last_restart > w and history[-1 - w][2] - best <= 1e-3 * abs(best):
+                if restarts >= settings.restarts:
+                    status = "stalled"
+                    break
+                restarts, last_restart = restarts + 1, it
+                mean = best_u.copy()
+                sigma = np.maximum(sigma0 / settings.restart_shrink ** restarts, sigma_min)
     except KeyboardInterrupt:
         status = "interrupted"
     return SearchResult(u=best_u, cost=best, initial_cost=initial, iterations=it,

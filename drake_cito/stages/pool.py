@@ -1,0 +1,71 @@
+"""Worker processes that execute batches of plans (the physical stages' rollouts).
+
+Each worker builds the engines of one task once, on first use, and keeps them for
+the pool's lifetime; a batch is split in contiguous chunks, one per worker, and the
+results come back in order. Processes are spawned (not forked): Drake and MuJoCo
+are initialised afresh in each.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+_ENGINES: dict = {}
+_SCENE: tuple = ()
+
+
+def available_cores() -> int:
+    """Cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _init(task, settings):
+    global _SCENE
+    import signal
+
+    import drake_cito  # noqa: F401  (limits BLAS threads before numpy is used)
+
+    # Ctrl-C is the parent's to handle: it ends the stage and keeps the best plan.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _SCENE = (task, settings)
+
+
+def _execute(args):
+    name, U, spc = args
+    from drake_cito.engines import make_engine
+
+    if name not in _ENGINES:
+        _ENGINES[name] = make_engine(name, *_SCENE)
+    e = _ENGINES[name]
+    x0 = e.initial_state()
+    return [e.execute(u, steps_per_control=spc, x0=x0) for u in U]
+
+
+class RolloutPool:
+    """A pool of `workers` processes for one task and settings."""
+
+    def __init__(self, task, settings, workers: int):
+        if workers < 2:
+            raise ValueError(f"workers must be >= 2 for a pool, got {workers}")
+        self.workers = int(workers)
+        self._pool = ProcessPoolExecutor(
+            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init, initargs=(task, settings))
+
+    def execute(self, engine: str, U: np.ndarray, *, steps_per_control: int) -> list[dict]:
+        """Engine.execute of each plan in U (S, N, 7), in order."""
+        chunks = [c for c in np.array_split(np.asarray(U, dtype=float), self.workers) if len(c)]
+        out = []
+        for part in self._pool.map(_execute, [(engine, c, steps_per_control) for c in chunks]):
+            out += part
+        return out
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)

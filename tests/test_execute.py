@@ -1,0 +1,171 @@
+"""Execution with the virtual force off, the cross-entropy search, and the physical method."""
+
+import json
+
+import numpy as np
+import pytest
+
+from drake_cito.contact import NoForce
+from drake_cito.execute import contact_before_motion, execute
+from drake_cito.rollout import rollout
+from drake_cito.settings import SearchSettings, Settings
+from drake_cito.stages.search import cross_entropy
+from drake_cito.task import TORQUE_LIMITS_NM, Task
+
+N, SPC = 20, 5
+
+
+def _scripted_push():
+    """Shoulder down, elbow out for 0.5 s, then braking (as in test_engines)."""
+    u = np.zeros((N, 7))
+    u[:10, 1], u[:10, 3] = 4.0, -4.0
+    u[10:14, 1], u[10:14, 3] = -4.0, 4.0
+    return u
+
+
+def test_no_force_model_is_zero_everywhere():
+    for phi in (-0.01, 0.0, 0.05, 1.0):
+        assert NoForce().gamma(phi, 100.0) == (0.0, 0.0, 0.0)
+
+
+def test_execution_of_a_scripted_push_sees_real_contact(engines):
+    task, settings = Task(beta=7.0), Settings()
+    x0 = engines["drake"].initial_state()
+    ex = execute(task=task, settings=settings, u=_scripted_push(), x0=x0)
+    for name, e in ex.items():
+        assert e["finite"]
+        # The arm moves the cube 0.10-0.13 m along +x (test_engines), so 0.12-0.15 m short.
+        assert 0.10 < e["execution_error_m"] < 0.18, name
+        assert contact_before_motion(e), name
+        assert e["contact_impulse_Ns"] > 0.02, name
+    # Both engines agree on when the arm reaches the cube (one 10 ms step apart at most).
+    assert abs(ex["drake"]["first_contact_time_s"] - ex["mujoco"]["first_contact_time_s"]) <= 0.011
+
+
+def test_mujoco_contact_force_pushes_the_cube_forward(engines):
+    from drake_cito.replay import mujoco_replay
+
+    run = mujoco_replay(Task(beta=7.0), Settings(), _scripted_push(), None,
+                        engines["drake"].initial_state(), contact=NoForce())
+    f = run["contact_force_W"]
+    assert f[:, 0].max() > 0.3  # N, on the cube along +x
+    assert f[:, 0].min() > -1e-6  # the arm never pulls
+
+
+def test_mujoco_fast_execution_is_the_rollout_bit_for_bit(engines):
+    e = engines["mujoco"]
+    u = _scripted_push()
+    r = rollout(e, NoForce(), u, steps_per_control=SPC)
+    f = e.execute(u, steps_per_control=SPC)
+    np.testing.assert_array_equal(f["p_WO"], r.p_WO)
+    np.testing.assert_array_equal(f["phi"], r.phi)
+    np.testing.assert_array_equal(f["p_WE"], r.p_WE)
+
+
+def test_drake_execution_matches_its_rollout(engines):
+    e = engines["drake"]
+    u = _scripted_push()
+    r = rollout(e, NoForce(), u, steps_per_control=SPC)
+    f = e.execute(u, steps_per_control=SPC)
+    np.testing.assert_allclose(f["p_WO"], r.p_WO, atol=1e-12)
+
+
+def test_engines_agree_on_a_scripted_push(engines):
+    """The calibration check: with MuJoCo's elliptic (Coulomb) cone the scripted push ends
+    within 1 cm in both engines (measured: Drake 0.122 m, MuJoCo 0.125 m of travel; the
+    pyramidal cone gave 0.105 m)."""
+    r = {n: rollout(e, NoForce(), _scripted_push(), steps_per_control=SPC)
+         for n, e in engines.items()}
+    travel = {n: v.p_WO[0] - v.x[0, 11] for n, v in r.items()}
+    assert travel["drake"] > 0.08 and travel["mujoco"] > 0.08
+    assert abs(travel["drake"] - travel["mujoco"]) < 0.01
+
+
+@pytest.mark.parametrize("update,ratio", [("cem", 1e-2), ("elitist", 0.1)])
+def test_cross_entropy_finds_a_known_optimum(update, ratio):
+    """A quadratic bowl over the 140 torques, scaled by the limits, minimum at a known u.
+    Measured after 200 iterations: cem 1.1e-3 of the initial cost, elitist 4.9e-2 (the
+    greedy update trades precision for staying in the best basin)."""
+    target = 0.05 * TORQUE_LIMITS_NM * np.linspace(-1.0, 1.0, N * 7).reshape(N, 7)
+
+    def cost(U):
+        return np.sum(((U - target) / TORQUE_LIMITS_NM) ** 2, axis=(1, 2))
+
+    s = SearchSettings(samples=48, iterations=200, sigma_fraction=0.02, stall_iterations=0,
+                       smooth_fraction=0.0, update=update)
+    res = cross_entropy(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM, settings=s)
+    assert res.cost < ratio * res.initial_cost
+    if update == "cem":
+        assert (np.abs(res.u - target) / TORQUE_LIMITS_NM).max() < 0.01
+    again = cross_entropy(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM, settings=s)
+    np.testing.assert_array_equal(res.u, again.u)  # the same seed, the same search
+
+
+def test_cross_entropy_never_returns_worse_than_its_start():
+    def cost(U):  # any move away from the start is worse; NaN for some
+        c = np.sum(U ** 2, axis=(1, 2))
+        c[1::3] = np.nan
+        return c
+
+    res = cross_entropy(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM,
+                        settings=SearchSettings(iterations=5, stall_iterations=0))
+    assert res.cost == res.initial_cost == 0.0
+    np.testing.assert_array_equal(res.u, np.zeros((N, 7)))
+
+
+def test_cross_entropy_keeps_the_best_on_interrupt():
+    calls = {"n": 0}
+
+    def cost(U):
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise KeyboardInterrupt
+        return np.sum((U - 1.0) ** 2, axis=(1, 2))
+
+    res = cross_entropy(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM,
+                        settings=SearchSettings(iterations=50))
+    assert res.status == "interrupted" and res.cost <= res.initial_cost
+
+
+def test_a_failing_stage_leaves_the_best_plan(monkeypatch):
+    from drake_cito.method import run_method
+    from drake_cito.settings import SolverSettings
+    from drake_cito.stages import physical
+
+    def broken(self, plan, ctx):
+        raise RuntimeError("the search engine went away")
+
+    monkeypatch.setattr(physical.SearchStage, "run", broken)
+    monkeypatch.setattr(physical.Reach, "run", broken)
+    settings = Settings(solver=SolverSettings(max_iterations=3))
+    out = run_method(method="physical", task=Task(beta=7.0), settings=settings,
+                     engine="mujoco", say=False)
+    assert out.records[0].name == "discovery"
+    assert [r.status for r in out.records[1:]] == ["failed"] * len(out.records[1:])
+    assert "went away" in out.records[1].note
+    assert out.produced_by == "discovery" and out.plan.virtual_force
+
+
+def test_physical_method_pushes_by_contact_in_both_engines(tmp_path):
+    """The heart of the physical method, fast case: VSCM beta = 7 solved on MuJoCo with the
+    default settings, then executed with the virtual force off. Measured: MuJoCo 3.4 mm,
+    Drake 2.1 cm; first contact 0.26 s, the cube moves from 0.27 s."""
+    from drake_cito.cli import main
+
+    assert main(["solve", "--contact-model", "vscm", "--beta", "7", "--engine", "mujoco",
+                 "--output", str(tmp_path)]) == 0
+    info = json.loads((tmp_path / "result.json").read_text())
+    ex = info["execution"]
+    assert info["method"] == "physical" and info["virtual_force"] is False
+    assert info["task_success"] is True
+    assert ex["mujoco"]["execution_error_m"] <= 0.02
+    assert ex["drake"]["execution_error_m"] <= 0.03
+    for e in ex.values():
+        assert e["execution_orientation_error_rad"] <= 0.05
+        assert contact_before_motion(e)
+        assert e["contact_impulse_Ns"] > 0.05
+    assert info["physical_inaccuracy_Ns"] == 0.0
+    names = [s["name"] for s in info["stages"]]
+    assert names[0] == "discovery" and "polish" in names and names[-1] == "robust"
+    # The execute command reports the same numbers from the saved result.
+    assert main(["execute", "--result", str(tmp_path), "--json"]) == 0
