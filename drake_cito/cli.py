@@ -4,7 +4,8 @@ Subcommands:
   task         print the resolved task and scene (q0, candidates, phi0, goal)
   zero-torque  roll out u = 0 in both engines and print where everything ends
   solve        solve one contact model's program from zero torques; write the result
-  reproduce    solve the paper's nine cases; write its Tables I-IV beside ours
+  reproduce    solve the paper's nine cases (a sweep); write its Tables I-IV beside ours
+  sweep        solve a grid of betas and goal offsets on Dask (LocalCluster or a cluster)
   execute      play a result's controls with the virtual force off, in both engines
   compare-engines  replay a result in a Drake Simulator and in MuJoCo
   record       write an offline meshcat recording (HTML) of a result
@@ -175,13 +176,42 @@ def cmd_execute(args) -> int:
     return 0
 
 
+def _goal_offset(text: str):
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a goal offset is X,Y in metres, got {text!r}") \
+            from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise argparse.ArgumentTypeError(f"a goal offset must be finite, got {text!r}")
+    return (x, y)
+
+
+def cmd_sweep(args) -> int:
+    from drake_cito.sweep import grid, sweep
+
+    task, settings = _load_checked(args)
+    settings = _solver_overrides(args, settings)
+    tasks = grid(task, betas=args.betas or [task.beta],
+                 goal_offsets=args.goal_offsets or [tuple(task.goal_offset_m)])
+    from drake_cito.describe import describe
+
+    for t in {t.beta: t for t in tasks}.values():
+        describe(t, settings)  # every start checked before anything runs
+    rows = sweep(tasks=tasks, settings=settings, engine=args.engine, method=args.method,
+                 output=Path(args.output), scheduler=args.scheduler, workers=args.workers)
+    failed = sum(r["status"] == "failed" for r in rows)
+    print(f"{len(rows)} cases, {failed} failed -> {Path(args.output) / 'sweep.csv'}")
+    return 0
+
+
 def cmd_reproduce(args) -> int:
     from drake_cito.reproduce import reproduce
 
     task, settings = _load_checked(args)
     settings = _solver_overrides(args, settings)
     reproduce(engine=args.engine, output=args.output, settings=settings, task=task,
-              workers=args.workers)
+              workers=args.workers, scheduler=args.scheduler)
     print((Path(args.output) / "table.md").read_text())
     return 0
 
@@ -252,7 +282,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--max-iterations", type=int, default=None)
         p.add_argument("--output", required=True, help="result directory")
         if name == "reproduce":
-            p.add_argument("--workers", type=int, default=2, help="parallel processes")
+            p.add_argument("--workers", type=int, default=2, help="Dask worker processes")
+            p.add_argument("--scheduler", default="local",
+                           help="local (a LocalCluster here) or a Dask scheduler's address")
         else:
             p.add_argument("--method", choices=("physical", "paper"), default="physical",
                            help="physical (default): discovery, then stages with the virtual "
@@ -261,6 +293,20 @@ def build_parser() -> argparse.ArgumentParser:
                            help="physical method: end with the worse of both engines as the "
                                 "cost (default: on)")
         p.set_defaults(func=func)
+    p = sub.add_parser("sweep", help="solve a grid of betas and goal offsets on Dask")
+    _common(p)
+    p.add_argument("--betas", nargs="+", type=_beta, default=None)
+    p.add_argument("--goal-offsets", nargs="+", type=_goal_offset, default=None,
+                   metavar="X,Y", help="goal offsets of the cube in the table plane [m]")
+    p.add_argument("--engine", choices=("drake", "mujoco"), default="mujoco")
+    p.add_argument("--method", choices=("physical", "paper"), default="physical")
+    p.add_argument("--solver", choices=("snopt", "ipopt"), default=None)
+    p.add_argument("--max-iterations", type=int, default=None)
+    p.add_argument("--scheduler", default="local",
+                   help="local (a LocalCluster on this machine) or a Dask scheduler address")
+    p.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
+    p.add_argument("--output", required=True, help="sweep directory")
+    p.set_defaults(func=cmd_sweep)
     p = sub.add_parser("execute", help="play a result's controls with the virtual force off")
     p.add_argument("--result", required=True)
     p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="both")

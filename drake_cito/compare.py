@@ -19,7 +19,6 @@ from drake_cito.result import (
 )
 from drake_cito.rollout import rollout
 
-
 #: Names of the canonical state's entries (engines/base.py), for the replay gap.
 STATE_NAMES = ([f"q{j}" for j in range(7)] + ["quat_w", "quat_x", "quat_y", "quat_z",
                "p_x", "p_y", "p_z"] + [f"v{j}" for j in range(7)]

@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass, field
 
 from drake_cito.stages.base import Plan, StageContext, StageRecord
 from drake_cito.stages.discovery import Discovery
-from drake_cito.stages.physical import robust_stage, search_stages
+from drake_cito.stages.physical import assess, robust_stage, search_stages
 
 METHODS = ("physical", "paper")
 
@@ -25,6 +25,8 @@ class MethodOutcome:
     records: list = field(default_factory=list)  # StageRecord per stage, in order
     produced_by: str = "discovery"  # the stage whose plan is reported
     interrupted: bool = False
+    # The controls u (N, 7) each stage returned, by label ("discovery", "polish[1]", ...)
+    stage_plans: dict = field(default_factory=dict)
 
     def stages_json(self) -> list[dict]:
         return [asdict(r) for r in self.records]
@@ -35,8 +37,11 @@ def run_method(*, method: str, task, settings, engine: str, log_file=None,
     """Runs the method's stages on the engine ("drake" or "mujoco").
 
     physical: after discovery, `settings.physical.starts` independent starts of reach
-    and polish (sampler seeds 0, 1, ...; the next start is left out once one is within
-    start_margin of the task's tolerances), the best polished plan, then robust.
+    and polish (sampler seeds 0, 1, ...; the third from an alternative discovery: the
+    paper's program on the search engine with the other solver), each polished plan
+    assessed in both engines
+    (the next start is left out once one is within start_margin of the tolerances),
+    the best of them, then robust unless that plan meets the tolerances already.
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -48,38 +53,82 @@ def run_method(*, method: str, task, settings, engine: str, log_file=None,
 
 
 def _run(method: str, ctx: StageContext, log_file, progress) -> MethodOutcome:
-    task, settings = ctx.task, ctx.settings
+    settings = ctx.settings
     discovery = Discovery(log_file=log_file, progress=progress)
     plan, record = discovery.run(None, ctx)
     out = MethodOutcome(plan=plan, discovery=discovery, records=[record],
-                        interrupted=record.status == "interrupted")
+                        interrupted=record.status == "interrupted",
+                        stage_plans={"discovery": plan.u})
     if method == "paper" or out.interrupted:
         return out
     cfg = settings.physical
-    best = None  # (cost, plan, stage name)
+    best = None  # (robust cost, plan, label)
     for seed in range(cfg.starts):
         start_plan, name = plan, "discovery"
+        if seed == 2:  # the third start: another discovery, by the other solver
+            start_plan, name = _alternative_discovery(ctx, out)
+            if start_plan is None:
+                continue
         for stage in search_stages(settings, seed):
             start_plan, name, record = _run_stage(stage, start_plan, name, ctx, out, seed)
             if record.status in ("interrupted", "failed"):
                 break
-        if name != "discovery" and (best is None or record.cost_after < best[0]):
-            best = (record.cost_after, start_plan, name)
-        if out.interrupted or (best is not None and _good_enough(record, task, cfg)):
+        if out.interrupted:
+            break
+        if name in ("discovery", "discovery_alt"):
+            continue
+        # The starts are compared on the robust yardstick: both engines, each by its
+        # tolerance (one rollout each).
+        score = assess(start_plan, ctx)
+        record.assessment = score
+        ctx.say(f"[{name}] in both engines: " + ", ".join(
+            f"{n} {v:.4f} m" for n, v in score["position_error_m"].items()))
+        if best is None or score["cost"] < best[0]:
+            best = (score["cost"], start_plan, name)
+        if _good_enough(score, ctx, cfg):
             break
     if best is not None:
         out.plan, out.produced_by = best[1], best[2]
-    if cfg.robust and not out.interrupted and best is not None:
+    if cfg.robust and not out.interrupted and best is not None and not _good_enough(
+            assess(out.plan, ctx), ctx, cfg, margin=1.0):
         _run_stage(robust_stage(settings), out.plan, out.produced_by, ctx, out, None)
     return out
 
 
-def _good_enough(record: StageRecord, task, cfg) -> bool:
-    """Whether a polished plan is within start_margin of the task's tolerances."""
-    m = cfg.start_margin
-    return bool(record.position_error_m) and all(
-        v <= m * task.success_tolerance_m for v in record.position_error_m.values()) and all(
-        v <= m * task.orientation_tolerance_rad for v in record.orientation_error_rad.values())
+def _alternative_discovery(ctx: StageContext, out: MethodOutcome):
+    """The paper's program on the search engine with the other solver (SNOPT <-> Ipopt):
+    a different plan to start from. Returns (plan, label) or (None, None)."""
+    other = "ipopt" if ctx.settings.solver.solver == "snopt" else "snopt"
+    stage = Discovery(engine=ctx.settings.physical.search_engine, solver=other,
+                      name="discovery_alt")
+    ctx.say(f"[discovery_alt] the paper's program on {stage.engine_name} with {other}")
+    try:
+        plan, record = stage.run(None, ctx)
+    except Exception as e:  # noqa: BLE001  (no alternative; the other starts stand)
+        out.records.append(StageRecord(name="discovery_alt", status="failed",
+                                       note=f"{type(e).__name__}: {e}"))
+        return None, None
+    record.start = 2
+    out.records.append(record)
+    if record.status == "interrupted":
+        out.interrupted = True
+        return None, None
+    out.stage_plans["discovery_alt"] = plan.u
+    return plan, "discovery_alt"
+
+
+def _good_enough(score: dict, ctx: StageContext, cfg, margin: float | None = None) -> bool:
+    """Whether a plan's execution is within `margin` (default cfg.start_margin) of the
+    task's tolerances in every engine assessed."""
+    task = ctx.task
+    m = cfg.start_margin if margin is None else margin
+    for name, err in score["position_error_m"].items():
+        tol = task.success_tolerance_m if name == ctx.engine_name \
+            else task.cross_engine_tolerance_m
+        if not err <= m * tol or not (score["orientation_error_rad"][name]
+                                      <= m * task.orientation_tolerance_rad):
+            return False
+    return True
 
 
 def _run_stage(stage, plan: Plan, produced_by: str, ctx: StageContext, out: MethodOutcome,
@@ -98,6 +147,7 @@ def _run_stage(stage, plan: Plan, produced_by: str, ctx: StageContext, out: Meth
         out.interrupted = True
     if new_plan is None or record.status == "skipped":
         return plan, produced_by, record
+    out.stage_plans[label] = new_plan.u
     if stage.name == "robust":
         out.plan, out.produced_by = new_plan, label
     if record.position_error_m:

@@ -106,3 +106,28 @@ def plot_result(arrays: dict, info: dict, out_dir: Path, contact_force=None) -> 
     ax.legend()
     paths += _save(fig, out_dir / "cost")
     return paths
+
+
+def plot_sweep(rows: list[dict], engine: str, stem: Path) -> list[Path]:
+    """Execution error in the solving engine over the grid: one panel per beta, the goal
+    offsets as points coloured by the error (grey: failed)."""
+    betas = sorted({r["beta"] for r in rows})
+    fig, axes = plt.subplots(1, len(betas), figsize=(4 * len(betas), 3.6), squeeze=False)
+    key = f"execution_error_m_{engine}"
+    errs = [r[key] for r in rows if r.get(key) is not None]
+    vmax = max(errs) if errs else 1.0
+    for ax, b in zip(axes[0], betas):
+        sub = [r for r in rows if r["beta"] == b]
+        ok = [r for r in sub if r.get(key) is not None]
+        bad = [r for r in sub if r.get(key) is None]
+        sc = ax.scatter([r["goal_x_m"] for r in ok], [r["goal_y_m"] for r in ok],
+                        c=[r[key] for r in ok], vmin=0.0, vmax=vmax, cmap="viridis", s=80)
+        if bad:
+            ax.scatter([r["goal_x_m"] for r in bad], [r["goal_y_m"] for r in bad],
+                       c="0.6", marker="x", s=60, label="failed")
+            ax.legend(fontsize=7)
+        ax.set_title(f"beta = {b:g}")
+        ax.set_xlabel("goal offset x [m]")
+        ax.set_ylabel("goal offset y [m]")
+    fig.colorbar(sc, ax=axes[0].tolist(), label=f"execution error in {engine} [m]")
+    return _save(fig, stem)

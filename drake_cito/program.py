@@ -63,14 +63,16 @@ class Problem:
 
     def __init__(self, task: Task, settings: Settings, engine: Engine, *, progress=None,
                  initial_guess: np.ndarray | None = None, contact=None,
-                 reach_weight: float = 0.0):
+                 reach_weight: float = 0.0, pool=None):
         """initial_guess: a decision vector to start from (a warm start), shape
         (7 N + N_p + N_s,); default: u = 0 and the contact model's initial p, s = 0.
         contact: the contact model (default: the task's; ``NoForce()`` optimizes u for
-        execution). reach_weight [1/m^2]: adds w_reach sum_l phi_l^2 to the cost."""
+        execution). reach_weight [1/m^2]: adds w_reach sum_l phi_l^2 to the cost.
+        pool: a RolloutPool that linearises the steps of each sensitivity pass."""
         self.task, self.settings, self.engine = task, settings, engine
         self.contact = make_contact_model(task) if contact is None else contact
         self.reach_weight = float(reach_weight)
+        self.pool = pool
         self.N = task.num_control_steps
         self.spc = settings.steps_per_control(task.control_period_s)
         self.nz = num_decision_variables(self.contact, self.N)
@@ -135,7 +137,7 @@ class Problem:
         u, p, s = self.split(x)
         t0 = time.perf_counter()
         r = rollout(self.engine, self.contact, u, p, steps_per_control=self.spc,
-                    derivatives=True)
+                    derivatives=True, pool=self.pool)
         self.stats.rollout_time_s += time.perf_counter() - t0
         if not r.finite:
             self.stats.unstable_rollouts += 1

@@ -25,7 +25,6 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_cito.contact import make_contact_model
 from drake_cito.engines.drake import DrakeEngine
 from drake_cito.engines.drake_scene import add_scene
 from drake_cito.replay import drake_replay, mujoco_replay

@@ -6,7 +6,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from drake_cito.result import write_text
@@ -45,26 +44,29 @@ TITLES = {"physical_inaccuracy_Ns": "Table I: physical inaccuracy [N s]",
 PUSH_DISCOVERED_M = 0.10
 
 
-def _case(args):
-    from drake_cito.run import run
-
-    task, settings, engine, out = args
-    return run(task=task, settings=settings, engine=engine, output=out, method="paper",
-               progress=True)
+def case_tasks(base: Task | None = None) -> list[Task]:
+    """The nine paper cases, in the paper's row order."""
+    base = base or Task()
+    return [dataclasses.replace(base, beta=beta, contact_model=model)
+            for beta in BETAS for model in MODELS]
 
 
 def run_cases(*, engine: str, output: Path, settings: Settings, task: Task | None = None,
-              workers: int = 2) -> dict:
-    """Runs the nine cases in parallel processes; returns {(model, beta): result.json}."""
-    base = task or Task()
-    jobs = []
-    for beta in BETAS:
-        for model in MODELS:
-            t = dataclasses.replace(base, beta=beta, contact_model=model)
-            jobs.append((t, settings, engine, Path(output) / f"{model}_beta{beta:g}"))
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        results = list(pool.map(_case, jobs))
-    return {(j[0].contact_model, j[0].beta): r for j, r in zip(jobs, results)}
+              workers: int = 2, scheduler: str = "local") -> dict:
+    """The nine cases as a sweep (paper method); returns {(model, beta): result.json}."""
+    import json
+
+    from drake_cito.sweep import case_name, sweep
+
+    tasks = case_tasks(task)
+    rows = sweep(tasks=tasks, settings=settings, engine=engine, method="paper",
+                 output=Path(output), scheduler=scheduler, workers=workers)
+    failed = [r for r in rows if r["status"] == "failed"]
+    if failed:
+        raise ValueError(f"{len(failed)} of the nine cases failed: "
+                         f"{failed[0]['case']}: {failed[0]['error']}")
+    return {(t.contact_model, t.beta): json.loads(
+        (Path(output) / case_name(t) / "result.json").read_text()) for t in tasks}
 
 
 def findings(res: dict) -> list[tuple[str, str, str]]:
@@ -154,7 +156,7 @@ def tables(res: dict, engine: str) -> tuple[str, str]:
 
 
 def reproduce(*, engine: str, output: Path, settings: Settings, task: Task | None = None,
-              workers: int = 2) -> dict:
+              workers: int = 2, scheduler: str = "local") -> dict:
     """Runs the nine cases and writes table.md and table.csv into `output`.
 
     Every beta's start is checked first (joint limits, collision): ValueError names it.
@@ -167,28 +169,30 @@ def reproduce(*, engine: str, output: Path, settings: Settings, task: Task | Non
     output = Path(output)
     output.mkdir(parents=True, exist_ok=True)
     res = run_cases(engine=engine, output=output, settings=settings, task=task,
-                    workers=workers)
+                    workers=workers, scheduler=scheduler)
     md, table_csv = tables(res, engine)
     write_text(output / "table.md", md)
     write_text(output / "table.csv", table_csv)
-    figures(output)
+    figures(output, task)
     return res
 
 
-def figures(output: Path) -> None:
+def figures(output: Path, task: Task | None = None) -> None:
     """The paper's Fig. 2 and Fig. 7 and each case's own figures, under `output`."""
     import numpy as np
 
     from drake_cito.plots import plot_gamma_vs_phi, plot_k_trajectories, plot_result
     from drake_cito.replay import drake_replay
     from drake_cito.result import decision_parameter, load_result, plan_contact_model
+    from drake_cito.sweep import case_name
 
     output = Path(output)
     plot_gamma_vs_phi(output / "fig2_gamma_vs_phi")
     series = {}
     for beta in BETAS:
         for model in MODELS:
-            d = output / f"{model}_beta{beta:g}"
+            d = output / case_name(dataclasses.replace(task or Task(), beta=beta,
+                                                       contact_model=model))
             info, arrays, task, settings = load_result(d)
             rep = drake_replay(task, settings, arrays["u"],
                                decision_parameter(task, arrays, info), arrays["x"][0],

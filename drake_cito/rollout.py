@@ -65,7 +65,8 @@ def num_decision_variables(contact: ContactModel, N: int) -> int:
 
 def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
             p: np.ndarray | None = None, *, steps_per_control: int,
-            derivatives: bool = False, x0: np.ndarray | None = None) -> Rollout:
+            derivatives: bool = False, x0: np.ndarray | None = None,
+            pool=None) -> Rollout:
     """Simulates N control steps of u under the contact model.
 
     Args:
@@ -77,6 +78,10 @@ def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
       steps_per_control: simulation steps per control step (>= 1).
       derivatives: also return the sensitivities of the outputs to z.
       x0: the engine state to start from (default: engine.initial_state()).
+      pool: a RolloutPool (``stages/pool.py``) of the same task and settings. With it
+        and derivatives, a plain forward pass gives the states first, then the pool's
+        workers linearise the steps in parallel; the chain rule runs here, in order.
+        The derivatives agree with the serial ones to rounding.
     """
     u = np.asarray(u, dtype=float)
     if u.ndim != 2 or u.shape[1] != 7:
@@ -114,6 +119,16 @@ def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
         dv = np.zeros((N, 3, nz))
     p_col0 = 7 * N
 
+    lins = None
+    if derivatives and pool is not None:
+        raw = _plain_states(engine, contact, u, p, m, x)
+        if raw is not None:  # (a diverging rollout takes the serial path and its NaNs)
+            lins = iter(pool.linearize(engine.name, contact, raw[:-1],
+                                       np.repeat(u, m, axis=0), np.repeat(p, m),
+                                       local=engine))
+            states = iter(raw[1:])
+            engine.reset()
+
     k = 0
     for l in range(N):
         # Columns that can be nonzero so far: u of steps 0..l and p of 0..l.
@@ -128,7 +143,12 @@ def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
                 _grad["dphi"], _grad["dp"] = dg_dphi, dg_dp
                 return g
 
-            res = engine.step(x, u[l], gamma_of_phi, derivatives=derivatives)
+            if lins is None:
+                res = engine.step(x, u[l], gamma_of_phi, derivatives=derivatives)
+            else:  # linearised by the pool at the forward pass's state
+                res = next(lins)
+                res.x_next = next(states)
+                gamma_of_phi(res.phi)
             phi_sim[k], gamma_sim[k] = res.phi, res.gamma
             if derivatives:
                 Sa = S[:, active]
@@ -165,6 +185,19 @@ def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
         out.dp_WO = obs.p_WO_x @ S
         out.drpy_WO = obs.rpy_WO_x @ S
     return out
+
+
+def _plain_states(engine, contact, u, p, m, x) -> list | None:
+    """The engine states x_0 ... x_K of a plain forward pass, None if it diverged."""
+    engine.reset()
+    states = [x]
+    for l in range(u.shape[0]):
+        for _ in range(m):
+            x = engine.step(x, u[l], lambda ph, _l=l: contact.gamma(ph, p[_l])[0]).x_next
+            if not np.all(np.isfinite(x)):
+                return None
+            states.append(x)
+    return states
 
 
 def _diverged(engine, N, K, derivatives, nz, xs, phi_sim, gamma_sim) -> Rollout:

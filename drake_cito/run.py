@@ -109,6 +109,9 @@ def run(*, task: Task, settings: Settings, engine: str, output: Path,
         "gamma_decision": gamma_param, "s": s if s.size else np.full(N, np.nan),
         "v_WE": r.v_WE, "p_WE": r.p_WE, "cost_history": hist,
         "u_discovery": problem.split(sol.evaluation.x)[0],
+        # Each stage's plan, in the order of stage_labels.
+        "stage_labels": np.array(list(out.stage_plans)),
+        "stage_u": np.array(list(out.stage_plans.values())),
     }
     write_result(output, task=task, settings=settings, engine=engine, summary=summary,
                  arrays=arrays)

@@ -7,7 +7,6 @@ options and the solver's. Treat instances as immutable
 """
 
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -85,6 +84,14 @@ class PhysicalSettings:
     search_engine: str = "mujoco"
     # Weight of the reach term sum_l phi_l^2 [1/m^2] of the reach stage.
     reach_weight: float = 300.0
+    # Weights of the end effector's speed (the paper's w3 is 0.2) and of the cube's speed
+    # in the execution cost, (t_c / N) w sum_l ||v_l||^2 [s^2/m^2 per s]: they favour
+    # steady pushes over strikes.
+    ee_speed_weight: float = 0.2
+    cube_speed_weight: float = 0.0
+    # Cost of each control step that ends with a stray robot contact (any but the end
+    # effector's body on the cube), dimensionless like the task cost (1e3 at the start).
+    stray_contact_weight: float = 20.0
     # The reach stage: in the first start it runs only when the discovered plan, executed,
     # never touches the cube; in later starts always.
     reach: SearchSettings = field(default_factory=lambda: SearchSettings(
@@ -95,13 +102,12 @@ class PhysicalSettings:
     # Independent starts of reach and polish (sampler seeds 0, 1, ...); the best polished
     # plan goes on. A later start is left out once one meets the task's tolerances with
     # this margin (a fraction of success_tolerance_m and orientation_tolerance_rad).
-    starts: int = 2
+    starts: int = 3
     start_margin: float = 0.5
     # The robust stage: the worse of the two engines' costs (False: leave it out).
     robust: bool = True
     robust_search: SearchSettings = field(default_factory=lambda: SearchSettings(
-        iterations=25, sigma_fraction=0.03, update="elitist", stall_iterations=10,
-        restarts=0))
+        iterations=60, update="elitist", stall_iterations=20, restarts=0))
 
 
 @dataclass
@@ -138,8 +144,10 @@ class Settings:
     # Apply the virtual force's reaction -J_c^T lambda_c to the robot (paper eq. 2 read
     # literally); False applies lambda_c to the cube only.
     apply_reaction_on_robot: bool = True
-    # Worker processes for batches of rollouts (0: one per available core; 1: none, all
-    # in this process). Results do not depend on it.
+    # Worker processes for batches of rollouts and the steps of sensitivity passes (0: one
+    # per available core; 1: none, all in this process). Drake's results do not depend
+    # on it; MuJoCo's agree to rounding (each worker's constraint solver starts its chunk
+    # of steps without the previous step's warm start).
     workers: int = 0
     # Options of the nonlinear program solver.
     solver: SolverSettings = field(default_factory=SolverSettings)
@@ -234,6 +242,9 @@ def validate_settings(settings: Settings) -> Settings:
         raise ValueError(f"physical.search_engine must be drake, mujoco or solving, "
                          f"got {ph.search_engine!r}")
     check_number("physical.reach_weight", ph.reach_weight, lo=0)
+    check_number("physical.ee_speed_weight", ph.ee_speed_weight, lo=0)
+    check_number("physical.cube_speed_weight", ph.cube_speed_weight, lo=0)
+    check_number("physical.stray_contact_weight", ph.stray_contact_weight, lo=0)
     if not isinstance(ph.starts, int) or ph.starts < 1:
         raise ValueError(f"physical.starts must be an integer >= 1, got {ph.starts!r}")
     check_number("physical.start_margin", ph.start_margin, lo=0)

@@ -12,7 +12,6 @@ from pydrake.solvers import CommonSolverOption, IpoptSolver, SnoptSolver, Solver
 
 from drake_cito.program import Evaluation, Problem, StopSolve
 
-
 #: The outcomes a solve can report (Solution.status).
 STATUSES = ("converged", "stalled", "iteration_limit", "time_limit", "interrupted", "failed",
             "numerical_error")

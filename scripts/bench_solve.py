@@ -26,12 +26,20 @@ from drake_cito.settings import Settings
 from drake_cito.task import Task
 
 
+def _stage_times(stages: list) -> dict:
+    """Seconds per stage name, summed over the starts."""
+    out = {}
+    for s in stages:
+        out[s["name"]] = out.get(s["name"], 0.0) + s["time_s"]
+    return out
+
+
 def _case_row(r: dict) -> dict:
     ex = r["execution"]
     return {
         "contact_model": r["contact_model"], "beta": r["beta"], "method": r["method"],
         "total_time_s": r["total_time_s"], "solve_time_s": r["solve_time_s"],
-        "stage_time_s": {s["name"]: s["time_s"] for s in r["stages"]},
+        "stage_time_s": _stage_times(r["stages"]),
         "evaluations": r["evaluations"], "ms_per_evaluation": r["ms_per_evaluation"],
         "time_share": r["time_share"], "position_error_m": r["position_error_m"],
         "task_success": r["task_success"],

@@ -141,8 +141,9 @@ def test_a_failing_stage_leaves_the_best_plan(monkeypatch):
     out = run_method(method="physical", task=Task(beta=7.0), settings=settings,
                      engine="mujoco", say=False)
     assert out.records[0].name == "discovery"
-    assert [r.status for r in out.records[1:]] == ["failed"] * len(out.records[1:])
-    assert "went away" in out.records[1].note
+    searches = [r for r in out.records if r.name in ("reach", "polish", "robust")]
+    assert searches and all(r.status == "failed" for r in searches)
+    assert "went away" in searches[0].note
     assert out.produced_by == "discovery" and out.plan.virtual_force
 
 

@@ -36,3 +36,26 @@ def test_vscm_beta7_on_mujoco_discovers_the_push():
 def test_vscm_meets_the_papers_success_criterion(engine, beta):
     sol, m = _solve(engine, beta)
     assert m["position_error_m"] < 0.10
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("engine", ["mujoco", "drake"])
+@pytest.mark.parametrize("beta", [5.0, 6.0, 7.0])
+def test_physical_method_pushes_by_contact(tmp_path, engine, beta):
+    """The physical method's promise for the six VSCM cases: executed with the virtual
+    force off, the cube ends within Task.success_tolerance_m (0.02 m) of the goal in the
+    solving engine and within cross_engine_tolerance_m (0.03 m) in the other, turned by
+    at most 0.05 rad in both, and the arm touches it before it moves."""
+    from drake_cito.execute import contact_before_motion
+    from drake_cito.run import run
+
+    task = Task(beta=beta, contact_model="vscm")
+    info = run(task=task, settings=Settings(), engine=engine, output=tmp_path,
+               method="physical", progress=False)
+    ex = info["execution"]
+    other = "drake" if engine == "mujoco" else "mujoco"
+    assert ex[engine]["execution_error_m"] <= task.success_tolerance_m
+    assert ex[other]["execution_error_m"] <= task.cross_engine_tolerance_m
+    for e in ex.values():
+        assert e["execution_orientation_error_rad"] <= task.orientation_tolerance_rad
+        assert contact_before_motion(e)

@@ -284,8 +284,8 @@ def test_two_identical_solves_give_identical_files(tmp_path):
     settings = Settings(solver=SolverSettings(max_iterations=4))
     infos, arrays = [], []
     for name in ("a", "b"):
-        run(task=task, settings=settings, engine="mujoco", output=tmp_path / name, method="paper",
-            progress=False)
+        run(task=task, settings=settings, engine="mujoco", output=tmp_path / name,
+            method="paper", progress=False)
         info, arr, _, _ = load_result(tmp_path / name)
         infos.append(info)
         arrays.append(arr)

@@ -18,8 +18,8 @@ def solved(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("vscm7")
     settings = Settings(solver=SolverSettings(max_iterations=3))
-    run(task=Task(beta=7.0, contact_model="vscm"), settings=settings, engine="drake", method="paper",
-        output=out, progress=False)
+    run(task=Task(beta=7.0, contact_model="vscm"), settings=settings, engine="drake",
+        method="paper", output=out, progress=False)
     return out
 
 

@@ -123,7 +123,8 @@ class Engine(ABC):
                 x0: np.ndarray | None = None, data=None) -> dict:
         """The plan u (N, 7) [N m] with the virtual force off (tau = u + C_hat).
 
-        Returns phi (N,) [m], p_WE (N, 3) [m] and v_WE (N, 3) [m/s] at the end of each
+        Returns phi (N,) [m], p_WE (N, 3) [m], v_WE (N, 3) [m/s], the cube's velocity
+        v_WO (N, 3) [m/s] and stray_contacts (N,) (``stray_contacts``) at the end of each
         control step,
         the final p_WO (3,) [m] and rpy_WO (3,) [rad]; NaN if the rollout diverged.
         Engines may override this with a faster path of the same physics; data is
@@ -133,8 +134,10 @@ class Engine(ABC):
         x = self.initial_state() if x0 is None else np.array(x0, dtype=float)
         N = u.shape[0]
         phi, v_WE, p_WE = np.full(N, np.nan), np.full((N, 3), np.nan), np.full((N, 3), np.nan)
-        nan = {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "p_WO": np.full(3, np.nan),
-               "rpy_WO": np.full(3, np.nan)}
+        v_WO = np.full((N, 3), np.nan)
+        stray = np.zeros(N, dtype=int)
+        nan = {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "v_WO": v_WO, "stray_contacts": stray,
+               "p_WO": np.full(3, np.nan), "rpy_WO": np.full(3, np.nan)}
         for l in range(N):
             for _ in range(steps_per_control):
                 x = self.step(x, u[l], lambda _phi: 0.0).x_next
@@ -142,11 +145,19 @@ class Engine(ABC):
                 return nan
             obs = self.observe(x)
             phi[l], v_WE[l], p_WE[l] = obs.phi, obs.v_WE, obs.p_WE
-        return {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "p_WO": obs.p_WO, "rpy_WO": obs.rpy_WO}
+            v_WO[l] = self.to_canonical(x)[24:27]
+            stray[l] = self.stray_contacts(x)
+        return {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "v_WO": v_WO, "stray_contacts": stray,
+                "p_WO": obs.p_WO, "rpy_WO": obs.rpy_WO}
 
     @abstractmethod
     def robot_touches_cube(self, x: np.ndarray) -> bool:
         """Whether a robot geometry is in contact with the cube at state x."""
+
+    @abstractmethod
+    def stray_contacts(self, x: np.ndarray) -> int:
+        """Robot contacts at state x other than the end effector's body on the cube (a
+        forearm sweeping the cube, the hand dragging on the table)."""
 
     @abstractmethod
     def observe(self, x: np.ndarray, *, derivatives: bool = False) -> Observation:

@@ -169,6 +169,10 @@ class DrakeEngine(Engine):
         f[:7] = f[:7] + u + bias[:7]
         return f
 
+    def stray_contacts(self, x) -> int:
+        ee = self._double.ee_frame.body().name()
+        return sum(1 for a, b in self.robot_contacts(x) if (a, b) != (ee, "cube"))
+
     def robot_touches_cube(self, x) -> bool:
         """Whether a robot geometry penetrates the cube at x (actual contact)."""
         return any(other == "cube" for _, other in self.robot_contacts(x))

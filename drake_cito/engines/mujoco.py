@@ -71,6 +71,7 @@ class MujocoEngine(Engine):
         self._A = np.zeros((self.ndx, self.ndx))
         self._B = np.zeros((self.ndx, self.model.nu))
         self._robot_bodies = {self.model.body(n).id for n in ROBOT_LINKS}
+        self._ee_body = self.model.body(task.ee_candidate.frame).id
         self._cube_box = {i for i in range(self.model.ngeom)
                           if self.model.geom_bodyid[i] == self.cube_body
                           and self.model.geom_type[i] == mujoco.mjtGeom.mjGEOM_BOX}
@@ -243,7 +244,8 @@ class MujocoEngine(Engine):
         same physics as ``rollout`` with ``NoForce`` (the bias comes from MuJoCo's own
         mj_step1, the torques are applied in mj_step2), without its Python per step.
 
-        Returns phi (N,) [m], p_WE (N, 3) [m] and v_WE (N, 3) [m/s] at the end of each
+        Returns phi (N,) [m], p_WE (N, 3) [m], v_WE (N, 3) [m/s], the cube's velocity
+        v_WO (N, 3) [m/s] and stray_contacts (N,) (``stray_contacts``) at the end of each
         control step,
         the final p_WO (3,) [m] and rpy_WO (3,) [rad], all NaN if the rollout diverged.
         data: an MjData of this model to work in (for threads); default: the engine's.
@@ -255,6 +257,8 @@ class MujocoEngine(Engine):
         self._set(d, x)
         N = u.shape[0]
         phi, v_WE, p_WE = np.empty(N), np.empty((N, 3)), np.empty((N, 3))
+        v_WO = np.empty((N, 3))
+        stray = np.zeros(N, dtype=int)
         vel = np.zeros(6)
         for l in range(N):
             for _ in range(steps_per_control):
@@ -265,7 +269,8 @@ class MujocoEngine(Engine):
             if any(d.warning[w].number for w in _UNSTABLE):
                 nan = np.full(3, np.nan)
                 return {"phi": np.full(N, np.nan), "v_WE": np.full((N, 3), np.nan),
-                        "p_WE": np.full((N, 3), np.nan), "p_WO": nan, "rpy_WO": nan}
+                        "p_WE": np.full((N, 3), np.nan), "v_WO": np.full((N, 3), np.nan),
+                        "stray_contacts": stray, "p_WO": nan, "rpy_WO": nan}
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
             mujoco.mj_comVel(m, d)
@@ -273,9 +278,12 @@ class MujocoEngine(Engine):
             p_WE[l] = d.site_xpos[self.ee_site]
             mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self.ee_site, vel, 0)
             v_WE[l] = vel[3:]
+            v_WO[l] = d.qvel[7:10]  # the free joint's linear velocity, in world
+            mujoco.mj_collision(m, d)
+            stray[l] = self._stray(d)
         R = d.xmat[self.cube_body].reshape(3, 3)
-        return {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "p_WO": d.xpos[self.cube_body].copy(),
-                "rpy_WO": rpy_from_matrix(R)}
+        return {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "v_WO": v_WO, "stray_contacts": stray,
+                "p_WO": d.xpos[self.cube_body].copy(), "rpy_WO": rpy_from_matrix(R)}
 
     def _obs_vector(self, d, x):
         self._set(d, x)
@@ -324,3 +332,23 @@ class MujocoEngine(Engine):
     def robot_touches_cube(self, x) -> bool:
         """Whether a robot geometry penetrates the cube at x (actual contact)."""
         return self.robot_cube_contact(x)[0]
+
+    def _stray(self, d) -> int:
+        """Robot contacts in d's contact list other than end effector on the cube."""
+        m, n = self.model, 0
+        for c in d.contact[:d.ncon]:
+            if c.dist >= 0:
+                continue
+            b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
+            if not ({b1, b2} & self._robot_bodies):
+                continue
+            if {b1, b2} == {self._ee_body, self.cube_body}:
+                continue
+            n += 1
+        return n
+
+    def stray_contacts(self, x) -> int:
+        d = self._scratch
+        self._set(d, x)
+        mujoco.mj_forward(self.model, d)
+        return self._stray(d)

@@ -40,6 +40,8 @@ class StageRecord:
     orientation_error_rad: dict = field(default_factory=dict)
     note: str = ""
     start: int | None = None  # which start (sampler seed) of the physical method, if any
+    # For a start's last stage: its plan executed in both engines (cost, errors)
+    assessment: dict = field(default_factory=dict)
 
 
 class StageContext:

@@ -17,32 +17,44 @@ class Discovery(Stage):
 
     name = "discovery"
 
-    def __init__(self, *, log_file=None, progress=None):
+    def __init__(self, *, log_file=None, progress=None, engine: str | None = None,
+                 solver: str | None = None, name: str = "discovery"):
+        """engine, solver: another engine or solver than the solve's (an alternative
+        discovery, a different starting plan for the physical stages)."""
         self.log_file, self._progress = log_file, progress
+        self.engine_name, self.solver, self.name = engine, solver, name
         self.problem = self.solution = None
 
     def run(self, plan: Plan | None, ctx: StageContext) -> tuple[Plan, StageRecord]:
+        import dataclasses
+
         from drake_cito.solve import solve
 
-        engine = ctx.engine(ctx.engine_name)
+        engine_name = self.engine_name or ctx.engine_name
+        engine = ctx.engine(engine_name)
+        settings = ctx.settings
+        if self.solver is not None:
+            settings = dataclasses.replace(settings, solver=dataclasses.replace(
+                settings.solver, solver=self.solver))
         guess = None
         if plan is not None:  # a warm start: u, then p and zero slacks as the model needs
-            base = Problem(ctx.task, ctx.settings, engine)
+            base = Problem(ctx.task, settings, engine)
             guess = base.initial_guess.copy()
             guess[:plan.u.size] = plan.u.ravel()
             if plan.p is not None and base.contact.has_parameter:
                 guess[plan.u.size:base.nz] = plan.p
-        self.problem = Problem(ctx.task, ctx.settings, engine, progress=self._progress,
-                               initial_guess=guess)
+        pool = ctx.pool() if engine_name == ctx.engine_name else None
+        self.problem = Problem(ctx.task, settings, engine, progress=self._progress,
+                               initial_guess=guess, pool=pool)
         self.solution = sol = solve(self.problem, log_file=self.log_file)
         u, p, _ = self.problem.split(sol.evaluation.x)
         r = sol.evaluation.rollout
         record = StageRecord(
             name=self.name, status=sol.status, time_s=sol.solve_time_s,
-            rollouts=self.problem.stats.evaluations, engines=[ctx.engine_name],
+            rollouts=self.problem.stats.evaluations, engines=[engine_name],
             cost_before=float(self.problem.stats.history[0][2]), cost_after=sol.cost,
-            position_error_m={ctx.engine_name: float(np.linalg.norm(
+            position_error_m={engine_name: float(np.linalg.norm(
                 r.p_WO - self.problem.p_goal))},
-            orientation_error_rad={ctx.engine_name: float(np.linalg.norm(r.rpy_WO))},
-            note="with the virtual force (the optimizer's rollout)")
+            orientation_error_rad={engine_name: float(np.linalg.norm(r.rpy_WO))},
+            note=f"with the virtual force (the optimizer's rollout), {settings.solver.solver}")
         return Plan(u=u.copy(), p=None if p is None else p.copy(), virtual_force=True), record

@@ -1,9 +1,16 @@
 """The cost of a plan as a robot would execute it: the virtual force off.
 
     J(u) = w1 ||p_err / ||p_err,0|| ||^2 + w2 ||theta_err||^2
-           + (t_c / N) w3 sum_l ||xdot_l||^2 + w_reach sum_l phi_l^2
+           + (t_c / N) (w_E sum_l ||xdot_l||^2 + w_O sum_l ||v_WO,l||^2)
+           + w_stray #{l: a stray robot contact at the end of step l}
+           + w_reach sum_l phi_l^2
 
-with the paper's weights of the task's contact model, the rollout that of
+with the paper's w1, w2 of the task's contact model, the end effector's and the
+cube's speeds weighed by PhysicalSettings (a push that strikes the cube and flings
+the arm away is what engines disagree on most), a stray contact being any robot
+contact other than the end effector's body on the cube (the forearm sweeping the
+cube, the hand dragging on the table: what a robot should not do, and where the
+engines' friction differs most), the rollout that of
 tau = u + C_hat and the engine's own contacts. w_reach [1/m^2] pulls the arm's
 candidate toward the cube's (a stage that must bring the arm into contact
 uses it; 0 elsewhere). Over several engines the worse of them counts, each
@@ -16,12 +23,15 @@ from __future__ import annotations
 import numpy as np
 
 
-
 class ExecutionObjective:
     """J(u) on one or more engines; callable on a batch U (S, N, 7)."""
 
     def __init__(self, task, settings, engines, *, reach_weight: float = 0.0,
                  tolerance_weights=None, pool=None):
+        cfg = settings.physical
+        self.ee_speed_weight = cfg.ee_speed_weight
+        self.cube_speed_weight = cfg.cube_speed_weight
+        self.stray_weight = cfg.stray_contact_weight
         """engines: Engine objects; tolerance_weights: one per engine (default 1);
         pool: a RolloutPool that runs batches in worker processes (default: here)."""
         if not engines:
@@ -52,7 +62,10 @@ class ExecutionObjective:
         w, a = self.w, self.task.control_period_s / self.task.num_control_steps
         e = (r["p_WO"] - self.goal) / self.p0_norm
         rpy = r["rpy_WO"]
-        task_cost = w.w1 * e @ e + w.w2 * rpy @ rpy + a * w.w3 * np.sum(r["v_WE"] ** 2)
+        task_cost = (w.w1 * e @ e + w.w2 * rpy @ rpy
+                     + a * self.ee_speed_weight * np.sum(r["v_WE"] ** 2)
+                     + a * self.cube_speed_weight * np.sum(r["v_WO"] ** 2)
+                     + self.stray_weight * np.count_nonzero(r["stray_contacts"]))
         reach = self.reach_weight * float(r["phi"] @ r["phi"])
         return {"cost": float(task_cost + reach), "task_cost": float(task_cost),
                 "reach": reach,

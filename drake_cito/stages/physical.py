@@ -96,15 +96,31 @@ def _touches(engine, u: np.ndarray, spc: int) -> bool:
 
 
 def search_stages(settings, seed: int) -> list[SearchStage]:
-    """reach and polish with the given sampler seed, on the search engine; from the
-    second start (seed >= 1) on, reach always runs."""
+    """reach and polish with the given sampler seed, on the search engine; in the second
+    start (seed 1) reach always runs, elsewhere only for a plan that never touches."""
     cfg = settings.physical
     search = cfg.search_engine
     reach = Reach("reach", engines=[search], search=replace(cfg.reach, seed=seed),
                   reach_weight=cfg.reach_weight)
-    reach.always = seed >= 1
+    reach.always = seed == 1
     return [reach,
             SearchStage("polish", engines=[search], search=replace(cfg.polish, seed=seed))]
+
+
+def assess(plan: Plan, ctx: StageContext) -> dict:
+    """The robust stage's objective at a plan, with each engine's execution errors: the
+    yardstick that picks among the starts (one rollout per engine)."""
+    names = robust_stage(ctx.settings).engine_names(ctx)
+    task = ctx.task
+    weights = [1.0 if n == ctx.engine_name else
+               (task.cross_engine_tolerance_m / task.success_tolerance_m) ** 2 for n in names]
+    objective = ExecutionObjective(task, ctx.settings, [ctx.engine(n) for n in names],
+                                   tolerance_weights=weights)
+    terms = [objective.terms(plan.u, i) for i in range(len(names))]
+    return {"cost": max(t["cost"] / w for t, w in zip(terms, weights)),
+            "position_error_m": {n: t["position_error_m"] for n, t in zip(names, terms)},
+            "orientation_error_rad": {n: t["orientation_error_rad"]
+                                      for n, t in zip(names, terms)}}
 
 
 def robust_stage(settings) -> SearchStage:

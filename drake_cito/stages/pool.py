@@ -1,4 +1,4 @@
-"""Worker processes that execute batches of plans (the physical stages' rollouts).
+"""Worker processes for batches of rollouts and for the steps of a sensitivity pass.
 
 Each worker builds the engines of one task once, on first use, and keeps them for
 the pool's lifetime; a batch is split in contiguous chunks, one per worker, and the
@@ -37,15 +37,34 @@ def _init(task, settings):
     _SCENE = (task, settings)
 
 
-def _execute(args):
-    name, U, spc = args
+def _engine(name: str):
     from drake_cito.engines import make_engine
 
     if name not in _ENGINES:
         _ENGINES[name] = make_engine(name, *_SCENE)
-    e = _ENGINES[name]
+    return _ENGINES[name]
+
+
+def _execute(args):
+    name, U, spc = args
+    e = _engine(name)
     x0 = e.initial_state()
     return [e.execute(u, steps_per_control=spc, x0=x0) for u in U]
+
+
+def _linearize(args):
+    name, contact, xs, us, ps = args
+    return _linearize_on(_engine(name), contact, xs, us, ps)
+
+
+def _linearize_on(e, contact, xs, us, ps) -> list:
+    e.reset()
+    out = []
+    for x, u, p in zip(xs, us, ps):
+        res = e.step(x, u, lambda phi, _p=p: contact.gamma(phi, _p)[0], derivatives=True)
+        res.x_next = None  # the caller has the forward pass's states
+        out.append(res)
+    return out
 
 
 class RolloutPool:
@@ -65,6 +84,23 @@ class RolloutPool:
         out = []
         for part in self._pool.map(_execute, [(engine, c, steps_per_control) for c in chunks]):
             out += part
+        return out
+
+    def linearize(self, engine: str, contact, xs, us, ps, *, local=None) -> list:
+        """StepResults with Jacobians (x_next left out) of the steps from states xs with
+        torques us (K, 7) and contact parameters ps (K,), in order.
+
+        local: this process's own Engine of that name; it then takes the first of the
+        `workers` contiguous chunks itself while the pool works on the others.
+        """
+        K = len(xs)
+        bounds = np.linspace(0, K, self.workers + 1).astype(int)
+        jobs = [(engine, contact, xs[a:b], us[a:b], ps[a:b])
+                for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        futures = [self._pool.submit(_linearize, job) for job in jobs[local is not None:]]
+        out = _linearize_on(local, *jobs[0][1:]) if local is not None else []
+        for f in futures:
+            out += f.result()
         return out
 
     def close(self) -> None:

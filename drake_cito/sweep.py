@@ -1,0 +1,143 @@
+"""Sweeps: a grid of cases solved on Dask distributed, one result directory per case.
+
+A case is one task (contact model, beta, goal offset) solved with one method on
+one engine. Cases run as Dask tasks, one solve per worker process at a time
+(each solve single-process: Settings.workers = 1). ``scheduler="local"`` starts a
+LocalCluster on this machine; an address ("tcp://host:8786") connects to a running
+scheduler, so the same sweep runs on a cluster (dask-jobqueue, Kubernetes, ...).
+
+The sweep writes DIR/<case>/ (the result files of ``run``), DIR/sweep.csv (one row
+per case: inputs, status, the paper's metrics, execution errors, times) and
+DIR/sweep.png (execution error over the grid). A case that fails does not stop the
+sweep; its row says why. A case whose result.json exists is not solved again.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import itertools
+import json
+import time
+from pathlib import Path
+
+from drake_cito.result import write_text
+
+COLUMNS = ("case", "contact_model", "beta", "goal_x_m", "goal_y_m", "engine", "method",
+           "status", "error", "solver_status", "success", "task_success",
+           "position_error_m", "orientation_error_rad", "physical_inaccuracy_Ns",
+           "execution_error_m_drake", "execution_error_m_mujoco",
+           "execution_orientation_error_rad_drake", "execution_orientation_error_rad_mujoco",
+           "first_contact_time_s_drake", "first_contact_time_s_mujoco",
+           "solve_time_s", "total_time_s")
+
+INSTALL_HINT = "sweep needs Dask distributed: pip install \"drake_cito[cluster]\" " \
+               "(or pip install -e \".[cluster]\" in a clone)"
+
+
+def case_name(task) -> str:
+    gx, gy = task.goal_offset_m
+    return f"{task.contact_model}_beta{task.beta:g}_goal{gx:+.3f}_{gy:+.3f}"
+
+
+def grid(base, *, betas, goal_offsets) -> list:
+    """Tasks for every beta and goal offset (x, y) [m], from a base task."""
+    from drake_cito.task import validate_task
+
+    return [validate_task(dataclasses.replace(base, beta=float(b), goal_offset_m=[x, y]))
+            for b, (x, y) in itertools.product(betas, goal_offsets)]
+
+
+def _row(task, engine: str, method: str, status: str, info: dict | None, error: str = ""):
+    row = {"case": case_name(task), "contact_model": task.contact_model, "beta": task.beta,
+           "goal_x_m": task.goal_offset_m[0], "goal_y_m": task.goal_offset_m[1],
+           "engine": engine, "method": method, "status": status, "error": error}
+    if info:
+        ex = info.get("execution", {})
+        row.update({k: info.get(k) for k in (
+            "solver_status", "success", "task_success", "position_error_m",
+            "orientation_error_rad", "physical_inaccuracy_Ns", "solve_time_s",
+            "total_time_s")})
+        for e in ("drake", "mujoco"):
+            row[f"execution_error_m_{e}"] = ex.get(e, {}).get("execution_error_m")
+            row[f"execution_orientation_error_rad_{e}"] = ex.get(e, {}).get(
+                "execution_orientation_error_rad")
+            row[f"first_contact_time_s_{e}"] = ex.get(e, {}).get("first_contact_time_s")
+    return row
+
+
+def solve_case(task, settings, engine: str, method: str, output: str) -> dict:
+    """One case, as a Dask task runs it: never raises; the row says what happened."""
+    import drake_cito  # noqa: F401  (BLAS threads)
+    from drake_cito.run import run
+
+    out = Path(output)
+    if (out / "result.json").is_file():
+        return _row(task, engine, method, "done before", json.loads(
+            (out / "result.json").read_text()))
+    try:
+        settings = dataclasses.replace(settings, workers=1)
+        info = run(task=task, settings=settings, engine=engine, output=out, method=method,
+                   progress=False)
+        return _row(task, engine, method, "solved", info)
+    except Exception as e:  # noqa: BLE001  (a failed case is a row, not the sweep's end)
+        return _row(task, engine, method, "failed", None,
+                    f"{type(e).__name__}: {str(e).strip().splitlines()[0] if str(e) else ''}")
+
+
+def _client(scheduler: str, workers: int):
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ValueError(INSTALL_HINT) from None
+    if scheduler == "local":
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        return Client(cluster), cluster
+    return Client(scheduler), None
+
+
+def sweep(*, tasks: list, settings, engine: str, method: str, output: Path,
+          scheduler: str = "local", workers: int = 2, progress: bool = True) -> list[dict]:
+    """Solves every task; writes the case directories, sweep.csv and sweep.png."""
+    if workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
+    output = Path(output)
+    output.mkdir(parents=True, exist_ok=True)
+    client, cluster = _client(scheduler, workers)
+    t0 = time.perf_counter()
+    try:
+        from distributed import as_completed
+
+        futures = {client.submit(solve_case, t, settings, engine, method,
+                                 str(output / case_name(t)), pure=False): t for t in tasks}
+        rows = {}
+        for i, fut in enumerate(as_completed(futures), 1):
+            row = fut.result()
+            rows[row["case"]] = row
+            if progress:
+                ex = row.get(f"execution_error_m_{engine}")
+                print(f"[sweep] {i}/{len(tasks)} {row['case']}: {row['status']}"
+                      + (f", execution error {ex:.4f} m" if ex is not None else "")
+                      + (f" ({row['error']})" if row["error"] else "")
+                      + f"  {time.perf_counter() - t0:.0f} s", flush=True)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    ordered = [rows[case_name(t)] for t in tasks]
+    write_text(output / "sweep.csv", to_csv(ordered))
+    from drake_cito.plots import plot_sweep
+
+    plot_sweep(ordered, engine, output / "sweep")
+    return ordered
+
+
+def to_csv(rows: list[dict]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in COLUMNS})
+    return buf.getvalue()
