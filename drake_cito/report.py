@@ -52,6 +52,8 @@ def _img(path: Path) -> str:
 def _fmt(v, spec=".4f"):
     if v is None:
         return "none"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
     if isinstance(v, (int, float)):
         return format(v, spec)
     return html.escape(str(v))
