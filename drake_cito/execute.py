@@ -23,6 +23,8 @@ MOVED_M = 1e-3
 
 def _summary(run: dict, goal: np.ndarray, h: float) -> dict:
     x = run["x"]
+    if run["contact_time_s"] is not None:  # a whole number of steps: k h, rounded to 1 us
+        run = {**run, "contact_time_s": round(float(run["contact_time_s"]), 6)}
     if not np.all(np.isfinite(x)):
         return {"finite": False, "execution_error_m": float("nan"),
                 "execution_orientation_error_rad": float("nan"),
@@ -41,7 +43,7 @@ def _summary(run: dict, goal: np.ndarray, h: float) -> dict:
         "final_object_rpy": [float(v) for v in rpy[-1]],
         "first_contact_time_s": run["contact_time_s"],
         # When the cube first moved (None: it never did) [s].
-        "cube_moved_time_s": float(run["t"][moved[0]]) if moved.size else None,
+        "cube_moved_time_s": round(float(run["t"][moved[0]]), 6) if moved.size else None,
         # The impulse real robot-cube contact delivered, h sum_k ||f_k|| [N s].
         "contact_impulse_Ns": float(h * np.linalg.norm(force, axis=1).sum()),
     }
