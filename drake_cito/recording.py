@@ -9,6 +9,7 @@ MuJoCo motion plays beside Drake's, offset along +y by SIDE_BY_SIDE_M.
 
 from __future__ import annotations
 
+import gc
 from pathlib import Path
 
 import numpy as np
@@ -137,6 +138,11 @@ def record(result_dir: Path, output: Path, engine: str = "drake") -> Path:
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     write_text(output, html)
+    # Release the Meshcat and its visualizers here, in the thread that made them: Drake
+    # aborts when a Meshcat is destroyed from another thread (a garbage collection that
+    # happens to run in, say, a Dask event-loop thread).
+    del diagrams, meshcat
+    gc.collect()
     return output
 
 

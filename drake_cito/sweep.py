@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import gc
 import io
 import itertools
 import json
@@ -105,6 +106,20 @@ def sweep(*, tasks: list, settings, engine: str, method: str, output: Path,
         raise ValueError(f"--workers must be >= 1, got {workers}")
     output = Path(output)
     output.mkdir(parents=True, exist_ok=True)
+    # Dask's scheduler and client run an event loop in a thread of this process. Were the
+    # garbage collector to run there, it could destroy Drake objects (a Meshcat, say) made
+    # in the main thread, which aborts the process: collect here, and not during the sweep.
+    gc.collect()
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return _sweep(tasks, settings, engine, method, output, scheduler, workers, progress)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+
+
+def _sweep(tasks, settings, engine, method, output, scheduler, workers, progress):
     client, cluster = _client(scheduler, workers)
     t0 = time.perf_counter()
     try:
