@@ -7,7 +7,6 @@ phi_l >= 0 and phi_l gamma_l <= s_l. The cost, one binding over all of them:
     c_f = w1 ||p_err / ||p_err,0|| ||^2 + w2 ||theta_err||^2
     c_i = (t_c / N) sum_l (w3 ||xdot_l||^2 + w4 gamma_l^2)
     c_s = w5 sum_l s_l^2                                   (CCCM only)
-    c_r = w_reach sum_l phi_l^2                            (a reach stage only)
 
 p_err is the cube centre's error at t = 1 s, theta_err its roll-pitch-yaw
 (the goal has no rotation), xdot_l the end-effector candidate's velocity.
@@ -62,16 +61,12 @@ class Problem:
     """The program of one task on one engine."""
 
     def __init__(self, task: Task, settings: Settings, engine: Engine, *, progress=None,
-                 initial_guess: np.ndarray | None = None, contact=None,
-                 reach_weight: float = 0.0, pool=None):
+                 initial_guess: np.ndarray | None = None, pool=None):
         """initial_guess: a decision vector to start from (a warm start), shape
         (7 N + N_p + N_s,); default: u = 0 and the contact model's initial p, s = 0.
-        contact: the contact model (default: the task's; ``NoForce()`` optimizes u for
-        execution). reach_weight [1/m^2]: adds w_reach sum_l phi_l^2 to the cost.
         pool: a RolloutPool that linearises the steps of each sensitivity pass."""
         self.task, self.settings, self.engine = task, settings, engine
-        self.contact = make_contact_model(task) if contact is None else contact
-        self.reach_weight = float(reach_weight)
+        self.contact = make_contact_model(task)
         self.pool = pool
         self.N = task.num_control_steps
         self.spc = settings.steps_per_control(task.control_period_s)
@@ -161,9 +156,6 @@ class Problem:
         cost += a * (w.w3 * np.sum(r.v_WE ** 2) + w.w4 * np.sum(r.gamma ** 2))
         g = g + a * (2 * w.w3 * np.einsum("li,lij->j", r.v_WE, r.dv_WE)
                      + 2 * w.w4 * r.gamma @ r.dgamma)
-        if self.reach_weight:
-            cost += self.reach_weight * float(r.phi @ r.phi)
-            g = g + 2 * self.reach_weight * r.phi @ r.dphi
         grad = np.zeros(nz + self.ns)
         grad[:nz] = g
         if self.ns:

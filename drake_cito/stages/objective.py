@@ -72,10 +72,6 @@ class ExecutionObjective:
                 "position_error_m": float(np.linalg.norm(r["p_WO"] - self.goal)),
                 "orientation_error_rad": float(np.linalg.norm(rpy))}
 
-    def cost(self, u: np.ndarray) -> float:
-        """The cost of one plan u (N, 7): the worst weighted engine's."""
-        return float(self(np.asarray(u, dtype=float)[None])[0])
-
     def __call__(self, U: np.ndarray) -> np.ndarray:
         """Costs (S,) of a batch of plans U (S, N, 7)."""
         U = np.asarray(U, dtype=float)
