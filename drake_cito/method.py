@@ -62,7 +62,7 @@ def _run(method: str, ctx: StageContext, log_file, progress) -> MethodOutcome:
     if method == "paper" or out.interrupted:
         return out
     cfg = settings.physical
-    best = None  # (robust cost, plan, label)
+    best = None  # (robust cost, plan, label, assessment)
     for seed in range(cfg.starts):
         start_plan, name = plan, "discovery"
         if seed == 2:  # the third start: another discovery, by the other solver
@@ -84,13 +84,13 @@ def _run(method: str, ctx: StageContext, log_file, progress) -> MethodOutcome:
         ctx.say(f"[{name}] in both engines: " + ", ".join(
             f"{n} {v:.4f} m" for n, v in score["position_error_m"].items()))
         if best is None or score["cost"] < best[0]:
-            best = (score["cost"], start_plan, name)
+            best = (score["cost"], start_plan, name, score)
         if _good_enough(score, ctx, cfg):
             break
     if best is not None:
         out.plan, out.produced_by = best[1], best[2]
     if cfg.robust and not out.interrupted and best is not None and not _good_enough(
-            assess(out.plan, ctx), ctx, cfg, margin=1.0):
+            best[3], ctx, cfg, margin=1.0):
         _run_stage(robust_stage(settings), out.plan, out.produced_by, ctx, out, None)
     return out
 

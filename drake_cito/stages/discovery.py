@@ -26,6 +26,7 @@ class Discovery(Stage):
         self.problem = self.solution = None
 
     def run(self, plan: Plan | None, ctx: StageContext) -> tuple[Plan, StageRecord]:
+        """Always from the paper's initial guess (u = 0): `plan` is not used."""
         import dataclasses
 
         from drake_cito.solve import solve
@@ -36,16 +37,9 @@ class Discovery(Stage):
         if self.solver is not None:
             settings = dataclasses.replace(settings, solver=dataclasses.replace(
                 settings.solver, solver=self.solver))
-        guess = None
-        if plan is not None:  # a warm start: u, then p and zero slacks as the model needs
-            base = Problem(ctx.task, settings, engine)
-            guess = base.initial_guess.copy()
-            guess[:plan.u.size] = plan.u.ravel()
-            if plan.p is not None and base.contact.has_parameter:
-                guess[plan.u.size:base.nz] = plan.p
         pool = ctx.pool() if engine_name == ctx.engine_name else None
         self.problem = Problem(ctx.task, settings, engine, progress=self._progress,
-                               initial_guess=guess, pool=pool)
+                               pool=pool)
         self.solution = sol = solve(self.problem, log_file=self.log_file)
         u, p, _ = self.problem.split(sol.evaluation.x)
         r = sol.evaluation.rollout

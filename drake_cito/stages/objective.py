@@ -28,12 +28,12 @@ class ExecutionObjective:
 
     def __init__(self, task, settings, engines, *, reach_weight: float = 0.0,
                  tolerance_weights=None, pool=None):
+        """engines: Engine objects; tolerance_weights: one per engine (default 1);
+        pool: a RolloutPool that runs batches in worker processes (default: here)."""
         cfg = settings.physical
         self.ee_speed_weight = cfg.ee_speed_weight
         self.cube_speed_weight = cfg.cube_speed_weight
         self.stray_weight = cfg.stray_contact_weight
-        """engines: Engine objects; tolerance_weights: one per engine (default 1);
-        pool: a RolloutPool that runs batches in worker processes (default: here)."""
         if not engines:
             raise ValueError("engines must name at least one engine")
         self.task, self.engines = task, list(engines)

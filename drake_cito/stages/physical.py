@@ -1,6 +1,6 @@
 """The stages that hand the push from the virtual force to the arm.
 
-Each is a cross-entropy search over u with the virtual force off
+Each is a sampling search over u (``search.py``) with the virtual force off
 (``objective.ExecutionObjective``), warm-started from the plan before it:
 
 * reach: task cost + w_reach sum phi_l^2 on the search engine, run only when the
@@ -22,8 +22,24 @@ from drake_cito.stages.search import cross_entropy
 from drake_cito.task import TORQUE_LIMITS_NM
 
 
+def _tolerance_weights(names: list[str], ctx: StageContext) -> list[float]:
+    """1 for the solving engine, (cross_engine_tolerance / success_tolerance)^2 elsewhere."""
+    task = ctx.task
+    other = (task.cross_engine_tolerance_m / task.success_tolerance_m) ** 2
+    return [1.0 if n == ctx.engine_name else other for n in names]
+
+
+def _errors(objective: ExecutionObjective, u: np.ndarray, names: list[str]) -> dict:
+    """Each engine's execution terms of u, and its position and orientation errors."""
+    terms = [objective.terms(u, i) for i in range(len(names))]
+    return {"terms": terms,
+            "position_error_m": {n: t["position_error_m"] for n, t in zip(names, terms)},
+            "orientation_error_rad": {n: t["orientation_error_rad"]
+                                      for n, t in zip(names, terms)}}
+
+
 class SearchStage(Stage):
-    """A cross-entropy search on the named engines ("solving" is the solve's own)."""
+    """A sampling search on the named engines ("solving" is the solve's own)."""
 
     def __init__(self, name: str, *, engines, search, reach_weight: float = 0.0):
         self.name, self._engines, self.search = name, list(engines), search
@@ -43,13 +59,10 @@ class SearchStage(Stage):
         if reason:
             return plan, StageRecord(name=self.name, status="skipped", engines=names,
                                      note=reason)
-        task = ctx.task
-        weights = [1.0 if n == ctx.engine_name else
-                   (task.cross_engine_tolerance_m / task.success_tolerance_m) ** 2
-                   for n in names]
-        objective = ExecutionObjective(task, ctx.settings, [ctx.engine(n) for n in names],
+        objective = ExecutionObjective(ctx.task, ctx.settings, [ctx.engine(n) for n in names],
                                        reach_weight=self.reach_weight,
-                                       tolerance_weights=weights, pool=ctx.pool())
+                                       tolerance_weights=_tolerance_weights(names, ctx),
+                                       pool=ctx.pool())
 
         def progress(it, elapsed, best):
             if it % 10 == 0:
@@ -58,12 +71,12 @@ class SearchStage(Stage):
 
         res = cross_entropy(objective, plan.u, TORQUE_LIMITS_NM, settings=self.search,
                             progress=progress)
-        terms = [objective.terms(res.u, i) for i in range(len(names))]
+        err = _errors(objective, res.u, names)
         record = StageRecord(
             name=self.name, status=res.status, time_s=res.time_s, rollouts=res.rollouts,
             engines=names, cost_before=res.initial_cost, cost_after=res.cost,
-            position_error_m={n: t["position_error_m"] for n, t in zip(names, terms)},
-            orientation_error_rad={n: t["orientation_error_rad"] for n, t in zip(names, terms)})
+            position_error_m=err["position_error_m"],
+            orientation_error_rad=err["orientation_error_rad"])
         return Plan(u=res.u, p=None, virtual_force=False), record
 
 
@@ -111,16 +124,11 @@ def assess(plan: Plan, ctx: StageContext) -> dict:
     """The robust stage's objective at a plan, with each engine's execution errors: the
     yardstick that picks among the starts (one rollout per engine)."""
     names = robust_stage(ctx.settings).engine_names(ctx)
-    task = ctx.task
-    weights = [1.0 if n == ctx.engine_name else
-               (task.cross_engine_tolerance_m / task.success_tolerance_m) ** 2 for n in names]
-    objective = ExecutionObjective(task, ctx.settings, [ctx.engine(n) for n in names],
+    weights = _tolerance_weights(names, ctx)
+    objective = ExecutionObjective(ctx.task, ctx.settings, [ctx.engine(n) for n in names],
                                    tolerance_weights=weights)
-    terms = [objective.terms(plan.u, i) for i in range(len(names))]
-    return {"cost": max(t["cost"] / w for t, w in zip(terms, weights)),
-            "position_error_m": {n: t["position_error_m"] for n, t in zip(names, terms)},
-            "orientation_error_rad": {n: t["orientation_error_rad"]
-                                      for n, t in zip(names, terms)}}
+    err = _errors(objective, plan.u, names)
+    return {"cost": max(t["cost"] / w for t, w in zip(err.pop("terms"), weights)), **err}
 
 
 def robust_stage(settings) -> SearchStage:
