@@ -77,6 +77,9 @@ class MujocoEngine(Engine):
                           and self.model.geom_type[i] == mujoco.mjtGeom.mjGEOM_BOX}
         self._jac_p = np.zeros((3, NV))
         self._jac_p2 = np.zeros((3, NV))
+        # Columns e_i x n_O (i = 0, 1, 2): d n_W / d theta = R_WO [e_i x n_O] for a small
+        # rotation theta about cube axis i.
+        self._dn_O = np.cross(np.eye(3), self.n_O).T
 
     def reset(self) -> None:
         """Clears everything a step can inherit from the previous one (time, the
@@ -193,9 +196,7 @@ class MujocoEngine(Engine):
             d.qvel[i] = v0
         if self.reaction:
             # d n_W / d theta_i = R_WO (e_i x n_O) for a rotation theta about cube axis i.
-            for i in range(3):
-                dn = R_WO @ np.cross(np.eye(3)[i], self.n_O)
-                J[:, 10 + i] = -jac_E.T @ dn * gamma
+            J[:, 10:13] = -gamma * (jac_E.T @ (R_WO @ self._dn_O))
         return J
 
     # -- Engine interface -----------------------------------------------------
@@ -302,12 +303,38 @@ class MujocoEngine(Engine):
         obs = Observation(phi=float(y[0]), p_WE=y[1:4], v_WE=y[4:7], p_WO=y[7:10],
                           rpy_WO=y[10:13])
         if derivatives:
-            # Forward differences; the cube's velocity does not enter.
-            J = np.zeros((13, self.ndx))
-            for i in list(range(13)) + list(range(NV, NV + 7)):
-                J[:, i] = (self._obs_vector(d, self._perturbed(x, i, FD_EPS)) - y) / FD_EPS
-            obs.phi_x, obs.v_WE_x, obs.p_WO_x, obs.rpy_WO_x = J[0], J[4:7], J[7:10], J[10:13]
+            self._observe_derivatives(d, x, y, obs)
         return obs
+
+    def _observe_derivatives(self, d, x, y, obs) -> None:
+        """Tangent-space derivatives of the observation (d holds x's kinematics).
+
+        Exact where the map is kinematic: phi and p_WE from the site Jacobians,
+        v_WE with respect to the robot's velocities (J_E), the cube's position (the
+        free joint's own coordinates). Forward differences for v_WE over the robot's
+        positions and for rpy over the cube's rotation (a rotation about body axis i,
+        as MuJoCo's free joint integrates it). The cube's velocity enters nothing.
+        """
+        m = self.model
+        mujoco.mj_jacSite(m, d, self._jac_p, None, self.ee_site)
+        mujoco.mj_jacSite(m, d, self._jac_p2, None, self.obj_site)
+        phi, gap = y[0], self._gap(d)
+        obs.phi_x = np.zeros(self.ndx)
+        if phi > 0:
+            obs.phi_x[:NV] = gap @ (self._jac_p - self._jac_p2) / phi
+        obs.v_WE_x = np.zeros((3, self.ndx))
+        obs.v_WE_x[:, NV:NV + 7] = self._jac_p[:, :7]
+        for i in range(7):
+            yi = self._obs_vector(d, self._perturbed(x, i, FD_EPS))
+            obs.v_WE_x[:, i] = (yi[4:7] - y[4:7]) / FD_EPS
+        obs.p_WO_x = np.zeros((3, self.ndx))
+        obs.p_WO_x[:, 7:10] = np.eye(3)
+        R = quat_to_matrix(x[10:14])
+        obs.rpy_WO_x = np.zeros((3, self.ndx))
+        for i in range(3):
+            w = np.zeros(3)
+            w[i] = FD_EPS
+            obs.rpy_WO_x[:, 10 + i] = (rpy_from_matrix(R @ _rotation(w)) - y[10:13]) / FD_EPS
 
     def robot_cube_contact(self, x) -> tuple[bool, np.ndarray]:
         """(whether a robot geometry penetrates the cube at x, the robot's contact force
@@ -352,3 +379,13 @@ class MujocoEngine(Engine):
         self._set(d, x)
         mujoco.mj_forward(self.model, d)
         return self._stray(d)
+
+
+def _rotation(w: np.ndarray) -> np.ndarray:
+    """The rotation matrix exp([w]x) of a rotation vector w (3,) [rad] (Rodrigues)."""
+    a = float(np.linalg.norm(w))
+    if a == 0.0:
+        return np.eye(3)
+    k = w / a
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * (K @ K)
