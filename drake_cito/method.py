@@ -41,7 +41,10 @@ def run_method(*, method: str, task, settings, engine: str, log_file=None,
     paper's program on the search engine with the other solver), each polished plan
     assessed in both engines
     (the next start is left out once one is within start_margin of the tolerances),
-    the best of them, then robust unless that plan meets the tolerances already.
+    the best of them, then robust unless that plan is within target_margin of the
+    tolerances already (robust itself ends there); a robust run that ends outside the
+    tolerances is followed by one from the next best start (up to robust_starts), and
+    the best robust plan by its cost is reported.
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -62,7 +65,7 @@ def _run(method: str, ctx: StageContext, log_file, progress) -> MethodOutcome:
     if method == "paper" or out.interrupted:
         return out
     cfg = settings.physical
-    best = None  # (robust cost, plan, label, assessment)
+    starts = []  # (robust cost, plan, label, assessment, seed) per polished start
     for seed in range(cfg.starts):
         start_plan, name = plan, "discovery"
         if seed == 2:  # the third start: another discovery, by the other solver
@@ -77,21 +80,35 @@ def _run(method: str, ctx: StageContext, log_file, progress) -> MethodOutcome:
             break
         if name in ("discovery", "discovery_alt"):
             continue
-        # The starts are compared on the robust yardstick: both engines, each by its
-        # tolerance (one rollout each).
+        # The starts are compared on the robust yardstick: both engines, each engine's
+        # errors in its tolerances (one rollout each).
         score = assess(start_plan, ctx)
         record.assessment = score
         ctx.say(f"[{name}] in both engines: " + ", ".join(
             f"{n} {v:.4f} m" for n, v in score["position_error_m"].items()))
-        if best is None or score["cost"] < best[0]:
-            best = (score["cost"], start_plan, name, score)
+        starts.append((score["cost"], start_plan, name, score, seed))
         if _good_enough(score, ctx, cfg):
             break
-    if best is not None:
-        out.plan, out.produced_by = best[1], best[2]
-    if cfg.robust and not out.interrupted and best is not None and not _good_enough(
-            best[3], ctx, cfg, margin=1.0):
-        _run_stage(robust_stage(settings), out.plan, out.produced_by, ctx, out, None)
+    if not starts:
+        return out
+    starts.sort(key=lambda s: s[0])
+    best_cost, out.plan, out.produced_by = starts[0][0], starts[0][1], starts[0][2]
+    if not cfg.robust or out.interrupted or _good_enough(starts[0][3], ctx, cfg,
+                                                         margin=cfg.target_margin):
+        return out
+    # Robust from the best start; while its plan misses the tolerances, from the next.
+    for _, start_plan, name, _, seed in starts[:cfg.robust_starts]:
+        new_plan, label, record = _run_stage(robust_stage(settings), start_plan, name, ctx,
+                                             out, seed)
+        if label == name:  # failed: the plans so far stand
+            break
+        if record.cost_after < best_cost:
+            best_cost, out.plan, out.produced_by = record.cost_after, new_plan, label
+        if out.interrupted or _good_enough(
+                {"position_error_m": record.position_error_m,
+                 "orientation_error_rad": record.orientation_error_rad}, ctx, cfg,
+                margin=1.0):
+            break
     return out
 
 
@@ -148,8 +165,6 @@ def _run_stage(stage, plan: Plan, produced_by: str, ctx: StageContext, out: Meth
     if new_plan is None or record.status == "skipped":
         return plan, produced_by, record
     out.stage_plans[label] = new_plan.u
-    if stage.name == "robust":
-        out.plan, out.produced_by = new_plan, label
     if record.position_error_m:
         errs = ", ".join(f"{n} {v:.4f} m" for n, v in record.position_error_m.items())
         ctx.say(f"[{label}] {record.status} in {record.time_s:.1f} s: executed, the cube "

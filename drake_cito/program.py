@@ -108,6 +108,14 @@ class Problem:
             guess.append(np.zeros(N))
         self.variables = np.concatenate(variables)
         self.initial_guess = np.concatenate(guess)
+        if self.settings.solver.scale_variables:
+            for j in range(7):
+                for var in self.u[:, j]:
+                    prog.SetVariableScaling(var, float(TORQUE_LIMITS_NM[j]))
+            if self.contact.has_parameter:
+                hi = float(self.contact.parameter_bounds()[1])
+                for var in self.p:
+                    prog.SetVariableScaling(var, hi)
         prog.AddCost(self._cost, self.variables)
         if self.ns:
             lo = np.concatenate([np.zeros(N), np.full(N, -np.inf)])

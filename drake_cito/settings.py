@@ -31,6 +31,10 @@ class SolverSettings:
     # SNOPT keeps a full quasi-Newton Hessian (n is only 140-180 here) instead of its
     # limited-memory default for n > 75; it converges in fewer evaluations on this task.
     snopt_hessian_full_memory: bool = True
+    # Scale the decision variables for the solver (Drake's SetVariableScaling): each
+    # torque by its joint's limit, the contact parameter by its upper bound, so that the
+    # solver works on numbers of order one.
+    scale_variables: bool = False
     # Stop once the wall-clock of the solve exceeds this [s] (0: no limit).
     time_limit_s: float = 0.0
     # Stop when the best cost improved by less than stall_tolerance * max(best, 1) over the
@@ -89,6 +93,12 @@ class PhysicalSettings:
     # steady pushes over strikes.
     ee_speed_weight: float = 0.2
     cube_speed_weight: float = 0.0
+    # Weight of the cube's angular speed, (t_c / N) w sum_l ||omega_l||^2 [s^2/rad^2 per s]:
+    # a struck cube that tumbles and hops (pitch 0.2 rad, 2 cm off the table) ends where
+    # the engines disagree most. Off by default: 25 (4 rad/s over 0.3 s costs what 0.02 m
+    # does) made the three MuJoCo cases worse (0.017 / 0.020 / 0.118 m against 0.002 /
+    # 0.002 / 0.035 m without it; one run each).
+    cube_spin_weight: float = 0.0
     # Cost of each control step that ends with a stray robot contact (any but the end
     # effector's body on the cube), dimensionless like the task cost (1e3 at the start).
     stray_contact_weight: float = 20.0
@@ -100,12 +110,29 @@ class PhysicalSettings:
     polish: SearchSettings = field(default_factory=lambda: SearchSettings(
         iterations=100, update="elitist", stall_iterations=25, restarts=0))
     # Independent starts of reach and polish (sampler seeds 0, 1, ...); the best polished
-    # plan goes on. A later start is left out once one meets the task's tolerances with
-    # this margin (a fraction of success_tolerance_m and orientation_tolerance_rad).
+    # plan goes on. A later start is left out once one meets the task's tolerances in
+    # both engines with this margin (a fraction of each engine's position tolerance and of
+    # orientation_tolerance_rad; 1: the tolerances themselves).
     starts: int = 3
     start_margin: float = 0.5
+    # Robust ends once its best plan executes within this fraction of each engine's
+    # tolerances (and of orientation_tolerance_rad), and is left out when the best start
+    # is within it already; 0: it runs to its stall rule or iteration limit.
+    target_margin: float = 0.5
+    # The same for polish, with success_tolerance_m in its engine. Off: a polish stopped
+    # at half the tolerance left robust a plan that carried over worse (3 of the 6 cases
+    # met the tolerances with 0.5 here, 4 without; one run each).
+    polish_target_margin: float = 0.0
     # The robust stage: the worse of the two engines' costs (False: leave it out).
     robust: bool = True
+    # How each engine's tolerances enter robust's cost (stages/objective.py): "weighted",
+    # its whole cost divided by (tolerance / success_tolerance_m)^2; or "errors", position
+    # and orientation errors each measured in their tolerances (it met 3 of the 6 cases
+    # against 4, one run each).
+    robust_cost: str = "weighted"
+    # Robust runs from the best start first; while its plan misses the tolerances, from
+    # the next best, up to this many starts (3 on MuJoCo beta = 6: 370 s, still missed).
+    robust_starts: int = 1
     robust_search: SearchSettings = field(default_factory=lambda: SearchSettings(
         iterations=60, update="elitist", stall_iterations=20, restarts=0))
 
@@ -244,10 +271,19 @@ def validate_settings(settings: Settings) -> Settings:
     check_number("physical.reach_weight", ph.reach_weight, lo=0)
     check_number("physical.ee_speed_weight", ph.ee_speed_weight, lo=0)
     check_number("physical.cube_speed_weight", ph.cube_speed_weight, lo=0)
+    check_number("physical.cube_spin_weight", ph.cube_spin_weight, lo=0)
     check_number("physical.stray_contact_weight", ph.stray_contact_weight, lo=0)
     if not isinstance(ph.starts, int) or ph.starts < 1:
         raise ValueError(f"physical.starts must be an integer >= 1, got {ph.starts!r}")
     check_number("physical.start_margin", ph.start_margin, lo=0)
+    if not isinstance(ph.robust_starts, int) or ph.robust_starts < 1:
+        raise ValueError(f"physical.robust_starts must be an integer >= 1, "
+                         f"got {ph.robust_starts!r}")
+    check_number("physical.target_margin", ph.target_margin, lo=0, hi=1)
+    check_number("physical.polish_target_margin", ph.polish_target_margin, lo=0, hi=1)
+    if ph.robust_cost not in ("weighted", "errors"):
+        raise ValueError(f"physical.robust_cost must be weighted or errors, "
+                         f"got {ph.robust_cost!r}")
     for key in ("reach", "polish", "robust_search"):
         _check_search(f"physical.{key}", getattr(ph, key))
     return settings

@@ -5,6 +5,7 @@ time, iterations, evaluations, ms per evaluation and the split simulation /
 derivatives / solver, the optimizer's position error and the execution error.
 --method physical: VSCM at beta = 5, 6, 7 per engine with the physical method: the
 total time and each stage's, and the execution errors in both engines.
+--settings FILE compares an option (default: the defaults).
 Prints the median total time per engine and the Drake / MuJoCo ratio; --json FILE
 writes {method: {engine: {"median_s": ..., "cases": [...]}}} (merged into FILE if
 it holds the other method already).
@@ -22,7 +23,7 @@ from pathlib import Path
 from drake_cito.reproduce import BETAS, MODELS, tables
 from drake_cito.result import write_text
 from drake_cito.run import run
-from drake_cito.settings import Settings
+from drake_cito.settings import load_settings
 from drake_cito.task import Task
 
 
@@ -58,7 +59,10 @@ def main():
     parser.add_argument("--betas", nargs="+", type=float, default=list(BETAS))
     parser.add_argument("--output", default=None, help="keep the results here")
     parser.add_argument("--json", default=None, help="write the figures to this JSON file")
+    parser.add_argument("--settings", default=None,
+                        help="a settings YAML file (as for drake-cito --settings)")
     args = parser.parse_args()
+    settings = load_settings(args.settings)
     out = Path(args.output or tempfile.mkdtemp(prefix="bench_solve_"))
     models = MODELS if args.method == "paper" else ("vscm",)
     report = {}
@@ -67,7 +71,7 @@ def main():
         for beta in args.betas:
             for model in models:
                 task = dataclasses.replace(Task(), beta=beta, contact_model=model)
-                res[(model, beta)] = run(task=task, settings=Settings(), engine=engine,
+                res[(model, beta)] = run(task=task, settings=settings, engine=engine,
                                          output=out / engine / f"{model}_beta{beta:g}",
                                          method=args.method, progress=False)
         print(f"\n{engine}, {args.method} method: case, total s, stages s, evaluations, "

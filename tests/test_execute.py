@@ -60,6 +60,11 @@ def test_mujoco_fast_execution_is_the_rollout_bit_for_bit(engines):
     np.testing.assert_array_equal(f["p_WO"], r.p_WO)
     np.testing.assert_array_equal(f["phi"], r.phi)
     np.testing.assert_array_equal(f["p_WE"], r.p_WE)
+    # The cube's velocities at the control steps: those of the rollout's canonical state.
+    xc = r.x_ctrl[1:]
+    np.testing.assert_allclose(f["v_WO"], xc[:, 24:27], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(f["w_WO"], xc[:, 21:24], rtol=0, atol=1e-12)
+    assert np.abs(f["w_WO"]).max() > 0.1  # the push turns the cube: a test that can fail
 
 
 def test_drake_execution_matches_its_rollout(engines):
@@ -113,6 +118,41 @@ def test_cross_entropy_never_returns_worse_than_its_start():
     np.testing.assert_array_equal(res.u, np.zeros((N, 7)))
 
 
+def test_cross_entropy_stops_when_its_target_is_met():
+    """The same bowl as above: stop(j) is asked about each new best sample j of the batch
+    (the batch is kept to check it) and ends the search at the first that is good enough;
+    without it the search runs to its iteration limit."""
+    target = 0.05 * TORQUE_LIMITS_NM * np.linspace(-1.0, 1.0, N * 7).reshape(N, 7)
+    batches = []
+
+    def bowl(U):
+        return np.sum(((U - target) / TORQUE_LIMITS_NM) ** 2, axis=(1, 2))
+
+    def cost(U):
+        batches.append(U)
+        return bowl(U)
+
+    s = SearchSettings(samples=48, iterations=200, sigma_fraction=0.02, stall_iterations=0,
+                       smooth_fraction=0.0, update="cem")
+    full = cross_entropy(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM, settings=s)
+    threshold = 0.2 * full.initial_cost
+    asked = []
+
+    def stop(j):
+        asked.append(j)
+        return bool(bowl(batches[-1][j:j + 1])[0] <= threshold)
+
+    batches.clear()
+    res = cross_entropy(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM, settings=s, stop=stop)
+    assert full.status == "iteration_limit" and full.iterations == 200
+    assert res.status == "target_met" and res.cost <= threshold
+    assert res.iterations < 200 and asked
+    np.testing.assert_array_equal(res.u, np.clip(res.u, -TORQUE_LIMITS_NM, TORQUE_LIMITS_NM))
+    # The start itself is asked first; a start that already meets the target is returned.
+    res0 = cross_entropy(cost, target, TORQUE_LIMITS_NM, settings=s, stop=lambda j: True)
+    assert res0.status == "target_met" and res0.iterations == 0 and res0.rollouts == 1
+
+
 def test_cross_entropy_keeps_the_best_on_interrupt():
     calls = {"n": 0}
 
@@ -125,6 +165,46 @@ def test_cross_entropy_keeps_the_best_on_interrupt():
     res = cross_entropy(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM,
                         settings=SearchSettings(iterations=50))
     assert res.status == "interrupted" and res.cost <= res.initial_cost
+
+
+def test_objective_measures_errors_in_tolerances(engines):
+    """With tolerances measured as errors, an error at its tolerance costs the same
+    whatever the error and the engine, w1 (t_s / ||p_err,0||)^2; weighted, the paper's cost
+    over (p_tol / t_s)^2; without tolerances, the paper's task cost."""
+    from drake_cito.stages.objective import ExecutionObjective
+
+    task = Task(beta=7.0)
+    tol = [(0.02, 0.05), (0.03, 0.05)]
+    obj = ExecutionObjective(task, Settings(), [engines["mujoco"], engines["drake"]],
+                             tolerances=tol)
+    paper = ExecutionObjective(task, Settings(), [engines["mujoco"]])
+    goal = task.goal_position_W()
+    p0 = np.linalg.norm(goal - np.asarray(task.object_position_W))
+    unit = task.weights().w1 * (task.success_tolerance_m / p0) ** 2
+
+    def run(dx, roll):
+        return {"p_WO": goal + np.array([dx, 0.0, 0.0]), "rpy_WO": np.array([roll, 0, 0]),
+                "v_WE": np.zeros((N, 3)), "v_WO": np.zeros((N, 3)), "w_WO": np.zeros((N, 3)),
+                "phi": np.zeros(N),
+                "stray_contacts": np.zeros(N, dtype=int)}
+
+    for i, (p_tol, o_tol) in enumerate(tol):
+        assert obj._terms(run(p_tol, 0.0), i)["cost"] == pytest.approx(unit)
+        assert obj._terms(run(0.0, o_tol), i)["cost"] == pytest.approx(unit)
+        assert obj._terms(run(p_tol, o_tol), i)["cost"] == pytest.approx(2 * unit)
+    w = task.weights()
+    assert paper._terms(run(0.02, 0.05), 0)["cost"] == pytest.approx(
+        w.w1 * (0.02 / p0) ** 2 + w.w2 * 0.05 ** 2)
+    weighted = ExecutionObjective(task, Settings(), [engines["mujoco"], engines["drake"]],
+                                  tolerances=tol, measure="weighted")
+    for i, (p_tol, _) in enumerate(tol):  # the paper's cost over (p_tol / t_s)^2
+        assert weighted._terms(run(0.02, 0.05), i)["cost"] == pytest.approx(
+            (w.w1 * (0.02 / p0) ** 2 + w.w2 * 0.05 ** 2) / (p_tol / 0.02) ** 2)
+    with pytest.raises(ValueError, match="measure"):
+        ExecutionObjective(task, Settings(), [engines["mujoco"]], tolerances=tol[:1],
+                           measure="scaled")
+    with pytest.raises(ValueError, match="tolerances"):
+        ExecutionObjective(task, Settings(), [engines["mujoco"]], tolerances=[(0.0, 0.05)])
 
 
 def test_a_failing_stage_leaves_the_best_plan(monkeypatch):
@@ -167,6 +247,9 @@ def test_physical_method_pushes_by_contact_in_both_engines(tmp_path):
         assert e["contact_impulse_Ns"] > 0.05
     assert info["physical_inaccuracy_Ns"] == 0.0
     names = [s["name"] for s in info["stages"]]
-    assert names[0] == "discovery" and "polish" in names and names[-1] == "robust"
+    assert names[0] == "discovery" and "polish" in names
+    # The plan comes from a search with the virtual force off (robust runs unless the best
+    # start is within half the tolerances already).
+    assert info["produced_by"].startswith(("polish", "robust"))
     # The execute command reports the same numbers from the saved result.
     assert main(["execute", "--result", str(tmp_path), "--json"]) == 0

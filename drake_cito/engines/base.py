@@ -124,8 +124,8 @@ class Engine(ABC):
         """The plan u (N, 7) [N m] with the virtual force off (tau = u + C_hat).
 
         Returns phi (N,) [m], p_WE (N, 3) [m], v_WE (N, 3) [m/s], the cube's velocity
-        v_WO (N, 3) [m/s] and stray_contacts (N,) (``stray_contacts``) at the end of each
-        control step,
+        v_WO (N, 3) [m/s] and angular velocity w_WO (N, 3) [rad/s] in world, and
+        stray_contacts (N,) (``stray_contacts``) at the end of each control step,
         the final p_WO (3,) [m] and rpy_WO (3,) [rad]; NaN if the rollout diverged.
         Engines may override this with a faster path of the same physics; data is
         the override's per-thread scratch and is ignored here.
@@ -134,10 +134,11 @@ class Engine(ABC):
         x = self.initial_state() if x0 is None else np.array(x0, dtype=float)
         N = u.shape[0]
         phi, v_WE, p_WE = np.full(N, np.nan), np.full((N, 3), np.nan), np.full((N, 3), np.nan)
-        v_WO = np.full((N, 3), np.nan)
+        v_WO, w_WO = np.full((N, 3), np.nan), np.full((N, 3), np.nan)
         stray = np.zeros(N, dtype=int)
-        nan = {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "v_WO": v_WO, "stray_contacts": stray,
-               "p_WO": np.full(3, np.nan), "rpy_WO": np.full(3, np.nan)}
+        nan = {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "v_WO": v_WO, "w_WO": w_WO,
+               "stray_contacts": stray, "p_WO": np.full(3, np.nan),
+               "rpy_WO": np.full(3, np.nan)}
         for l in range(N):
             for _ in range(steps_per_control):
                 x = self.step(x, u[l], lambda _phi: 0.0).x_next
@@ -145,10 +146,11 @@ class Engine(ABC):
                 return nan
             obs = self.observe(x)
             phi[l], v_WE[l], p_WE[l] = obs.phi, obs.v_WE, obs.p_WE
-            v_WO[l] = self.to_canonical(x)[24:27]
+            xc = self.to_canonical(x)
+            w_WO[l], v_WO[l] = xc[21:24], xc[24:27]
             stray[l] = self.stray_contacts(x)
-        return {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "v_WO": v_WO, "stray_contacts": stray,
-                "p_WO": obs.p_WO, "rpy_WO": obs.rpy_WO}
+        return {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "v_WO": v_WO, "w_WO": w_WO,
+                "stray_contacts": stray, "p_WO": obs.p_WO, "rpy_WO": obs.rpy_WO}
 
     @abstractmethod
     def robot_touches_cube(self, x: np.ndarray) -> bool:

@@ -246,8 +246,8 @@ class MujocoEngine(Engine):
         mj_step1, the torques are applied in mj_step2), without its Python per step.
 
         Returns phi (N,) [m], p_WE (N, 3) [m], v_WE (N, 3) [m/s], the cube's velocity
-        v_WO (N, 3) [m/s] and stray_contacts (N,) (``stray_contacts``) at the end of each
-        control step,
+        v_WO (N, 3) [m/s], its angular velocity w_WO (N, 3) [rad/s] in world and
+        stray_contacts (N,) (``stray_contacts``) at the end of each control step,
         the final p_WO (3,) [m] and rpy_WO (3,) [rad], all NaN if the rollout diverged.
         data: an MjData of this model to work in (for threads); default: the engine's.
         """
@@ -258,7 +258,7 @@ class MujocoEngine(Engine):
         self._set(d, x)
         N = u.shape[0]
         phi, v_WE, p_WE = np.empty(N), np.empty((N, 3)), np.empty((N, 3))
-        v_WO = np.empty((N, 3))
+        v_WO, w_WO = np.empty((N, 3)), np.empty((N, 3))
         stray = np.zeros(N, dtype=int)
         vel = np.zeros(6)
         for l in range(N):
@@ -271,6 +271,7 @@ class MujocoEngine(Engine):
                 nan = np.full(3, np.nan)
                 return {"phi": np.full(N, np.nan), "v_WE": np.full((N, 3), np.nan),
                         "p_WE": np.full((N, 3), np.nan), "v_WO": np.full((N, 3), np.nan),
+                        "w_WO": np.full((N, 3), np.nan),
                         "stray_contacts": stray, "p_WO": nan, "rpy_WO": nan}
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
@@ -280,11 +281,14 @@ class MujocoEngine(Engine):
             mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self.ee_site, vel, 0)
             v_WE[l] = vel[3:]
             v_WO[l] = d.qvel[7:10]  # the free joint's linear velocity, in world
+            # its angular velocity: the free joint's is in the cube's frame, here in world
+            w_WO[l] = d.xmat[self.cube_body].reshape(3, 3) @ d.qvel[10:13]
             mujoco.mj_collision(m, d)
             stray[l] = self._stray(d)
         R = d.xmat[self.cube_body].reshape(3, 3)
-        return {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "v_WO": v_WO, "stray_contacts": stray,
-                "p_WO": d.xpos[self.cube_body].copy(), "rpy_WO": rpy_from_matrix(R)}
+        return {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "v_WO": v_WO, "w_WO": w_WO,
+                "stray_contacts": stray, "p_WO": d.xpos[self.cube_body].copy(),
+                "rpy_WO": rpy_from_matrix(R)}
 
     def _obs_vector(self, d, x):
         self._set(d, x)

@@ -29,7 +29,8 @@ class StageRecord:
     """One stage's log entry (result.json "stages")."""
 
     name: str
-    status: str            # converged, stalled, iteration_limit, interrupted, failed, skipped
+    status: str            # converged, stalled, target_met, iteration_limit, interrupted,
+                           # failed, skipped
     time_s: float = 0.0    # wall-clock [s]
     rollouts: int = 0      # rollouts (or cost evaluations) it ran
     engines: list = field(default_factory=list)  # the engines its cost used

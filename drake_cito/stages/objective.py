@@ -1,21 +1,33 @@
 """The cost of a plan as a robot would execute it: the virtual force off.
 
-    J(u) = w1 ||p_err / ||p_err,0|| ||^2 + w2 ||theta_err||^2
-           + (t_c / N) (w_E sum_l ||xdot_l||^2 + w_O sum_l ||v_WO,l||^2)
+    J(u) = E(u) + (t_c / N) (w_E sum_l ||xdot_l||^2 + w_O sum_l ||v_WO,l||^2
+                             + w_w sum_l ||omega_WO,l||^2)
            + w_stray #{l: a stray robot contact at the end of step l}
            + w_reach sum_l phi_l^2
 
-with the paper's w1, w2 of the task's contact model, the end effector's and the
-cube's speeds weighed by PhysicalSettings (a push that strikes the cube and flings
-the arm away is what engines disagree on most), a stray contact being any robot
-contact other than the end effector's body on the cube (the forearm sweeping the
-cube, the hand dragging on the table: what a robot should not do, and where the
-engines' friction differs most), the rollout that of
+with the errors' part E either the paper's task cost (w1, w2 of the task's contact
+model)
+
+    E = w1 ||p_err / ||p_err,0|| ||^2 + w2 ||theta_err||^2
+
+or, given tolerances (p_tol, theta_tol) per engine and measure "errors", the errors
+measured in them,
+
+    E = w1 (t_s / ||p_err,0||)^2 ((||p_err|| / p_tol)^2 + (||theta_err|| / theta_tol)^2)
+
+(t_s = Task.success_tolerance_m: E is the paper's position term where p_tol = t_s,
+and an orientation error at its tolerance costs as much as a position error at its);
+with measure "weighted", the whole J of each engine divided by (p_tol / t_s)^2 (J
+grows like the square of the errors, so this asks for errors within p_tol there).
+The end effector's and the cube's speeds and the cube's angular speed are weighed by
+PhysicalSettings (a push that strikes the cube and flings the arm away, or sets the
+cube tumbling and hopping, is what engines disagree on most), a stray
+contact is any robot contact other than the end effector's body on the cube (the
+forearm sweeping the cube, the hand dragging on the table: what a robot should not
+do, and where the engines' friction differs most), the rollout that of
 tau = u + C_hat and the engine's own contacts. w_reach [1/m^2] pulls the arm's
-candidate toward the cube's (a stage that must bring the arm into contact
-uses it; 0 elsewhere). Over several engines the worse of them counts, each
-engine's J divided by its tolerance weight (J grows like the square of the
-errors, so a weight (t_e / t_solving)^2 asks for errors within t_e there).
+candidate toward the cube's (a stage that must bring the arm into contact uses it;
+0 elsewhere). Over several engines the worse J counts.
 """
 
 from __future__ import annotations
@@ -27,19 +39,27 @@ class ExecutionObjective:
     """J(u) on one or more engines; callable on a batch U (S, N, 7)."""
 
     def __init__(self, task, settings, engines, *, reach_weight: float = 0.0,
-                 tolerance_weights=None, pool=None):
-        """engines: Engine objects; tolerance_weights: one per engine (default 1);
+                 tolerances=None, measure: str = "errors", pool=None):
+        """engines: Engine objects; tolerances: (position [m], orientation [rad]) per
+        engine (default: the paper's task cost, alike in every engine); measure: how
+        they enter, "errors" or "weighted" (module notes);
         pool: a RolloutPool that runs batches in worker processes (default: here)."""
         cfg = settings.physical
         self.ee_speed_weight = cfg.ee_speed_weight
         self.cube_speed_weight = cfg.cube_speed_weight
+        self.cube_spin_weight = cfg.cube_spin_weight
         self.stray_weight = cfg.stray_contact_weight
         if not engines:
             raise ValueError("engines must name at least one engine")
         self.task, self.engines = task, list(engines)
         self.reach_weight = float(reach_weight)
-        self.tolerance_weights = np.ones(len(self.engines)) if tolerance_weights is None \
-            else np.asarray(tolerance_weights, dtype=float)
+        if tolerances is not None:
+            tolerances = np.asarray(tolerances, dtype=float).reshape(len(self.engines), 2)
+            if not np.all(tolerances > 0):
+                raise ValueError("tolerances must be positive")
+        if measure not in ("errors", "weighted"):
+            raise ValueError(f"measure must be errors or weighted, got {measure!r}")
+        self.tolerances, self.measure = tolerances, measure
         self.pool = pool
         self.w = task.weights()
         self.spc = settings.steps_per_control(task.control_period_s)
@@ -47,35 +67,49 @@ class ExecutionObjective:
         self.p0_norm = float(np.linalg.norm(self.goal - np.asarray(task.object_position_W)))
         self._x0 = [e.initial_state() for e in self.engines]
         self.rollouts = 0
+        # Position [m] and orientation [rad] errors of the last batch, (engines, S).
+        self.last_position_error_m = self.last_orientation_error_rad = None
 
     def terms(self, u: np.ndarray, i: int = 0) -> dict:
         """The cost's parts for one plan u (N, 7) on engine i (errors included)."""
         r = self.engines[i].execute(np.asarray(u, dtype=float), steps_per_control=self.spc,
                                     x0=self._x0[i])
         self.rollouts += 1
-        return self._terms(r)
+        return self._terms(r, i)
 
-    def _terms(self, r: dict) -> dict:
+    def _terms(self, r: dict, i: int) -> dict:
         if not np.all(np.isfinite(r["p_WO"])):
             return {"cost": np.inf, "task_cost": np.inf, "reach": np.nan,
                     "position_error_m": np.nan, "orientation_error_rad": np.nan}
         w, a = self.w, self.task.control_period_s / self.task.num_control_steps
-        e = (r["p_WO"] - self.goal) / self.p0_norm
+        pos = float(np.linalg.norm(r["p_WO"] - self.goal))
         rpy = r["rpy_WO"]
-        task_cost = (w.w1 * e @ e + w.w2 * rpy @ rpy
+        t_s, divide = self.task.success_tolerance_m, 1.0
+        if self.tolerances is not None and self.measure == "errors":
+            p_tol, o_tol = self.tolerances[i]
+            scale = w.w1 * (t_s / self.p0_norm) ** 2
+            errors = scale * ((pos / p_tol) ** 2 + (rpy @ rpy) / o_tol ** 2)
+        else:
+            errors = w.w1 * (pos / self.p0_norm) ** 2 + w.w2 * rpy @ rpy
+            if self.tolerances is not None:
+                divide = (self.tolerances[i][0] / t_s) ** 2
+        task_cost = (errors
                      + a * self.ee_speed_weight * np.sum(r["v_WE"] ** 2)
                      + a * self.cube_speed_weight * np.sum(r["v_WO"] ** 2)
+                     + a * self.cube_spin_weight * np.sum(r["w_WO"] ** 2)
                      + self.stray_weight * np.count_nonzero(r["stray_contacts"]))
         reach = self.reach_weight * float(r["phi"] @ r["phi"])
+        task_cost, reach = task_cost / divide, reach / divide
         return {"cost": float(task_cost + reach), "task_cost": float(task_cost),
                 "reach": reach,
-                "position_error_m": float(np.linalg.norm(r["p_WO"] - self.goal)),
+                "position_error_m": pos,
                 "orientation_error_rad": float(np.linalg.norm(rpy))}
 
     def __call__(self, U: np.ndarray) -> np.ndarray:
         """Costs (S,) of a batch of plans U (S, N, 7)."""
         U = np.asarray(U, dtype=float)
         costs = np.full((len(self.engines), len(U)), -np.inf)
+        pos, ori = np.full(costs.shape, np.nan), np.full(costs.shape, np.nan)
         for i, engine in enumerate(self.engines):
             if self.pool is not None:
                 runs = self.pool.execute(engine.name, U, steps_per_control=self.spc)
@@ -83,5 +117,9 @@ class ExecutionObjective:
                 runs = [engine.execute(u, steps_per_control=self.spc, x0=self._x0[i])
                         for u in U]
             self.rollouts += len(U)
-            costs[i] = [self._terms(r)["cost"] for r in runs]
-        return np.max(costs / self.tolerance_weights[:, None], axis=0)
+            terms = [self._terms(r, i) for r in runs]
+            costs[i] = [t["cost"] for t in terms]
+            pos[i] = [t["position_error_m"] for t in terms]
+            ori[i] = [t["orientation_error_rad"] for t in terms]
+        self.last_position_error_m, self.last_orientation_error_rad = pos, ori
+        return np.max(costs, axis=0)

@@ -6,8 +6,9 @@ Each is a sampling search over u (``search.py``) with the virtual force off
 * reach: task cost + w_reach sum phi_l^2 on the search engine, run only when the
   plan it is given never touches the cube when executed;
 * polish: the task cost alone on the search engine;
-* robust: the worse of both engines' task costs, each weighed by its tolerance
-  (success_tolerance_m in the solving engine, cross_engine_tolerance_m in the other).
+* robust: the worse of both engines' costs, each by its tolerances
+  (success_tolerance_m in the solving engine, cross_engine_tolerance_m in the other,
+  orientation_tolerance_rad in both; PhysicalSettings.robust_cost says how).
 """
 
 from __future__ import annotations
@@ -22,11 +23,13 @@ from drake_cito.stages.search import cross_entropy
 from drake_cito.task import TORQUE_LIMITS_NM
 
 
-def _tolerance_weights(names: list[str], ctx: StageContext) -> list[float]:
-    """1 for the solving engine, (cross_engine_tolerance / success_tolerance)^2 elsewhere."""
+def _tolerances(names: list[str], ctx: StageContext) -> list[tuple[float, float]]:
+    """(position [m], orientation [rad]) tolerance of each engine: success_tolerance_m in
+    the solving engine, cross_engine_tolerance_m elsewhere; orientation_tolerance_rad."""
     task = ctx.task
-    other = (task.cross_engine_tolerance_m / task.success_tolerance_m) ** 2
-    return [1.0 if n == ctx.engine_name else other for n in names]
+    return [(task.success_tolerance_m if n == ctx.engine_name
+             else task.cross_engine_tolerance_m, task.orientation_tolerance_rad)
+            for n in names]
 
 
 def _errors(objective: ExecutionObjective, u: np.ndarray, names: list[str]) -> dict:
@@ -38,12 +41,42 @@ def _errors(objective: ExecutionObjective, u: np.ndarray, names: list[str]) -> d
                                       for n, t in zip(names, terms)}}
 
 
-class SearchStage(Stage):
-    """A sampling search on the named engines ("solving" is the solve's own)."""
+def _target(objective: ExecutionObjective, names: list[str], ctx: StageContext,
+            margin: float, *, strict: bool):
+    """stop(j) for the search: sample j of the last batch executes within margin times
+    the tolerances in every engine (strict: success_tolerance_m in all of them; else
+    cross_engine_tolerance_m in the engines other than the solving one). None if
+    margin <= 0."""
+    if margin <= 0:
+        return None
+    task = ctx.task
+    pos_tol = np.array([task.success_tolerance_m if strict or n == ctx.engine_name
+                        else task.cross_engine_tolerance_m for n in names])
 
-    def __init__(self, name: str, *, engines, search, reach_weight: float = 0.0):
+    def stop(j: int) -> bool:
+        pos = objective.last_position_error_m[:, j]
+        ori = objective.last_orientation_error_rad[:, j]
+        return bool(np.all(pos <= margin * pos_tol)
+                    and np.all(ori <= margin * task.orientation_tolerance_rad))
+    return stop
+
+
+class SearchStage(Stage):
+    """A sampling search on the named engines ("solving" is the solve's own).
+
+    target_margin > 0: the search ends once its best plan executes within that fraction
+    of the tolerances (``_target``; strict_target: the solving engine's tolerance in
+    every engine)."""
+
+    def __init__(self, name: str, *, engines, search, reach_weight: float = 0.0,
+                 target_margin: float = 0.0, strict_target: bool = False,
+                 tolerance_measure: str | None = None):
+        """tolerance_measure: "errors" or "weighted", how each engine's tolerances
+        (``_tolerances``) enter the cost (``objective.py``); None: the paper's task cost."""
         self.name, self._engines, self.search = name, list(engines), search
         self.reach_weight = float(reach_weight)
+        self.tolerance_measure = tolerance_measure
+        self.target_margin, self.strict_target = float(target_margin), strict_target
 
     def engine_names(self, ctx: StageContext) -> list[str]:
         names = [ctx.engine_name if e == "solving" else e for e in self._engines]
@@ -61,7 +94,9 @@ class SearchStage(Stage):
                                      note=reason)
         objective = ExecutionObjective(ctx.task, ctx.settings, [ctx.engine(n) for n in names],
                                        reach_weight=self.reach_weight,
-                                       tolerance_weights=_tolerance_weights(names, ctx),
+                                       tolerances=_tolerances(names, ctx)
+                                       if self.tolerance_measure else None,
+                                       measure=self.tolerance_measure or "errors",
                                        pool=ctx.pool())
 
         def progress(it, elapsed, best):
@@ -69,8 +104,9 @@ class SearchStage(Stage):
                 ctx.say(f"[{self.name} on {'+'.join(names)}] iteration {it:3d}  "
                         f"{elapsed:6.1f} s  best cost {best:10.4f}")
 
+        stop = _target(objective, names, ctx, self.target_margin, strict=self.strict_target)
         res = cross_entropy(objective, plan.u, TORQUE_LIMITS_NM, settings=self.search,
-                            progress=progress)
+                            progress=progress, stop=stop)
         err = _errors(objective, res.u, names)
         record = StageRecord(
             name=self.name, status=res.status, time_s=res.time_s, rollouts=res.rollouts,
@@ -117,21 +153,24 @@ def search_stages(settings, seed: int) -> list[SearchStage]:
                   reach_weight=cfg.reach_weight)
     reach.always = seed == 1
     return [reach,
-            SearchStage("polish", engines=[search], search=replace(cfg.polish, seed=seed))]
+            SearchStage("polish", engines=[search], search=replace(cfg.polish, seed=seed),
+                        target_margin=cfg.polish_target_margin, strict_target=True)]
 
 
 def assess(plan: Plan, ctx: StageContext) -> dict:
     """The robust stage's objective at a plan, with each engine's execution errors: the
     yardstick that picks among the starts (one rollout per engine)."""
     names = robust_stage(ctx.settings).engine_names(ctx)
-    weights = _tolerance_weights(names, ctx)
     objective = ExecutionObjective(ctx.task, ctx.settings, [ctx.engine(n) for n in names],
-                                   tolerance_weights=weights)
+                                   tolerances=_tolerances(names, ctx),
+                                   measure=ctx.settings.physical.robust_cost)
     err = _errors(objective, plan.u, names)
-    return {"cost": max(t["cost"] / w for t, w in zip(err.pop("terms"), weights)), **err}
+    return {"cost": max(t["cost"] for t in err.pop("terms")), **err}
 
 
 def robust_stage(settings) -> SearchStage:
-    """The worse of both engines' costs."""
+    """The worse of both engines' costs, each by its tolerances."""
     return SearchStage("robust", engines=["solving", "drake", "mujoco"],
-                       search=settings.physical.robust_search)
+                       search=settings.physical.robust_search,
+                       target_margin=settings.physical.target_margin,
+                       tolerance_measure=settings.physical.robust_cost)

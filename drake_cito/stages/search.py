@@ -27,13 +27,13 @@ class SearchResult:
     iterations: int
     rollouts: int
     time_s: float
-    status: str            # "stalled" (no progress after the last restart),
-                           # "iteration_limit" or "interrupted"
+    status: str            # "target_met" (stop said so), "stalled" (no progress after
+                           # the last restart), "iteration_limit" or "interrupted"
     history: list = field(default_factory=list)  # (iteration, elapsed s, best cost)
 
 
 def cross_entropy(cost_batch, u0: np.ndarray, limits: np.ndarray, *,
-                  settings: SearchSettings, progress=None) -> SearchResult:
+                  settings: SearchSettings, progress=None, stop=None) -> SearchResult:
     """Minimises cost_batch over u within |u| <= limits, starting around u0.
 
     Args:
@@ -42,6 +42,9 @@ def cross_entropy(cost_batch, u0: np.ndarray, limits: np.ndarray, *,
       limits: (7,) torque limits [N m].
       settings: the search options.
       progress: called as progress(iteration, elapsed_s, best_cost) after each iteration.
+      stop: called as stop(j) when sample j of the batch just evaluated (0: the mean,
+        and the starting plan before the first iteration) is a new best; True ends the
+        search with status "target_met".
     """
     u0 = np.asarray(u0, dtype=float)
     lim = np.broadcast_to(np.asarray(limits, dtype=float), u0.shape)
@@ -61,6 +64,10 @@ def cross_entropy(cost_batch, u0: np.ndarray, limits: np.ndarray, *,
     best_u = mean.copy()
     best = initial = float(np.nan_to_num(cost_batch(mean[None])[0], nan=np.inf))
     rollouts, history, status, it, restarts, last_restart = 1, [], "iteration_limit", 0, 0, 0
+    if stop is not None and np.isfinite(best) and stop(0):
+        return SearchResult(u=best_u, cost=best, initial_cost=initial, iterations=0,
+                            rollouts=rollouts, time_s=time.perf_counter() - t0,
+                            status="target_met", history=history)
     try:
         for it in range(1, settings.iterations + 1):
             S = settings.samples - 1
@@ -85,6 +92,9 @@ def cross_entropy(cost_batch, u0: np.ndarray, limits: np.ndarray, *,
             history.append((it, time.perf_counter() - t0, best))
             if progress is not None:
                 progress(it, time.perf_counter() - t0, best)
+            if improved and stop is not None and stop(int(order[0])):
+                status = "target_met"
+                break
             w = settings.stall_iterations
             if w > 0 and it - last_restart > w and history[-1 - w][2] - best <= 1e-3 * abs(best):
                 if restarts >= settings.restarts:
