@@ -131,8 +131,9 @@ class PhysicalSettings:
     # against 4, one run each).
     robust_cost: str = "weighted"
     # Robust runs from the best start first; while its plan misses the tolerances, from
-    # the next best, up to this many starts (3 on MuJoCo beta = 6: 370 s, still missed).
-    robust_starts: int = 1
+    # the next best, up to this many starts (Drake, beta = 5: the third, from the start
+    # that had scored worst, met them).
+    robust_starts: int = 3
     robust_search: SearchSettings = field(default_factory=lambda: SearchSettings(
         iterations=60, update="elitist", stall_iterations=20, restarts=0))
 

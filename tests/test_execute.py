@@ -229,8 +229,8 @@ def test_a_failing_stage_leaves_the_best_plan(monkeypatch):
 
 def test_physical_method_pushes_by_contact_in_both_engines(tmp_path):
     """The heart of the physical method, fast case: VSCM beta = 7 solved on MuJoCo with the
-    default settings, then executed with the virtual force off. Measured: MuJoCo 3.4 mm,
-    Drake 2.1 cm; first contact 0.26 s, the cube moves from 0.27 s."""
+    default settings, then executed with the virtual force off. Measured: MuJoCo 7.4 mm,
+    Drake 1.25 cm; first contact 0.17 s, the cube moves from 0.18 s."""
     from drake_cito.cli import main
 
     assert main(["solve", "--contact-model", "vscm", "--beta", "7", "--engine", "mujoco",

@@ -2,11 +2,11 @@
 
 Regression values come from `python scripts/bench_solve.py --method paper` on the development
 machine (2 cores, Drake 1.51.1, MuJoCo 4.0.1, two worker processes): VSCM final position error
-1.0e-4 / 1.0e-4 / 6.0e-3 m on MuJoCo and 1.0e-4 / 5.0e-4 / 2.5e-5 m on Drake for
-beta = 7 / 6 / 5 (optimized rollout, virtual force on). The tests ask for the paper's success
+1.7e-3 / 2.2e-3 / 2.6e-2 m on MuJoCo for beta = 7 / 6 / 5 (optimized rollout, virtual force
+on), 1e-4 / 1e-4 / 6e-4 m with the variables scaled. The tests ask for the paper's success
 criterion (0.10 m) or, for the fast case, a tenth of it. The physical method's slow tests ask
-for the issue's execution targets; measured (bench_solve.py --method physical): four of the
-six cases meet them, beta = 5 does not on either engine (marked, not loosened).
+for the issue's execution targets; measured (bench_solve.py --method physical): all six cases
+meet them (one run; Drake beta = 5 only on its third robust run).
 """
 
 import pytest
@@ -18,9 +18,9 @@ from drake_cito.solve import metrics, solve
 from drake_cito.task import Task
 
 
-def _solve(engine_name, beta):
+def _solve(engine_name, beta, settings=None):
     task = Task(beta=beta, contact_model="vscm")
-    settings = Settings()
+    settings = settings or Settings()
     problem = Problem(task, settings, make_engine(engine_name, task, settings))
     sol = solve(problem)
     return sol, metrics(problem, sol.evaluation.rollout)
@@ -33,6 +33,32 @@ def test_vscm_beta7_on_mujoco_discovers_the_push():
     assert m["orientation_error_rad"] < 0.05
 
 
+def test_scaled_variables_give_the_solver_numbers_of_order_one():
+    """SolverSettings.scale_variables: each torque scaled by its limit, k by its bound; the
+    scaled solve of the fast case still finds the push (measured: 1e-4 m in 61 evaluations,
+    55 unscaled)."""
+    import dataclasses
+
+    from drake_cito.task import TORQUE_LIMITS_NM
+
+    base = Settings()
+    settings = dataclasses.replace(base, solver=dataclasses.replace(base.solver,
+                                                                    scale_variables=True))
+    task = Task(beta=7.0, contact_model="vscm")
+    problem = Problem(task, settings, make_engine("mujoco", task, settings))
+    scaling = problem.prog.GetVariableScaling()
+    N = task.num_control_steps
+    assert len(scaling) == 8 * N
+    for j in range(7):
+        index = problem.prog.FindDecisionVariableIndex(problem.u[3, j])
+        assert scaling[index] == TORQUE_LIMITS_NM[j]
+    assert scaling[problem.prog.FindDecisionVariableIndex(problem.p[0])] == 100.0
+    unscaled = Problem(task, base, make_engine("mujoco", task, base))
+    assert unscaled.prog.GetVariableScaling() == {}
+    sol, m = _solve("mujoco", 7.0, settings)
+    assert sol.success and m["position_error_m"] < 0.01
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("engine", ["mujoco", "drake"])
 @pytest.mark.parametrize("beta", [5.0, 6.0, 7.0])
@@ -41,14 +67,9 @@ def test_vscm_meets_the_papers_success_criterion(engine, beta):
     assert m["position_error_m"] < 0.10
 
 
-BETA5_FAILS = pytest.mark.xfail(
-    reason="measured: beta = 5 ends 0.148 m (MuJoCo) / 0.25 m (Drake) from the goal when "
-           "solved on MuJoCo, 0.027 m / 0.057 m when solved on Drake", strict=False)
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("engine", ["mujoco", "drake"])
-@pytest.mark.parametrize("beta", [pytest.param(5.0, marks=BETA5_FAILS), 6.0, 7.0])
+@pytest.mark.parametrize("beta", [5.0, 6.0, 7.0])
 def test_physical_method_pushes_by_contact(tmp_path, engine, beta):
     """The physical method's promise for the six VSCM cases: executed with the virtual
     force off, the cube ends within Task.success_tolerance_m (0.02 m) of the goal in the
