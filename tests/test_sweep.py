@@ -63,3 +63,50 @@ def test_sweep_without_dask_says_how_to_install(monkeypatch, tmp_path):
 
     monkeypatch.setattr(builtins, "__import__", no_dask)
     assert main(["sweep", "--output", str(tmp_path), "--betas", "7"]) == 2
+
+
+def test_pool_workers_leave_when_their_parent_is_killed(tmp_path):
+    """A solve killed from outside (SIGKILL: no chance to shut its pool down) must not leave
+    its worker processes behind: they exit once orphaned (checked every second)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "parent.py"
+    script.write_text(
+        "import sys, time\n"
+        "import numpy as np\n"
+        "from drake_cito.settings import Settings\n"
+        "from drake_cito.stages.pool import RolloutPool\n"
+        "from drake_cito.task import Task\n"
+        "if __name__ == '__main__':\n"
+        "    pool = RolloutPool(Task(beta=7.0), Settings(), 2)\n"
+        "    pool.execute('mujoco', np.zeros((2, 20, 7)), steps_per_control=5)\n"
+        "    print(' '.join(str(p) for p in pool._pool._processes), flush=True)\n"
+        "    time.sleep(120)\n")
+    child = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    try:
+        pids = [int(p) for p in child.stdout.readline().split()]
+        assert len(pids) == 2
+
+        def alive(pid):
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                return False
+            # a zombie has exited; only its parent (now init) has not reaped it yet
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().split(")")[-1].split()[0] != "Z"
+
+        assert all(alive(p) for p in pids)
+        child.send_signal(signal.SIGKILL)
+        child.wait(timeout=10)
+        deadline = time.time() + 15
+        while time.time() < deadline and any(alive(p) for p in pids):
+            time.sleep(0.2)
+        assert not any(alive(p) for p in pids)
+    finally:
+        if child.poll() is None:
+            child.kill()

@@ -26,15 +26,27 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
-def _init(task, settings):
+def _init(task, settings, parent_pid: int):
     global _SCENE
     import signal
+    import threading
 
     import drake_cito  # noqa: F401  (limits BLAS threads before numpy is used)
 
     # Ctrl-C is the parent's to handle: it ends the stage and keeps the best plan.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _SCENE = (task, settings)
+    # A parent killed from outside (SIGTERM, SIGKILL) cannot shut the pool down; the
+    # worker would wait for work forever. It leaves once it has been orphaned.
+    threading.Thread(target=_exit_with_parent, args=(parent_pid,), daemon=True).start()
+
+
+def _exit_with_parent(parent_pid: int, period_s: float = 1.0) -> None:
+    import time
+
+    while os.getppid() == parent_pid:
+        time.sleep(period_s)
+    os._exit(0)
 
 
 def _engine(name: str):
@@ -76,7 +88,7 @@ class RolloutPool:
         self.workers = int(workers)
         self._pool = ProcessPoolExecutor(
             max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
-            initializer=_init, initargs=(task, settings))
+            initializer=_init, initargs=(task, settings, os.getpid()))
 
     def execute(self, engine: str, U: np.ndarray, *, steps_per_control: int) -> list[dict]:
         """Engine.execute of each plan in U (S, N, 7), in order."""
