@@ -80,8 +80,8 @@ def _run(method: str, ctx: StageContext, log_file, progress) -> MethodOutcome:
             break
         if name in ("discovery", "discovery_alt"):
             continue
-        # The starts are compared on the robust yardstick: both engines, each engine's
-        # errors in its tolerances (one rollout each).
+        # The starts are compared on the robust yardstick: both engines, each by its
+        # tolerances (PhysicalSettings.robust_cost; one rollout each).
         score = assess(start_plan, ctx)
         record.assessment = score
         ctx.say(f"[{name}] in both engines: " + ", ".join(

@@ -95,9 +95,10 @@ class PhysicalSettings:
     cube_speed_weight: float = 0.0
     # Weight of the cube's angular speed, (t_c / N) w sum_l ||omega_l||^2 [s^2/rad^2 per s]:
     # a struck cube that tumbles and hops (pitch 0.2 rad, 2 cm off the table) ends where
-    # the engines disagree most. Off by default: 25 (4 rad/s over 0.3 s costs what 0.02 m
-    # does) made the three MuJoCo cases worse (0.017 / 0.020 / 0.118 m against 0.002 /
-    # 0.002 / 0.035 m without it; one run each).
+    # the engines disagree most. Off by default: with robust_cost "errors", 25 (4 rad/s over
+    # 0.3 s costs what 0.02 m does) made the three MuJoCo cases worse (0.017 / 0.020 /
+    # 0.118 m in MuJoCo for beta = 7 / 6 / 5, against 0.002 / 0.002 / 0.035 m without it;
+    # one run each).
     cube_spin_weight: float = 0.0
     # Cost of each control step that ends with a stray robot contact (any but the end
     # effector's body on the cube), dimensionless like the task cost (1e3 at the start).
@@ -119,16 +120,16 @@ class PhysicalSettings:
     # tolerances (and of orientation_tolerance_rad), and is left out when the best start
     # is within it already; 0: it runs to its stall rule or iteration limit.
     target_margin: float = 0.5
-    # The same for polish, with success_tolerance_m in its engine. Off: a polish stopped
-    # at half the tolerance left robust a plan that carried over worse (3 of the 6 cases
-    # met the tolerances with 0.5 here, 4 without; one run each).
+    # The same for polish, with success_tolerance_m in its engine. Off: a run with 0.5 here
+    # and robust_cost "errors" met 3 of the 6 VSCM cases, the defaults all 6 (one run each;
+    # the polished plans stopped at about 8 mm and carried over worse).
     polish_target_margin: float = 0.0
     # The robust stage: the worse of the two engines' costs (False: leave it out).
     robust: bool = True
     # How each engine's tolerances enter robust's cost (stages/objective.py): "weighted",
     # its whole cost divided by (tolerance / success_tolerance_m)^2; or "errors", position
-    # and orientation errors each measured in their tolerances (it met 3 of the 6 cases
-    # against 4, one run each).
+    # and orientation errors each measured in their tolerances (see polish_target_margin
+    # for the one run that used it).
     robust_cost: str = "weighted"
     # Robust runs from the best start first; while its plan misses the tolerances, from
     # the next best, up to this many starts (Drake, beta = 5: the third, from the start
