@@ -100,13 +100,22 @@ def test_recording_and_report_render_in_a_real_browser(solved, tmp_path):
     report = build_report(solved, tmp_path / "report.html")
     for page, name in ((rec, "rec"), (report, "report")):
         shot = tmp_path / f"{name}.png"
-        subprocess.run(
-            [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-             "--no-first-run", "--disable-background-networking", "--disable-component-update",
-             "--disable-sync", f"--user-data-dir={tmp_path / ('profile_' + name)}",
-             "--window-size=800,600", "--virtual-time-budget=8000",
-             f"--screenshot={shot}", page.resolve().as_uri()],
-            capture_output=True, timeout=120, check=False)
+        # Headless Chromium hung once in about a dozen runs on a loaded 2-core machine (no
+        # output after 120 s; the same page rendered in 12 s on the next try): a second
+        # attempt with a fresh profile, then the assertions below decide.
+        for attempt in range(2):
+            try:
+                subprocess.run(
+                    [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                     "--no-first-run", "--disable-background-networking",
+                     "--disable-component-update", "--disable-sync",
+                     f"--user-data-dir={tmp_path / f'profile_{name}_{attempt}'}",
+                     "--window-size=800,600", "--virtual-time-budget=8000",
+                     f"--screenshot={shot}", page.resolve().as_uri()],
+                    capture_output=True, timeout=120, check=False)
+                break
+            except subprocess.TimeoutExpired:
+                shot.unlink(missing_ok=True)
         assert shot.is_file(), f"no screenshot of {page}"
         pixels = imread(shot)[..., :3]
         # A rendered page is not one colour: the 3D canvas draws the arm, cube and table.
