@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass, field
 
 from drake_cito.stages.base import Plan, StageContext, StageRecord
 from drake_cito.stages.discovery import Discovery
-from drake_cito.stages.physical import assess, robust_stage, search_stages
+from drake_cito.stages.physical import assess, robust_stage, search_stages, within_tolerances
 
 METHODS = ("physical", "paper")
 
@@ -137,15 +137,9 @@ def _alternative_discovery(ctx: StageContext, out: MethodOutcome):
 def _good_enough(score: dict, ctx: StageContext, cfg, margin: float | None = None) -> bool:
     """Whether a plan's execution is within `margin` (default cfg.start_margin) of the
     task's tolerances in every engine assessed."""
-    task = ctx.task
     m = cfg.start_margin if margin is None else margin
-    for name, err in score["position_error_m"].items():
-        tol = task.success_tolerance_m if name == ctx.engine_name \
-            else task.cross_engine_tolerance_m
-        if not err <= m * tol or not (score["orientation_error_rad"][name]
-                                      <= m * task.orientation_tolerance_rad):
-            return False
-    return True
+    return within_tolerances(score["position_error_m"], score["orientation_error_rad"],
+                             ctx, m)
 
 
 def _run_stage(stage, plan: Plan, produced_by: str, ctx: StageContext, out: MethodOutcome,

@@ -41,23 +41,32 @@ def _errors(objective: ExecutionObjective, u: np.ndarray, names: list[str]) -> d
                                       for n, t in zip(names, terms)}}
 
 
+def within_tolerances(position_error_m: dict, orientation_error_rad: dict,
+                      ctx: StageContext, margin: float, *, strict: bool = False) -> bool:
+    """Whether every engine's execution errors (by engine name) are within margin times
+    its tolerances (``_tolerances``; strict: success_tolerance_m in every engine). A
+    non-finite error is never within."""
+    names = list(position_error_m)
+    for name, (p_tol, o_tol) in zip(names, _tolerances(names, ctx)):
+        if strict:
+            p_tol = ctx.task.success_tolerance_m
+        if not (position_error_m[name] <= margin * p_tol
+                and orientation_error_rad[name] <= margin * o_tol):
+            return False
+    return True
+
+
 def _target(objective: ExecutionObjective, names: list[str], ctx: StageContext,
             margin: float, *, strict: bool):
-    """stop(j) for the search: sample j of the last batch executes within margin times
-    the tolerances in every engine (strict: success_tolerance_m in all of them; else
-    cross_engine_tolerance_m in the engines other than the solving one). None if
-    margin <= 0."""
+    """stop(j) for the search: sample j of the last batch is ``within_tolerances``.
+    None if margin <= 0."""
     if margin <= 0:
         return None
-    task = ctx.task
-    pos_tol = np.array([task.success_tolerance_m if strict or n == ctx.engine_name
-                        else task.cross_engine_tolerance_m for n in names])
 
     def stop(j: int) -> bool:
-        pos = objective.last_position_error_m[:, j]
-        ori = objective.last_orientation_error_rad[:, j]
-        return bool(np.all(pos <= margin * pos_tol)
-                    and np.all(ori <= margin * task.orientation_tolerance_rad))
+        pos = dict(zip(names, objective.last_position_error_m[:, j]))
+        ori = dict(zip(names, objective.last_orientation_error_rad[:, j]))
+        return within_tolerances(pos, ori, ctx, margin, strict=strict)
     return stop
 
 
