@@ -67,12 +67,42 @@ def test_mujoco_fast_execution_is_the_rollout_bit_for_bit(engines):
     assert np.abs(f["w_WO"]).max() > 0.1  # the push turns the cube: a test that can fail
 
 
+def _table_strike():
+    """The shoulder driven down hard: the forearm and hand hit the table (stray contacts)."""
+    u = np.zeros((N, 7))
+    u[:, 1], u[:, 3] = 40.0, 20.0
+    return u
+
+
 def test_drake_execution_matches_its_rollout(engines):
     e = engines["drake"]
     u = _scripted_push()
     r = rollout(e, NoForce(), u, steps_per_control=SPC)
     f = e.execute(u, steps_per_control=SPC)
     np.testing.assert_allclose(f["p_WO"], r.p_WO, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["drake", "mujoco"])
+def test_fast_execution_is_the_generic_one_bit_for_bit(engines, name):
+    """Each engine's own execute (Drake: the gamma = 0 step written out; MuJoCo: the
+    observations read after the next mj_step1, the stray contacts counted in numpy)
+    against Engine.execute, which steps and observes through the engine's interface:
+    equal to the last bit (MuJoCo's cube angular velocity: from its rotation matrix
+    there, from the quaternion here, to 1e-12 rad/s)."""
+    from drake_cito.engines.base import Engine
+
+    e = engines[name]
+    x0 = e.initial_state()
+    for u in (_scripted_push(), _table_strike()):
+        fast = e.execute(u, steps_per_control=SPC, x0=x0)
+        slow = Engine.execute(e, u, steps_per_control=SPC, x0=x0)
+        assert fast.keys() == slow.keys()
+        for key in fast:
+            if key == "w_WO" and name == "mujoco":  # MuJoCo's xmat against R(quat): rounding
+                np.testing.assert_allclose(fast[key], slow[key], rtol=0, atol=1e-12)
+            else:
+                np.testing.assert_array_equal(fast[key], slow[key], err_msg=f"{name} {key}")
+    assert fast["stray_contacts"].sum() > 0  # the strike: a comparison that can fail
 
 
 def test_engines_agree_on_a_scripted_push(engines):
@@ -253,3 +283,25 @@ def test_physical_method_pushes_by_contact_in_both_engines(tmp_path):
     assert info["produced_by"].startswith(("polish", "robust"))
     # The execute command reports the same numbers from the saved result.
     assert main(["execute", "--result", str(tmp_path), "--json"]) == 0
+
+
+def test_a_bounded_objective_gives_the_same_search_with_fewer_rollouts(engines):
+    """The elitist search passes its best cost as a bound: a plan already worse in MuJoCo
+    is not run in Drake. The search must not change, and rollouts must be saved."""
+    from drake_cito.stages.objective import ExecutionObjective
+
+    task, settings = Task(beta=7.0), Settings()
+    tol = [(0.02, 0.05), (0.03, 0.05)]
+    s = SearchSettings(samples=8, iterations=4, update="elitist", stall_iterations=0)
+    runs = {}
+    for lazy in (True, False):
+        obj = ExecutionObjective(task, settings, [engines["mujoco"], engines["drake"]],
+                                 tolerances=tol, measure="weighted")
+        cost = obj if lazy else (lambda U, _o=obj: _o(U))  # no supports_bound: exact
+        runs[lazy] = (cross_entropy(cost, _scripted_push(), TORQUE_LIMITS_NM, settings=s),
+                      obj.rollouts)
+    (a, n_lazy), (b, n_exact) = runs[True], runs[False]
+    np.testing.assert_array_equal(a.u, b.u)
+    assert a.cost == b.cost
+    assert [(i, c) for i, _, c in a.history] == [(i, c) for i, _, c in b.history]
+    assert n_exact == 2 * (1 + 4 * 8) and n_lazy < n_exact

@@ -71,6 +71,10 @@ class MujocoEngine(Engine):
         self._A = np.zeros((self.ndx, self.ndx))
         self._B = np.zeros((self.ndx, self.model.nu))
         self._robot_bodies = {self.model.body(n).id for n in ROBOT_LINKS}
+        self._geom_body = np.asarray(self.model.geom_bodyid, dtype=int)
+        self._is_robot_body = np.zeros(self.model.nbody, dtype=bool)
+        self._is_robot_body[list(self._robot_bodies)] = True
+        self._unstable = np.array([int(w) for w in _UNSTABLE])
         self._ee_body = self.model.body(task.ee_candidate.frame).id
         self._cube_box = {i for i in range(self.model.ngeom)
                           if self.model.geom_bodyid[i] == self.cube_body
@@ -257,38 +261,46 @@ class MujocoEngine(Engine):
         x = self.initial_state() if x0 is None else x0
         self._set(d, x)
         N = u.shape[0]
-        phi, v_WE, p_WE = np.empty(N), np.empty((N, 3)), np.empty((N, 3))
-        v_WO, w_WO = np.empty((N, 3)), np.empty((N, 3))
-        stray = np.zeros(N, dtype=int)
+        out = {"phi": np.empty(N), "v_WE": np.empty((N, 3)), "p_WE": np.empty((N, 3)),
+               "v_WO": np.empty((N, 3)), "w_WO": np.empty((N, 3)),
+               "stray_contacts": np.zeros(N, dtype=int)}
         vel = np.zeros(6)
         for l in range(N):
-            for _ in range(steps_per_control):
+            for k in range(steps_per_control):
                 mujoco.mj_step1(m, d)
+                if k == 0 and l > 0:
+                    # mj_step1 has the kinematics, velocities and contacts of the state
+                    # that ended control step l - 1: read them there.
+                    self._record(d, out, l - 1, vel)
                 d.ctrl[:7] = u[l] + d.qfrc_bias[:7]
                 d.ctrl[7] = 0.0
                 mujoco.mj_step2(m, d)
-            if any(d.warning[w].number for w in _UNSTABLE):
+            if d.warning.number[self._unstable].any():
                 nan = np.full(3, np.nan)
                 return {"phi": np.full(N, np.nan), "v_WE": np.full((N, 3), np.nan),
                         "p_WE": np.full((N, 3), np.nan), "v_WO": np.full((N, 3), np.nan),
                         "w_WO": np.full((N, 3), np.nan),
-                        "stray_contacts": stray, "p_WO": nan, "rpy_WO": nan}
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_comPos(m, d)
-            mujoco.mj_comVel(m, d)
-            phi[l] = np.linalg.norm(self._gap(d))
-            p_WE[l] = d.site_xpos[self.ee_site]
-            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self.ee_site, vel, 0)
-            v_WE[l] = vel[3:]
-            v_WO[l] = d.qvel[7:10]  # the free joint's linear velocity, in world
-            # its angular velocity: the free joint's is in the cube's frame, here in world
-            w_WO[l] = d.xmat[self.cube_body].reshape(3, 3) @ d.qvel[10:13]
-            mujoco.mj_collision(m, d)
-            stray[l] = self._stray(d)
+                        "stray_contacts": out["stray_contacts"], "p_WO": nan, "rpy_WO": nan}
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_collision(m, d)
+        self._record(d, out, N - 1, vel)
         R = d.xmat[self.cube_body].reshape(3, 3)
-        return {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "v_WO": v_WO, "w_WO": w_WO,
-                "stray_contacts": stray, "p_WO": d.xpos[self.cube_body].copy(),
-                "rpy_WO": rpy_from_matrix(R)}
+        out["p_WO"], out["rpy_WO"] = d.xpos[self.cube_body].copy(), rpy_from_matrix(R)
+        return out
+
+    def _record(self, d, out: dict, l: int, vel: np.ndarray) -> None:
+        """Writes row l of execute's outputs from d (kinematics, velocities, contacts
+        current)."""
+        out["phi"][l] = np.linalg.norm(self._gap(d))
+        out["p_WE"][l] = d.site_xpos[self.ee_site]
+        mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self.ee_site, vel, 0)
+        out["v_WE"][l] = vel[3:]
+        out["v_WO"][l] = d.qvel[7:10]  # the free joint's linear velocity, in world
+        # its angular velocity: the free joint's is in the cube's frame, here in world
+        out["w_WO"][l] = d.xmat[self.cube_body].reshape(3, 3) @ d.qvel[10:13]
+        out["stray_contacts"][l] = self._stray(d)
 
     def _obs_vector(self, d, x):
         self._set(d, x)
@@ -366,17 +378,15 @@ class MujocoEngine(Engine):
 
     def _stray(self, d) -> int:
         """Robot contacts in d's contact list other than end effector on the cube."""
-        m, n = self.model, 0
-        for c in d.contact[:d.ncon]:
-            if c.dist >= 0:
-                continue
-            b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
-            if not ({b1, b2} & self._robot_bodies):
-                continue
-            if {b1, b2} == {self._ee_body, self.cube_body}:
-                continue
-            n += 1
-        return n
+        n = d.ncon
+        if n == 0:
+            return 0
+        c = d.contact
+        b = self._geom_body[c.geom[:n]]  # (n, 2) body ids of each contact's geometries
+        robot = self._is_robot_body[b].any(axis=1)
+        ee_cube = (((b[:, 0] == self._ee_body) & (b[:, 1] == self.cube_body))
+                   | ((b[:, 0] == self.cube_body) & (b[:, 1] == self._ee_body)))
+        return int(np.count_nonzero((c.dist[:n] < 0) & robot & ~ee_cube))
 
     def stray_contacts(self, x) -> int:
         d = self._scratch

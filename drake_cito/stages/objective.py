@@ -105,21 +105,38 @@ class ExecutionObjective:
                 "position_error_m": pos,
                 "orientation_error_rad": float(np.linalg.norm(rpy))}
 
-    def __call__(self, U: np.ndarray) -> np.ndarray:
-        """Costs (S,) of a batch of plans U (S, N, 7)."""
+    #: ``__call__`` takes `bound` (``search.cross_entropy`` passes its best cost).
+    supports_bound = True
+
+    def __call__(self, U: np.ndarray, *, bound: float = np.inf) -> np.ndarray:
+        """Costs (S,) of a batch of plans U (S, N, 7).
+
+        bound: only costs below it need be exact. The engines run cheapest first
+        (MuJoCo's rollouts are several times cheaper than Drake's); a plan whose cost
+        on the engines run so far is at least bound is not run on the rest, and its
+        cost is that partial maximum (at least bound, at most the full one). Its
+        errors in the engines it skipped are NaN in ``last_position_error_m``.
+        """
         U = np.asarray(U, dtype=float)
         costs = np.full((len(self.engines), len(U)), -np.inf)
         pos, ori = np.full(costs.shape, np.nan), np.full(costs.shape, np.nan)
-        for i, engine in enumerate(self.engines):
+        order = sorted(range(len(self.engines)), key=lambda i: self.engines[i].name != "mujoco")
+        worst = np.full(len(U), -np.inf)
+        for i in order:
+            engine = self.engines[i]
+            run = np.flatnonzero(worst < bound) if np.isfinite(bound) else np.arange(len(U))
+            if not len(run):
+                break
             if self.pool is not None:
-                runs = self.pool.execute(engine.name, U, steps_per_control=self.spc)
+                runs = self.pool.execute(engine.name, U[run], steps_per_control=self.spc)
             else:
                 runs = [engine.execute(u, steps_per_control=self.spc, x0=self._x0[i])
-                        for u in U]
-            self.rollouts += len(U)
+                        for u in U[run]]
+            self.rollouts += len(run)
             terms = [self._terms(r, i) for r in runs]
-            costs[i] = [t["cost"] for t in terms]
-            pos[i] = [t["position_error_m"] for t in terms]
-            ori[i] = [t["orientation_error_rad"] for t in terms]
+            costs[i, run] = [t["cost"] for t in terms]
+            pos[i, run] = [t["position_error_m"] for t in terms]
+            ori[i, run] = [t["orientation_error_rad"] for t in terms]
+            worst = np.max(costs, axis=0)
         self.last_position_error_m, self.last_orientation_error_rad = pos, ori
-        return np.max(costs, axis=0)
+        return worst

@@ -37,7 +37,10 @@ def cross_entropy(cost_batch, u0: np.ndarray, limits: np.ndarray, *,
     """Minimises cost_batch over u within |u| <= limits, starting around u0.
 
     Args:
-      cost_batch: maps U (S, N, 7) to costs (S,); non-finite costs lose.
+      cost_batch: maps U (S, N, 7) to costs (S,); non-finite costs lose. If it has
+        ``supports_bound`` and the update is "elitist", it is called with
+        bound=the best cost so far: that update uses a sample only if it beats the
+        best, so costs at or above it need not be exact (only be at least it).
       u0: (N, 7) starting controls [N m].
       limits: (7,) torque limits [N m].
       settings: the search options.
@@ -51,6 +54,7 @@ def cross_entropy(cost_batch, u0: np.ndarray, limits: np.ndarray, *,
     if settings.elites < 1 or settings.elites > settings.samples:
         raise ValueError("elites must be in 1 ... samples")
     rng = np.random.default_rng(settings.seed)
+    lazy = settings.update == "elitist" and getattr(cost_batch, "supports_bound", False)
     N = u0.shape[0]
     knots = max(2, min(settings.knots, N))
     # Linear interpolation from the knots to the N control steps, (N, knots).
@@ -75,7 +79,8 @@ def cross_entropy(cost_batch, u0: np.ndarray, limits: np.ndarray, *,
             smooth = np.einsum("nk,skj->snj", basis, rng.standard_normal((S, knots, 7)))
             eps = np.sqrt(1 - a_s ** 2) * white + a_s * smooth
             U = np.concatenate([mean[None], np.clip(mean + sigma * eps, -lim, lim)])
-            c = np.nan_to_num(np.asarray(cost_batch(U), dtype=float), nan=np.inf)
+            c = cost_batch(U, bound=best) if lazy else cost_batch(U)
+            c = np.nan_to_num(np.asarray(c, dtype=float), nan=np.inf)
             rollouts += len(U)
             order = np.argsort(c, kind="stable")
             improved = c[order[0]] < best
