@@ -81,6 +81,7 @@ class MujocoEngine(Engine):
                           and self.model.geom_type[i] == mujoco.mjtGeom.mjGEOM_BOX}
         self._jac_p = np.zeros((3, NV))
         self._jac_p2 = np.zeros((3, NV))
+        self._bias_buffer = np.empty(NV)
         # Columns e_i x n_O (i = 0, 1, 2): d n_W / d theta = R_WO [e_i x n_O] for a small
         # rotation theta about cube axis i.
         self._dn_O = np.cross(np.eye(3), self.n_O).T
@@ -178,7 +179,7 @@ class MujocoEngine(Engine):
         enters only through n_W = R_WO n_O, whose derivative is analytic.
         The law does not see the cube's position or velocity.
         """
-        d = self._scratch
+        m, d = self.model, self._scratch
         J = np.zeros((7, self.ndx))
         self._set(d, x)
         self._kinematics(d)
@@ -186,17 +187,30 @@ class MujocoEngine(Engine):
         bias0 = self._bias(d)
         jac_E = self._jac_p[:, :7].copy()
         R_WO = d.xmat[self.cube_body].reshape(3, 3)
+        # The robot's positions leave the cube, so its normal, as they are: lambda_c once.
+        lam = self._normal_W(d) * gamma
         qpos0 = d.qpos.copy()
-        for i in range(7):
+        bias = self._bias_buffer
+        for i in range(7):  # _robot_law of the perturbed positions, written out
             d.qpos[i] = qpos0[i] + FD_EPS
-            self._kinematics(d)
-            J[:, i] = (self._robot_law(d, gamma) - base) / FD_EPS
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_comVel(m, d)
+            mujoco.mj_rne(m, d, 0, bias)
+            tau = bias[:7]
+            if self.reaction:
+                mujoco.mj_jacSite(m, d, self._jac_p, None, self.ee_site)
+                tau -= self._jac_p[:, :7].T @ lam
+            J[:, i] = (tau - base) / FD_EPS
             d.qpos[i] = qpos0[i]
         self._kinematics(d)
-        for i in range(7):
+        mujoco.mj_comVel(m, d)
+        for i in range(7):  # the bias of the perturbed velocities (mj_rne reads cvel)
             v0 = d.qvel[i]
             d.qvel[i] = v0 + FD_EPS
-            J[:, NV + i] = (self._bias(d) - bias0) / FD_EPS
+            mujoco.mj_comVel(m, d)
+            mujoco.mj_rne(m, d, 0, bias)
+            J[:, NV + i] = (bias[:7] - bias0) / FD_EPS
             d.qvel[i] = v0
         if self.reaction:
             # d n_W / d theta_i = R_WO (e_i x n_O) for a rotation theta about cube axis i.
@@ -208,6 +222,8 @@ class MujocoEngine(Engine):
     def step(self, x, u, gamma_of_phi, *, derivatives=False) -> StepResult:
         m, d = self.model, self.data
         self._set(d, x)
+        if not derivatives:
+            return self._plain_step(x, u, gamma_of_phi)
         self._kinematics(d)
         gap = self._gap(d)
         phi = float(np.linalg.norm(gap))
@@ -242,6 +258,27 @@ class MujocoEngine(Engine):
         if any(d.warning[w].number for w in _UNSTABLE) or not np.all(np.isfinite(out.x_next)):
             out.x_next[:] = np.nan  # diverged: never a finite state
         return out
+
+    def _plain_step(self, x, u, gamma_of_phi) -> StepResult:
+        """``step`` without derivatives, d's state set: the law from mj_step1's own
+        kinematics and bias (the same functions of the same state as ``_robot_law``'s),
+        the torques applied in mj_step2; mj_step1 + mj_step2 is mj_step."""
+        m, d = self.model, self.data
+        d.warning.number[self._unstable] = 0
+        mujoco.mj_step1(m, d)
+        phi = float(np.linalg.norm(self._gap(d)))
+        gamma = float(gamma_of_phi(phi))
+        tau = d.qfrc_bias[:7].copy()
+        if self.reaction:
+            mujoco.mj_jacSite(m, d, self._jac_p, None, self.ee_site)
+            tau -= self._jac_p[:, :7].T @ (self._normal_W(d) * gamma)
+        d.ctrl[:7] = np.asarray(u, dtype=float) + tau
+        d.ctrl[7] = gamma
+        mujoco.mj_step2(m, d)
+        x_next = np.concatenate([d.qpos, d.qvel])
+        if d.warning.number[self._unstable].any() or not np.all(np.isfinite(x_next)):
+            x_next[:] = np.nan  # diverged: never a finite state
+        return StepResult(x_next=x_next, phi=phi, gamma=gamma)
 
     def execute(self, u: np.ndarray, *, steps_per_control: int,
                 x0: np.ndarray | None = None, data=None) -> dict:
