@@ -123,9 +123,10 @@ def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
     if derivatives and pool is not None:
         raw = _plain_states(engine, contact, u, p, m, x)
         if raw is not None:  # (a diverging rollout takes the serial path and its NaNs)
+            ends = [raw[k + 1] if (k + 1) % m == 0 else None for k in range(K)]
             lins = iter(pool.linearize(engine.name, contact, raw[:-1],
                                        np.repeat(u, m, axis=0), np.repeat(p, m),
-                                       local=engine))
+                                       ends=ends, local=engine))
             states = iter(raw[1:])
             engine.reset()
 
@@ -164,7 +165,7 @@ def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
                 return _diverged(engine, N, K, derivatives, nz, xs[:k], phi_sim[:k],
                                  gamma_sim[:k])
             xs[k] = engine.to_canonical(x)
-        obs = engine.observe(x, derivatives=derivatives)
+        obs = res.observation if lins is not None else engine.observe(x, derivatives=derivatives)
         g, dg_dphi, dg_dp = contact.gamma(obs.phi, p[l])
         phi[l], gamma[l] = obs.phi, g
         v_WE[l], p_WE[l] = obs.v_WE, obs.p_WE

@@ -33,6 +33,8 @@ class StepResult:
     Jacobians are with respect to the engine's state coordinates, of size ndx:
     A (ndx, ndx) = dx_next/dx, B (ndx, 7) = dx_next/du [per N m],
     G (ndx,) = dx_next/dgamma [per N], phi_x (ndx,) = dphi/dx [m per unit].
+    observation: x_next observed with derivatives, where a pool's worker was asked to
+    (the end of a control step; ``stages/pool.py``).
     """
 
     x_next: np.ndarray
@@ -42,6 +44,7 @@ class StepResult:
     B: np.ndarray | None = None
     G: np.ndarray | None = None
     phi_x: np.ndarray | None = None
+    observation: "Observation | None" = None
 
 
 @dataclass

@@ -71,11 +71,15 @@ class MujocoEngine(Engine):
         self._A = np.zeros((self.ndx, self.ndx))
         self._B = np.zeros((self.ndx, self.model.nu))
         self._robot_bodies = {self.model.body(n).id for n in ROBOT_LINKS}
-        self._geom_body = np.asarray(self.model.geom_bodyid, dtype=int)
-        self._is_robot_body = np.zeros(self.model.nbody, dtype=bool)
-        self._is_robot_body[list(self._robot_bodies)] = True
-        self._unstable = np.array([int(w) for w in _UNSTABLE])
         self._ee_body = self.model.body(task.ee_candidate.frame).id
+        # _stray_pair[g1, g2]: a contact of geometries g1, g2 would be a stray robot
+        # contact (a robot body in it, and not the end effector's body on the cube).
+        body = np.asarray(self.model.geom_bodyid, dtype=int)
+        robot = np.isin(body, list(self._robot_bodies))
+        ee_cube = (((body[:, None] == self._ee_body) & (body[None, :] == self.cube_body))
+                   | ((body[:, None] == self.cube_body) & (body[None, :] == self._ee_body)))
+        self._stray_pair = (robot[:, None] | robot[None, :]) & ~ee_cube
+        self._unstable = np.array([int(w) for w in _UNSTABLE])
         self._cube_box = {i for i in range(self.model.ngeom)
                           if self.model.geom_bodyid[i] == self.cube_body
                           and self.model.geom_type[i] == mujoco.mjtGeom.mjGEOM_BOX}
@@ -302,6 +306,8 @@ class MujocoEngine(Engine):
                "v_WO": np.empty((N, 3)), "w_WO": np.empty((N, 3)),
                "stray_contacts": np.zeros(N, dtype=int)}
         vel = np.zeros(6)
+        ctrl, bias, warnings = d.ctrl[:7], d.qfrc_bias[:7], d.warning.number
+        d.ctrl[7] = 0.0  # the virtual force's actuator; MuJoCo never writes ctrl
         for l in range(N):
             for k in range(steps_per_control):
                 mujoco.mj_step1(m, d)
@@ -309,10 +315,9 @@ class MujocoEngine(Engine):
                     # mj_step1 has the kinematics, velocities and contacts of the state
                     # that ended control step l - 1: read them there.
                     self._record(d, out, l - 1, vel)
-                d.ctrl[:7] = u[l] + d.qfrc_bias[:7]
-                d.ctrl[7] = 0.0
+                np.add(u[l], bias, out=ctrl)
                 mujoco.mj_step2(m, d)
-            if d.warning.number[self._unstable].any():
+            if warnings[self._unstable].any():
                 nan = np.full(3, np.nan)
                 return {"phi": np.full(N, np.nan), "v_WE": np.full((N, 3), np.nan),
                         "p_WE": np.full((N, 3), np.nan), "v_WO": np.full((N, 3), np.nan),
@@ -419,11 +424,8 @@ class MujocoEngine(Engine):
         if n == 0:
             return 0
         c = d.contact
-        b = self._geom_body[c.geom[:n]]  # (n, 2) body ids of each contact's geometries
-        robot = self._is_robot_body[b].any(axis=1)
-        ee_cube = (((b[:, 0] == self._ee_body) & (b[:, 1] == self.cube_body))
-                   | ((b[:, 0] == self.cube_body) & (b[:, 1] == self._ee_body)))
-        return int(np.count_nonzero((c.dist[:n] < 0) & robot & ~ee_cube))
+        g = c.geom[:n]
+        return int(np.count_nonzero(self._stray_pair[g[:, 0], g[:, 1]] & (c.dist[:n] < 0)))
 
     def stray_contacts(self, x) -> int:
         d = self._scratch

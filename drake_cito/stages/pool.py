@@ -65,16 +65,18 @@ def _execute(args):
 
 
 def _linearize(args):
-    name, contact, xs, us, ps = args
-    return _linearize_on(_engine(name), contact, xs, us, ps)
+    name, contact, xs, us, ps, ends = args
+    return _linearize_on(_engine(name), contact, xs, us, ps, ends)
 
 
-def _linearize_on(e, contact, xs, us, ps) -> list:
+def _linearize_on(e, contact, xs, us, ps, ends) -> list:
     e.reset()
     out = []
-    for x, u, p in zip(xs, us, ps):
+    for x, u, p, end in zip(xs, us, ps, ends):
         res = e.step(x, u, lambda phi, _p=p: contact.gamma(phi, _p)[0], derivatives=True)
         res.x_next = None  # the caller has the forward pass's states
+        # A step that ends a control step: the observation there, with its derivatives.
+        res.observation = None if end is None else e.observe(end, derivatives=True)
         out.append(res)
     return out
 
@@ -98,16 +100,19 @@ class RolloutPool:
             out += part
         return out
 
-    def linearize(self, engine: str, contact, xs, us, ps, *, local=None) -> list:
+    def linearize(self, engine: str, contact, xs, us, ps, *, ends=None, local=None) -> list:
         """StepResults with Jacobians (x_next left out) of the steps from states xs with
         torques us (K, 7) and contact parameters ps (K,), in order.
 
+        ends: per step, None or the state it ends in, to be observed there
+        (``Engine.observe`` with derivatives, as ``StepResult.observation``).
         local: this process's own Engine of that name; it then takes the first of the
         `workers` contiguous chunks itself while the pool works on the others.
         """
         K = len(xs)
+        ends = [None] * K if ends is None else list(ends)
         bounds = np.linspace(0, K, self.workers + 1).astype(int)
-        jobs = [(engine, contact, xs[a:b], us[a:b], ps[a:b])
+        jobs = [(engine, contact, xs[a:b], us[a:b], ps[a:b], ends[a:b])
                 for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
         futures = [self._pool.submit(_linearize, job) for job in jobs[local is not None:]]
         out = _linearize_on(local, *jobs[0][1:]) if local is not None else []
