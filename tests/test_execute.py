@@ -305,3 +305,26 @@ def test_a_bounded_objective_gives_the_same_search_with_fewer_rollouts(engines):
     assert a.cost == b.cost
     assert [(i, c) for i, _, c in a.history] == [(i, c) for i, _, c in b.history]
     assert n_exact == 2 * (1 + 4 * 8) and n_lazy < n_exact
+
+
+@pytest.mark.parametrize("model", ["cccm", "scm"])
+def test_physical_stages_follow_any_contact_model(model):
+    """The stages after discovery take only its controls, so CCCM's and SCM's discoveries
+    hand over as VSCM's do: short searches here (the plumbing, not the push)."""
+    from drake_cito.method import run_method
+    from drake_cito.settings import PhysicalSettings, SolverSettings
+
+    short = SearchSettings(samples=8, iterations=3, update="elitist", stall_iterations=0)
+    settings = Settings(workers=1, solver=SolverSettings(max_iterations=3),
+                        physical=PhysicalSettings(starts=1, robust=False, reach=short,
+                                                  polish=short))
+    out = run_method(method="physical", task=Task(beta=7.0, contact_model=model),
+                     settings=settings, engine="mujoco", say=False)
+    names = [r.name for r in out.records]
+    assert names == ["discovery", "reach", "polish"], names
+    polish = out.records[2]
+    assert polish.status == "iteration_limit" and polish.rollouts == 1 + 3 * 8
+    assert polish.cost_after <= polish.cost_before
+    assert set(polish.position_error_m) == {"mujoco"}
+    assert out.produced_by == "polish[0]" and not out.plan.virtual_force
+    np.testing.assert_array_equal(out.plan.u, out.stage_plans["polish[0]"])
