@@ -164,6 +164,9 @@ class Settings:
     # Drake Hunt-Crossley dissipation of every collision geometry [s/m].
     hunt_crossley_dissipation_s_per_m: float = 10.0
     # MuJoCo contact solref (time constant [s], damping ratio); timeconst >= 2 time steps.
+    # 0.05 s brings the engines closer on scripted pushes (scripts/calibrate_engines.py:
+    # 2.2 cm / 0.16 rad apart against 4.8 cm / 0.57 rad), but with it the physical method
+    # met its targets in 2 of the 6 VSCM cases (one run), against 6 of 6 with 0.02 s.
     mujoco_solref: list[float] = field(default_factory=lambda: [0.02, 1.0])
     # MuJoCo friction cone: "elliptic" (the Coulomb cone; a scripted push then ends within
     # 3 mm of Drake's, against 17 mm with "pyramidal", MuJoCo's default) or "pyramidal".

@@ -66,7 +66,7 @@ def disagreement(poses: dict) -> tuple[float, float, float, float]:
 
 def variations() -> list[tuple[str, dict]]:
     out = [("defaults", {})]
-    for tc, zeta in ((0.02, 0.7), (0.02, 1.5), (0.03, 1.0)):
+    for tc, zeta in ((0.02, 0.7), (0.02, 1.5), (0.03, 1.0), (0.04, 1.0), (0.05, 1.0), (0.08, 1.0)):
         out.append((f"mujoco_solref {tc:g} {zeta:g}", {"mujoco_solref": [tc, zeta]}))
     for width in (0.0005, 0.002, 0.005):
         out.append((f"mujoco_solimp width {width:g}",
