@@ -83,19 +83,23 @@ def test_drake_execution_matches_its_rollout(engines):
 
 
 @pytest.mark.parametrize("name", ["drake", "mujoco"])
-def test_fast_execution_is_the_generic_one_bit_for_bit(engines, name):
-    """Each engine's own execute (Drake: the gamma = 0 step written out; MuJoCo: the
+def test_fast_execution_is_the_generic_one_bit_for_bit(engines, name, monkeypatch):
+    """Each engine's own execution (Drake: the gamma = 0 step written out; MuJoCo: the
     observations read after the next mj_step1, the stray contacts counted in numpy)
-    against Engine.execute, which steps and observes through the engine's interface:
-    equal to the last bit (MuJoCo's cube angular velocity: from its rotation matrix
-    there, from the quaternion here, to 1e-12 rad/s)."""
+    against Engine.execute with ``step`` itself, which steps and observes through the
+    engine's interface: equal to the last bit (MuJoCo's cube angular velocity: from its
+    rotation matrix there, from the quaternion here, to 1e-12 rad/s)."""
+    import types
+
     from drake_cito.engines.base import Engine
 
     e = engines[name]
     x0 = e.initial_state()
     for u in (_scripted_push(), _table_strike()):
         fast = e.execute(u, steps_per_control=SPC, x0=x0)
-        slow = Engine.execute(e, u, steps_per_control=SPC, x0=x0)
+        with monkeypatch.context() as mp:  # the generic step of gamma = 0
+            mp.setattr(e, "_no_force_step", types.MethodType(Engine._no_force_step, e))
+            slow = Engine.execute(e, u, steps_per_control=SPC, x0=x0)
         assert fast.keys() == slow.keys()
         for key in fast:
             if key == "w_WO" and name == "mujoco":  # MuJoCo's xmat against R(quat): rounding

@@ -82,6 +82,9 @@ class Engine(ABC):
     ndx: int = 0
     #: Simulation time step [s].
     time_step: float = 0.0
+    #: Rough cost of one ``execute`` against MuJoCo's (about 4 ms); batches over several
+    #: engines run the cheapest first (``stages/objective.py``).
+    execute_cost: float = 1.0
 
     #: Time the cube is left to settle on the table before t = 0 [s].
     settle_time_s: float = 0.3
@@ -144,7 +147,7 @@ class Engine(ABC):
                "rpy_WO": np.full(3, np.nan)}
         for l in range(N):
             for _ in range(steps_per_control):
-                x = self.step(x, u[l], lambda _phi: 0.0).x_next
+                x = self._no_force_step(x, u[l])
             if not np.all(np.isfinite(x)):
                 return nan
             obs = self.observe(x)
@@ -154,6 +157,11 @@ class Engine(ABC):
             stray[l] = self.stray_contacts(x)
         return {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "v_WO": v_WO, "w_WO": w_WO,
                 "stray_contacts": stray, "p_WO": obs.p_WO, "rpy_WO": obs.rpy_WO}
+
+    def _no_force_step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The state after one step of tau = u + C_hat with the virtual force off; an
+        engine may write it out faster (the same numbers as ``step`` with gamma = 0)."""
+        return self.step(x, u, lambda _phi: 0.0).x_next
 
     @abstractmethod
     def robot_touches_cube(self, x: np.ndarray) -> bool:

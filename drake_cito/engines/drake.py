@@ -59,6 +59,7 @@ class DrakeEngine(Engine):
 
     name = "drake"
     nx = NX
+    execute_cost = 6.0  # about 25 ms an execute
     ndx = NX
 
     def __init__(self, task: Task, settings: Settings):
@@ -121,36 +122,19 @@ class DrakeEngine(Engine):
                           A=J[:, :NX], B=J[:, NX:NX + 7], G=J[:, NSEED - 1],
                           phi_x=phi_ad.derivatives()[:NX])
 
-    def execute(self, u: np.ndarray, *, steps_per_control: int,
-                x0: np.ndarray | None = None, data=None) -> dict:
-        """``Engine.execute`` with the step of gamma = 0 written out: the generalized
+    def _no_force_step(self, x, u) -> np.ndarray:
+        """``step`` with gamma = 0 written out for ``Engine.execute``: the generalized
         forces are u + C_hat on the robot's rows and zero on the cube's (the virtual
         force's Jacobian terms vanish), so neither the candidates' distance nor their
-        Jacobians are evaluated per step; the same numbers as ``step``."""
+        Jacobians are evaluated; the same numbers as ``step``."""
         s = self._double
         plant, ctx = s.plant, s.plant_context
-        x = self.initial_state() if x0 is None else np.array(x0, dtype=float)
-        N = u.shape[0]
-        out = {"phi": np.full(N, np.nan), "v_WE": np.full((N, 3), np.nan),
-               "p_WE": np.full((N, 3), np.nan), "v_WO": np.full((N, 3), np.nan),
-               "w_WO": np.full((N, 3), np.nan), "stray_contacts": np.zeros(N, dtype=int),
-               "p_WO": np.full(3, np.nan), "rpy_WO": np.full(3, np.nan)}
+        plant.SetPositionsAndVelocities(ctx, x)
         f = np.zeros(plant.num_velocities())
-        for l in range(N):
-            for _ in range(steps_per_control):
-                plant.SetPositionsAndVelocities(ctx, x)
-                f[:7] = u[l] + plant.CalcBiasTerm(ctx)[:7]
-                s.force_port.FixValue(ctx, f)
-                s.diagram.CalcForcedDiscreteVariableUpdate(s.context, s.discrete)
-                x = s.discrete.get_vector().CopyToVector()
-            if not np.all(np.isfinite(x)):
-                return out
-            obs = self.observe(x)
-            out["phi"][l], out["v_WE"][l], out["p_WE"][l] = obs.phi, obs.v_WE, obs.p_WE
-            out["w_WO"][l], out["v_WO"][l] = x[21:24], x[24:27]
-            out["stray_contacts"][l] = self.stray_contacts(x)
-        out["p_WO"], out["rpy_WO"] = obs.p_WO, obs.rpy_WO
-        return out
+        f[:7] = u + plant.CalcBiasTerm(ctx)[:7]
+        s.force_port.FixValue(ctx, f)
+        s.diagram.CalcForcedDiscreteVariableUpdate(s.context, s.discrete)
+        return s.discrete.get_vector().CopyToVector()
 
     def observe(self, x, *, derivatives=False) -> Observation:
         s = self._ad if derivatives else self._double

@@ -149,9 +149,10 @@ class MujocoEngine(Derivatives, Engine):
         mujoco.mj_rne(self.model, d, 0, bias)
         return bias[:7]
 
-    def _robot_law(self, d, gamma):
-        """C_hat - J_E^T n gamma for the robot's dofs (7,), kinematics current."""
-        tau = self._bias(d)
+    def _robot_law(self, d, gamma, bias=None):
+        """C_hat - J_E^T n gamma for the robot's dofs (7,), kinematics current; bias: the
+        qfrc_bias already computed for d's state (mj_step1's), else computed here."""
+        tau = self._bias(d) if bias is None else bias[:7].copy()
         if self.reaction:
             mujoco.mj_jacSite(self.model, d, self._jac_p, None, self.ee_site)
             tau -= self._jac_p[:, :7].T @ (self._normal_W(d) * gamma)
@@ -159,11 +160,25 @@ class MujocoEngine(Derivatives, Engine):
 
     # -- Engine interface -----------------------------------------------------
 
+    def _clear_warnings(self, d) -> None:
+        d.warning.number[self._unstable] = 0
+
+    def _diverged(self, d) -> bool:
+        """Whether MuJoCo warned of divergence (or a bad control) since the last clear."""
+        return bool(d.warning.number[self._unstable].any())
+
+    def _next_state(self, d) -> np.ndarray:
+        """d's state after a step; NaN if the step diverged (never a finite state)."""
+        x_next = np.concatenate([d.qpos, d.qvel])
+        if self._diverged(d) or not np.all(np.isfinite(x_next)):
+            x_next[:] = np.nan
+        return x_next
+
     def step(self, x, u, gamma_of_phi, *, derivatives=False) -> StepResult:
         m, d = self.model, self.data
         self._set(d, x)
         if not derivatives:
-            return self._plain_step(x, u, gamma_of_phi)
+            return self._plain_step(u, gamma_of_phi)
         self._kinematics(d)
         gap = self._gap(d)
         phi = float(np.linalg.norm(gap))
@@ -171,54 +186,41 @@ class MujocoEngine(Derivatives, Engine):
         law = self._robot_law(d, gamma)
         d.ctrl[:7] = np.asarray(u, dtype=float) + law
         d.ctrl[7] = gamma
-        out = StepResult(x_next=None, phi=phi, gamma=gamma)
-        if derivatives:
-            mujoco.mj_jacSite(m, d, self._jac_p, None, self.ee_site)
-            mujoco.mj_jacSite(m, d, self._jac_p2, None, self.obj_site)
-            phi_x = np.zeros(self.ndx)
-            if phi > 0:
-                phi_x[:NV] = gap @ (self._jac_p - self._jac_p2) / phi
-            jac_E = self._jac_p[:, :7].copy()
-            n_W = self._normal_W(d).copy()
-            mujoco.mjd_transitionFD(m, d, TRANSITION_EPS, 0, self._A, self._B, None, None)
-            if np.abs(self._A).max() > JUMP_THRESHOLD or np.abs(self._B).max() > JUMP_THRESHOLD:
-                self._tame_jumps(m, d)
-            Bt = self._B[:, :7]
-            G = self._B[:, 7].copy()
-            if self.reaction:
-                G -= Bt @ (jac_E.T @ n_W)
-            out.A = self._A + Bt @ self._law_jacobian(x, gamma)
-            out.B = Bt.copy()
-            out.G = G
-            out.phi_x = phi_x
-        for w in _UNSTABLE:
-            d.warning[w].number = 0
+        mujoco.mj_jacSite(m, d, self._jac_p, None, self.ee_site)
+        mujoco.mj_jacSite(m, d, self._jac_p2, None, self.obj_site)
+        phi_x = np.zeros(self.ndx)
+        if phi > 0:
+            phi_x[:NV] = gap @ (self._jac_p - self._jac_p2) / phi
+        jac_E = self._jac_p[:, :7].copy()
+        n_W = self._normal_W(d).copy()
+        mujoco.mjd_transitionFD(m, d, TRANSITION_EPS, 0, self._A, self._B, None, None)
+        if np.abs(self._A).max() > JUMP_THRESHOLD or np.abs(self._B).max() > JUMP_THRESHOLD:
+            self._tame_jumps(m, d)
+        Bt = self._B[:, :7]
+        G = self._B[:, 7].copy()
+        if self.reaction:
+            G -= Bt @ (jac_E.T @ n_W)
+        out = StepResult(x_next=None, phi=phi, gamma=gamma,
+                         A=self._A + Bt @ self._law_jacobian(x, gamma), B=Bt.copy(), G=G,
+                         phi_x=phi_x)
+        self._clear_warnings(d)
         mujoco.mj_step(m, d)
-        out.x_next = np.concatenate([d.qpos, d.qvel])
-        if any(d.warning[w].number for w in _UNSTABLE) or not np.all(np.isfinite(out.x_next)):
-            out.x_next[:] = np.nan  # diverged: never a finite state
+        out.x_next = self._next_state(d)
         return out
 
-    def _plain_step(self, x, u, gamma_of_phi) -> StepResult:
+    def _plain_step(self, u, gamma_of_phi) -> StepResult:
         """``step`` without derivatives, d's state set: the law from mj_step1's own
         kinematics and bias (the same functions of the same state as ``_robot_law``'s),
         the torques applied in mj_step2; mj_step1 + mj_step2 is mj_step."""
         m, d = self.model, self.data
-        d.warning.number[self._unstable] = 0
+        self._clear_warnings(d)
         mujoco.mj_step1(m, d)
         phi = float(np.linalg.norm(self._gap(d)))
         gamma = float(gamma_of_phi(phi))
-        tau = d.qfrc_bias[:7].copy()
-        if self.reaction:
-            mujoco.mj_jacSite(m, d, self._jac_p, None, self.ee_site)
-            tau -= self._jac_p[:, :7].T @ (self._normal_W(d) * gamma)
-        d.ctrl[:7] = np.asarray(u, dtype=float) + tau
+        d.ctrl[:7] = np.asarray(u, dtype=float) + self._robot_law(d, gamma, bias=d.qfrc_bias)
         d.ctrl[7] = gamma
         mujoco.mj_step2(m, d)
-        x_next = np.concatenate([d.qpos, d.qvel])
-        if d.warning.number[self._unstable].any() or not np.all(np.isfinite(x_next)):
-            x_next[:] = np.nan  # diverged: never a finite state
-        return StepResult(x_next=x_next, phi=phi, gamma=gamma)
+        return StepResult(x_next=self._next_state(d), phi=phi, gamma=gamma)
 
     def execute(self, u: np.ndarray, *, steps_per_control: int,
                 x0: np.ndarray | None = None, data=None) -> dict:
@@ -242,7 +244,7 @@ class MujocoEngine(Derivatives, Engine):
                "v_WO": np.empty((N, 3)), "w_WO": np.empty((N, 3)),
                "stray_contacts": np.zeros(N, dtype=int)}
         vel = np.zeros(6)
-        ctrl, bias, warnings = d.ctrl[:7], d.qfrc_bias[:7], d.warning.number
+        ctrl, bias = d.ctrl[:7], d.qfrc_bias[:7]
         d.ctrl[7] = 0.0  # the virtual force's actuator; MuJoCo never writes ctrl
         for l in range(N):
             for k in range(steps_per_control):
@@ -253,12 +255,11 @@ class MujocoEngine(Derivatives, Engine):
                     self._record(d, out, l - 1, vel)
                 np.add(u[l], bias, out=ctrl)
                 mujoco.mj_step2(m, d)
-            if warnings[self._unstable].any():
-                nan = np.full(3, np.nan)
-                return {"phi": np.full(N, np.nan), "v_WE": np.full((N, 3), np.nan),
-                        "p_WE": np.full((N, 3), np.nan), "v_WO": np.full((N, 3), np.nan),
-                        "w_WO": np.full((N, 3), np.nan),
-                        "stray_contacts": out["stray_contacts"], "p_WO": nan, "rpy_WO": nan}
+            if self._diverged(d):
+                for key in ("phi", "v_WE", "p_WE", "v_WO", "w_WO"):
+                    out[key][:] = np.nan
+                out["p_WO"], out["rpy_WO"] = np.full(3, np.nan), np.full(3, np.nan)
+                return out
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_comVel(m, d)

@@ -50,8 +50,8 @@ class Derivatives:
         J = np.zeros((7, self.ndx))
         self._set(d, x)
         self._kinematics(d)
-        base = self._robot_law(d, gamma)
         bias0 = self._bias(d)
+        base = self._robot_law(d, gamma, bias=bias0)
         jac_E = self._jac_p[:, :7].copy()
         R_WO = d.xmat[self.cube_body].reshape(3, 3)
         # The robot's positions leave the cube, so its normal, as they are: lambda_c once.

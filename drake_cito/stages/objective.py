@@ -112,7 +112,8 @@ class ExecutionObjective:
         """Costs (S,) of a batch of plans U (S, N, 7).
 
         bound: only costs below it need be exact. The engines run cheapest first
-        (MuJoCo's rollouts are several times cheaper than Drake's); a plan whose cost
+        (``Engine.execute_cost``: MuJoCo's rollouts are several times cheaper than
+        Drake's); a plan whose cost
         on the engines run so far is at least bound is not run on the rest, and its
         cost is that partial maximum (at least bound, at most the full one). Its
         errors in the engines it skipped are NaN in ``last_position_error_m``.
@@ -120,7 +121,7 @@ class ExecutionObjective:
         U = np.asarray(U, dtype=float)
         costs = np.full((len(self.engines), len(U)), -np.inf)
         pos, ori = np.full(costs.shape, np.nan), np.full(costs.shape, np.nan)
-        order = sorted(range(len(self.engines)), key=lambda i: self.engines[i].name != "mujoco")
+        order = sorted(range(len(self.engines)), key=lambda i: self.engines[i].execute_cost)
         worst = np.full(len(U), -np.inf)
         for i in order:
             engine = self.engines[i]
