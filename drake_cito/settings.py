@@ -31,6 +31,14 @@ class SolverSettings:
     # SNOPT keeps a full quasi-Newton Hessian (n is only 140-180 here) instead of its
     # limited-memory default for n > 75; it converges in fewer evaluations on this task.
     snopt_hessian_full_memory: bool = True
+    # SNOPT's "Linesearch tolerance" (dimensionless, in (0, 1); SNOPT's default 0.9): how
+    # accurately each line search minimizes along its direction, larger is cruder. On
+    # MuJoCo's nine paper cases (one run each) 0.99 found CCCM's push at beta = 6, which
+    # 0.9 never did, ended every other case at an equal or lower cost, and took a median
+    # of 85 evaluations against 99 (0.5: 93). On Drake CCCM found two more pushes and SCM
+    # at beta = 6 ended worse (0.065 against 0.025 m); the six physical cases all met
+    # their targets with it (README).
+    snopt_linesearch_tolerance: float = 0.99
     # Scale the decision variables for the solver (Drake's SetVariableScaling): each
     # torque by its joint's limit, the contact parameter by its upper bound, so that the
     # solver works on numbers of order one.
@@ -269,6 +277,8 @@ def validate_settings(settings: Settings) -> Settings:
     check_number("solver.feasibility_tolerance", cfg.feasibility_tolerance, lo=0, lo_open=True)
     check_number("solver.time_limit_s", cfg.time_limit_s, lo=0)
     check_number("solver.stall_tolerance", cfg.stall_tolerance, lo=0)
+    check_number("solver.snopt_linesearch_tolerance", cfg.snopt_linesearch_tolerance, lo=0,
+                 hi=1, lo_open=True, hi_open=True)
     ph = settings.physical
     if ph.search_engine not in (*ENGINES, "solving"):
         raise ValueError(f"physical.search_engine must be drake, mujoco or solving, "

@@ -79,6 +79,7 @@ def _options(problem: Problem, solver, log_file: Path | None) -> SolverOptions:
         options.SetOption(sid, "Iterations limit", 100000)
         if cfg.snopt_hessian_full_memory:
             options.SetOption(sid, "Hessian full memory", 1)
+        options.SetOption(sid, "Linesearch tolerance", float(cfg.snopt_linesearch_tolerance))
         if cfg.time_limit_s > 0:
             options.SetOption(sid, "Time limit", float(cfg.time_limit_s))
     else:

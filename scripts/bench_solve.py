@@ -6,9 +6,11 @@ derivatives / solver, the optimizer's position error and the execution error.
 --method physical: VSCM at beta = 5, 6, 7 per engine with the physical method: the
 total time and each stage's, and the execution errors in both engines.
 --settings FILE compares an option (default: the defaults).
-Prints the median total time per engine and the Drake / MuJoCo ratio; --json FILE
-writes {method: {engine: {"median_s": ..., "cases": [...]}}} (merged into FILE if
-it holds the other method already).
+Prints the median total and solve times per engine (the solve: the discovery
+program's SNOPT or Ipopt solve, without building the engines, the later stages, the
+replays and writing the results) and the Drake / MuJoCo ratio of the totals; --json
+FILE writes {method: {engine: {"median_s": ..., "median_solve_s": ..., "cases":
+[...]}}} (merged into FILE if it holds the other method already).
 """
 
 import drake_cito  # noqa: F401, I001  (first: it limits BLAS threads before numpy loads)
@@ -93,8 +95,10 @@ def main():
             write_text(out / engine / "table.md", md)
             write_text(out / engine / "table.csv", table_csv)
         median = statistics.median(r["total_time_s"] for r in res.values())
-        report[engine] = {"median_s": median, "cases": [_case_row(r) for r in res.values()]}
-        print(f"  median total time: {median:.1f} s")
+        median_solve = statistics.median(r["solve_time_s"] for r in res.values())
+        report[engine] = {"median_s": median, "median_solve_s": median_solve,
+                          "cases": [_case_row(r) for r in res.values()]}
+        print(f"  median total time: {median:.1f} s; median solve time: {median_solve:.1f} s")
     if {"drake", "mujoco"} <= set(report):
         print(f"\nmedian time Drake / MuJoCo: "
               f"{report['drake']['median_s'] / report['mujoco']['median_s']:.2f}")

@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import re
 
 import numpy as np
 import pytest
@@ -97,7 +98,17 @@ def test_result_files_have_every_key_and_reload(tmp_path):
     _, arrays, task2, settings2 = load_result(tmp_path)
     assert task2 == task and settings2 == settings
     assert arrays["u"].shape == (20, 7) and arrays["x"].shape == (101, 27)
-    assert (tmp_path / "solver.log").stat().st_size > 0
+    log = (tmp_path / "solver.log").read_text(errors="replace")
+    # SNOPT took the settings' line-search tolerance (its own default is 0.9).
+    assert re.search(r"Linesearch tolerance\.*\s+0\.99", log), log[:3000]
+
+
+def test_settings_reject_a_line_search_tolerance_outside_0_1():
+    from drake_cito.settings import validate_settings
+
+    for bad in (0.0, 1.0, -0.5, float("nan")):
+        with pytest.raises(ValueError, match="snopt_linesearch_tolerance"):
+            validate_settings(Settings(solver=SolverSettings(snopt_linesearch_tolerance=bad)))
 
 
 def test_result_loading_rejects_bad_directories(tmp_path):
