@@ -22,11 +22,12 @@ from drake_cito.engines import make_engine
 from drake_cito.settings import Settings, load_settings
 from drake_cito.task import Task
 
-N, SPC = 20, 5
+TASK = Task(beta=7.0)
 
 
 def pushes() -> list[tuple[str, np.ndarray]]:
-    """(label, u (N, 7) [N m]) of the scripted family."""
+    """(label, u (N, 7) [N m]) of the scripted family, N the task's control steps."""
+    N = TASK.num_control_steps
     out = []
     for a in (3.0, 4.0, 5.0):
         for d in (8, 10, 12):
@@ -40,11 +41,11 @@ def pushes() -> list[tuple[str, np.ndarray]]:
 
 def execute_all(settings: Settings, plans) -> dict:
     """Final cube pose per engine and plan: {label: {engine: (p_WO, rpy_WO)}}."""
-    task = Task(beta=7.0)
-    engines = {n: make_engine(n, task, settings) for n in ("drake", "mujoco")}
+    engines = {n: make_engine(n, TASK, settings) for n in ("drake", "mujoco")}
+    spc = settings.steps_per_control(TASK.control_period_s)
     out = {}
     for label, u in plans:
-        runs = {n: e.execute(u, steps_per_control=SPC) for n, e in engines.items()}
+        runs = {n: e.execute(u, steps_per_control=spc) for n, e in engines.items()}
         out[label] = {n: (r["p_WO"], r["rpy_WO"]) for n, r in runs.items()}
     return out
 
@@ -87,19 +88,25 @@ def main():
     parser.add_argument("--settings", action="append", default=[],
                         help="a settings YAML file to compare as well (repeatable)")
     args = parser.parse_args()
+    try:
+        extra = [(f, load_settings(f)) for f in args.settings]
+    except (OSError, ValueError) as e:
+        parser.error(str(e))  # one line and exit code 2
     base = Settings()
     plans = pushes()
     poses = execute_all(base, plans)
-    start = Task(beta=7.0).object_position_W[0]
+    start = TASK.object_position_W[0]
     kept = [(label, u) for label, u in plans
             if max(abs(poses[label][n][0][0] - start) for n in poses[label]) > 0.02]
     print(f"{len(kept)} of {len(plans)} scripted pushes move the cube by more than 2 cm")
     print(f"{'parameters':32s} {'position gap median / mean [m]':>32s} "
           f"{'orientation gap median / mean [rad]':>38s}")
-    sets = [(name, replace(base, **kw)) for name, kw in variations()]
-    sets += [(f, load_settings(f)) for f in args.settings]
+    sets = [(name, replace(base, **kw)) for name, kw in variations()] + extra
     for name, settings in sets:
-        pm, pa, rm, ra = disagreement(execute_all(settings, kept))
+        # The defaults' executions are the ones that chose the pushes: not run again.
+        runs = ({label: poses[label] for label, _ in kept} if settings == base
+                else execute_all(settings, kept))
+        pm, pa, rm, ra = disagreement(runs)
         print(f"{name:32s} {pm:15.4f} / {pa:.4f} {'':10s} {rm:15.3f} / {ra:.3f}", flush=True)
 
 

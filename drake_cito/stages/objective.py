@@ -113,10 +113,10 @@ class ExecutionObjective:
 
         bound: only costs below it need be exact. The engines run cheapest first
         (``Engine.execute_cost``: MuJoCo's rollouts are several times cheaper than
-        Drake's); a plan whose cost
-        on the engines run so far is at least bound is not run on the rest, and its
-        cost is that partial maximum (at least bound, at most the full one). Its
-        errors in the engines it skipped are NaN in ``last_position_error_m``.
+        Drake's); a plan whose cost on the engines run so far is at least bound is not
+        run on the rest, and its cost is that partial maximum (at least bound, at most
+        the full one). Its errors in the engines it skipped are NaN in
+        ``last_position_error_m``.
         """
         U = np.asarray(U, dtype=float)
         costs = np.full((len(self.engines), len(U)), -np.inf)
