@@ -139,16 +139,21 @@ def cmd_solve(args) -> int:
     settings = _solver_overrides(args, settings)
     res = run(task=task, settings=settings, engine=args.engine, output=args.output,
               method=args.method)
+    d = res["discovery"]
     print(f"{task.contact_model} beta={task.beta:g} on {args.engine}, {args.method} method: "
-          f"discovery {res['solver_status']}, plan from {res['produced_by']}, "
-          f"{res['total_time_s']:.1f} s in all; optimizer's position error "
+          f"{res['status']} (success {str(res['success']).lower()}); plan from "
+          f"{res['produced_by']}: {res['solver_status']}, cost {res['cost']:.4g}; discovery "
+          f"{d['solver_status']}; {res['total_time_s']:.1f} s in all; position error "
           f"{res['position_error_m']:.4f} m, physical inaccuracy "
           f"{res['physical_inaccuracy_Ns']:.4f} N s -> {args.output}/result.json")
     _print_execution(res["execution"])
+    for f in res["failed_stages"]:
+        print(f"drake-cito: stage {f['stage']} failed: {f['note']}", file=sys.stderr)
     if res["interrupted"]:
-        print("drake-cito: interrupted; result.json holds the best iterate", file=sys.stderr)
+        print(f"drake-cito: interrupted; result.json holds the best plan so far "
+              f"({res['produced_by']})", file=sys.stderr)
         return 130
-    return 0
+    return 1 if res["failed_stages"] else 0
 
 
 def _print_execution(ex: dict) -> None:
@@ -167,8 +172,9 @@ def cmd_execute(args) -> int:
     info, arrays, task, settings = load_result(Path(args.result))
     engines = ENGINES if args.engine == "both" else (args.engine,)
     h = settings.time_step_s
-    ex = execute(task=task, settings=settings, u=arrays["u"], x0=arrays["x"][0],
-                 engines=engines, virtual_impulse_Ns=float(h * np.nansum(arrays["gamma_sim"])))
+    # Each engine from its own settled state, as solve's execution block.
+    ex = execute(task=task, settings=settings, u=arrays["u"], engines=engines,
+                 virtual_impulse_Ns=float(h * np.nansum(arrays["gamma_sim"])))
     if args.json:
         print(json.dumps(ex, indent=2))
     else:

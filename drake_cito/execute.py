@@ -49,10 +49,24 @@ def _summary(run: dict, goal: np.ndarray, h: float) -> dict:
     }
 
 
-def execute(*, task, settings, u: np.ndarray, x0: np.ndarray,
+def settled_states(task, settings, engines=ENGINES) -> dict:
+    """Each engine's own settled start state x0 (27,) canonical, by engine name: the
+    state its stages' rollouts start from (``Engine.initial_state``; the cube settles
+    0.08 mm higher in Drake than in MuJoCo)."""
+    from drake_cito.engines import make_engine
+
+    out = {}
+    for name in engines:
+        e = make_engine(name, task, settings)
+        out[name] = np.asarray(e.to_canonical(e.initial_state()), dtype=float)
+    return out
+
+
+def execute(*, task, settings, u: np.ndarray, x0: dict | None = None,
             engines=ENGINES, virtual_impulse_Ns: float | None = None) -> dict:
-    """Plays the controls u (N, 7) [N m] with the virtual force off from canonical
-    state x0 (27,) in each engine of `engines`.
+    """Plays the controls u (N, 7) [N m] with the virtual force off in each engine of
+    `engines`, each from its own settled state (``settled_states``; x0: those states by
+    engine name, (27,) canonical each, if already at hand).
 
     Returns {engine: summary} with execution_error_m (cube centre to goal, m),
     execution_orientation_error_rad, the final cube pose, first_contact_time_s
@@ -66,11 +80,16 @@ def execute(*, task, settings, u: np.ndarray, x0: np.ndarray,
     u = np.asarray(u, dtype=float)
     if u.shape != (task.num_control_steps, 7):
         raise ValueError(f"u must have shape ({task.num_control_steps}, 7), got {u.shape}")
+    if x0 is not None and not isinstance(x0, dict):
+        raise ValueError("x0 must map engine names to their start states")
+    given = dict(x0 or {})
+    missing = [e for e in engines if e not in given]
+    given.update(settled_states(task, settings, missing) if missing else {})
     goal = task.goal_position_W()
     replays = {"drake": drake_replay, "mujoco": mujoco_replay}
     out = {}
     for name in engines:
-        run = replays[name](task, settings, u, None, np.asarray(x0, dtype=float),
+        run = replays[name](task, settings, u, None, np.asarray(given[name], dtype=float),
                             contact=NoForce())
         out[name] = _summary(run, goal, settings.time_step_s)
         if virtual_impulse_Ns is not None:

@@ -23,7 +23,7 @@ class MethodOutcome:
     plan: Plan
     discovery: Discovery        # the paper's program and its solution
     records: list = field(default_factory=list)  # StageRecord per stage, in order
-    produced_by: str = "discovery"  # the stage whose plan is reported
+    produced_by: str = "discovery"  # the label of the stage whose plan is reported
     interrupted: bool = False
     # The controls u (N, 7) each stage returned, by label ("discovery", "polish[1]", ...)
     stage_plans: dict = field(default_factory=dict)
@@ -31,20 +31,35 @@ class MethodOutcome:
     def stages_json(self) -> list[dict]:
         return [asdict(r) for r in self.records]
 
+    @property
+    def plan_record(self) -> StageRecord:
+        """The record of the stage that made the reported plan."""
+        return [r for r in self.records if r.label == self.produced_by][-1]
+
+    @property
+    def failed(self) -> list[StageRecord]:
+        """The stages that raised (their plans were left out)."""
+        return [r for r in self.records if r.status == "failed"]
+
 
 def run_method(*, method: str, task, settings, engine: str, log_file=None,
                progress=None, say: bool = True) -> MethodOutcome:
     """Runs the method's stages on the engine ("drake" or "mujoco").
 
     physical: after discovery, `settings.physical.starts` independent starts of reach
-    and polish (sampler seeds 0, 1, ...; the third from an alternative discovery: the
-    paper's program on the search engine with the other solver), each polished plan
-    assessed in both engines
+    and polish (sampler seeds 0, 1, ...; start PhysicalSettings.alternative_discovery_start
+    from an alternative discovery: the paper's program on the search engine with the other
+    solver), each polished plan assessed in both engines
     (the next start is left out once one is within start_margin of the tolerances),
     the best of them, then robust unless that plan is within target_margin of the
     tolerances already (robust itself ends there); a robust run that ends outside the
     tolerances is followed by one from the next best start (up to robust_starts), and
     the best robust plan by its cost is reported.
+
+    Ctrl-C (KeyboardInterrupt) anywhere after discovery's first evaluation ends the method
+    with ``interrupted`` and the best plan so far: an interrupted stage's plan counts as its
+    start's (assessed like any other); before that evaluation there is no plan and the
+    KeyboardInterrupt propagates.
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -56,7 +71,6 @@ def run_method(*, method: str, task, settings, engine: str, log_file=None,
 
 
 def _run(method: str, ctx: StageContext, log_file, progress) -> MethodOutcome:
-    settings = ctx.settings
     discovery = Discovery(log_file=log_file, progress=progress)
     plan, record = discovery.run(None, ctx)
     out = MethodOutcome(plan=plan, discovery=discovery, records=[record],
@@ -64,38 +78,58 @@ def _run(method: str, ctx: StageContext, log_file, progress) -> MethodOutcome:
                         stage_plans={"discovery": plan.u})
     if method == "paper" or out.interrupted:
         return out
+    try:
+        _physical(ctx, out, plan)
+    except KeyboardInterrupt:  # between stages, in an assessment or a contact check
+        out.interrupted = True
+    if out.interrupted:
+        ctx.warn(f"interrupted; the plan so far is {out.produced_by}'s")
+    return out
+
+
+def _physical(ctx: StageContext, out: MethodOutcome, plan: Plan) -> None:
+    """The physical stages after discovery; `out` holds the best plan so far throughout."""
+    settings = ctx.settings
     cfg = settings.physical
     starts = []  # (robust cost, plan, label, assessment, seed) per polished start
     for seed in range(cfg.starts):
         start_plan, name = plan, "discovery"
-        if seed == 2:  # the third start: another discovery, by the other solver
-            start_plan, name = _alternative_discovery(ctx, out)
+        if seed == cfg.alternative_discovery_start:
+            start_plan, name = _alternative_discovery(ctx, out, seed)
             if start_plan is None:
+                if out.interrupted:
+                    break
                 continue
         for stage in search_stages(settings, seed):
             start_plan, name, record = _run_stage(stage, start_plan, name, ctx, out, seed)
+            if not starts and not start_plan.virtual_force:
+                # Until a start is assessed, the latest plan of the stages stands (each
+                # is no worse than the one it was given, under its own objective).
+                out.plan, out.produced_by = start_plan, name
             if record.status in ("interrupted", "failed"):
                 break
-        if out.interrupted:
-            break
         if name in ("discovery", "discovery_alt"):
+            if out.interrupted:
+                break
             continue
         # The starts are compared on the robust yardstick: both engines, each by its
-        # tolerances (PhysicalSettings.robust_cost; one rollout each).
+        # tolerances (PhysicalSettings.robust_cost; one rollout each). An interrupted
+        # stage's plan is assessed too: it may be the best so far.
         score = assess(start_plan, ctx)
         record.assessment = score
         ctx.say(f"[{name}] in both engines: " + ", ".join(
             f"{n} {v:.4f} m" for n, v in score["position_error_m"].items()))
         starts.append((score["cost"], start_plan, name, score, seed))
-        if _good_enough(score, ctx, cfg):
+        starts.sort(key=lambda s: s[0])
+        out.plan, out.produced_by = starts[0][1], starts[0][2]
+        if out.interrupted or _good_enough(score, ctx, cfg):
             break
     if not starts:
-        return out
-    starts.sort(key=lambda s: s[0])
-    best_cost, out.plan, out.produced_by = starts[0][0], starts[0][1], starts[0][2]
+        return
+    best_cost = starts[0][0]
     if not cfg.robust or out.interrupted or _good_enough(starts[0][3], ctx, cfg,
                                                          margin=cfg.target_margin):
-        return out
+        return
     # Robust from the best start; while its plan misses the tolerances, from the next.
     for _, start_plan, name, _, seed in starts[:cfg.robust_starts]:
         new_plan, label, record = _run_stage(robust_stage(settings), start_plan, name, ctx,
@@ -109,23 +143,25 @@ def _run(method: str, ctx: StageContext, log_file, progress) -> MethodOutcome:
                  "orientation_error_rad": record.orientation_error_rad}, ctx, cfg,
                 margin=1.0):
             break
-    return out
 
 
-def _alternative_discovery(ctx: StageContext, out: MethodOutcome):
+def _alternative_discovery(ctx: StageContext, out: MethodOutcome, seed: int):
     """The paper's program on the search engine with the other solver (SNOPT <-> Ipopt):
     a different plan to start from. Returns (plan, label) or (None, None)."""
     other = "ipopt" if ctx.settings.solver.solver == "snopt" else "snopt"
-    stage = Discovery(engine=ctx.settings.physical.search_engine, solver=other,
-                      name="discovery_alt")
-    ctx.say(f"[discovery_alt] the paper's program on {stage.engine_name} with {other}")
+    search = ctx.settings.physical.search_engine
+    engine = ctx.engine_name if search == "solving" else search
+    stage = Discovery(engine=engine, solver=other, name="discovery_alt")
+    ctx.say(f"[discovery_alt] the paper's program on {engine} with {other}")
     try:
         plan, record = stage.run(None, ctx)
     except Exception as e:  # noqa: BLE001  (no alternative; the other starts stand)
+        note = f"{type(e).__name__}: {e}"
         out.records.append(StageRecord(name="discovery_alt", status="failed",
-                                       note=f"{type(e).__name__}: {e}"))
+                                       label="discovery_alt", note=note, start=seed))
+        ctx.warn(f"stage discovery_alt failed ({note}); the other starts stand")
         return None, None
-    record.start = 2
+    record.start = seed
     out.records.append(record)
     if record.status == "interrupted":
         out.interrupted = True
@@ -150,9 +186,11 @@ def _run_stage(stage, plan: Plan, produced_by: str, ctx: StageContext, out: Meth
     try:
         new_plan, record = stage.run(plan, ctx)
     except Exception as e:  # a stage that fails leaves the best plan so far
-        record = StageRecord(name=stage.name, status="failed", note=f"{type(e).__name__}: {e}")
+        note = f"{type(e).__name__}: {e}"
+        record = StageRecord(name=stage.name, status="failed", note=note)
         new_plan = None
-    record.start = seed
+        ctx.warn(f"stage {label} failed ({note}); going on from the plan of {produced_by}")
+    record.start, record.label = seed, label
     out.records.append(record)
     if record.status == "interrupted":
         out.interrupted = True

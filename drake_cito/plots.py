@@ -96,7 +96,8 @@ def plot_result(arrays: dict, info: dict, out_dir: Path, contact_force=None) -> 
     axes[1].set_xlabel("t [s]")
     axes[1].legend()
     paths += _save(fig, out_dir / "cube_pose")
-    hist = arrays["cost_history"]
+    # Discovery's evaluations (results before the "discovery" block call it cost_history).
+    hist = arrays.get("discovery_cost_history", arrays.get("cost_history"))
     fig, ax = plt.subplots(figsize=(6, 3.5))
     if hist.size:
         ax.semilogy(hist[:, 0], hist[:, 2], ".", ms=3, label="cost")

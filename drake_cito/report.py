@@ -86,19 +86,23 @@ def _results_section(results: list[tuple[Path, dict]], source: Path) -> list[str
             _fmt(dr.get("virtual_impulse_Ns", mj.get("virtual_impulse_Ns")), ".3f")]))
     parts.append("</table>")
     parts += ["<h2>Outcome and the paper's metrics (optimized rollout)</h2>",
-              "<table><tr><th>case</th><th>discovery status</th><th>success</th>"
-              "<th>plan from</th><th>position error [m]</th><th>orientation error [rad]</th>"
+              "<table><tr><th>case</th><th>status</th><th>success</th>"
+              "<th>plan from</th><th>plan status</th><th>discovery status</th>"
+              "<th>position error [m]</th><th>orientation error [rad]</th>"
               "<th>physical inaccuracy [N s]</th><th>discovery [s]</th><th>total [s]</th>"
               "<th>stages (status, s)</th></tr>"]
     for d, r in results:
         stages = ", ".join(f"{html.escape(st['name'])} ({html.escape(st['status'])}, "
                            f"{st['time_s']:.1f})" for st in r.get("stages", []))
+        # Results before the "discovery" block held discovery's fields at the top level.
+        disc = r.get("discovery", r)
         parts.append(_row([
             html.escape(str(d.relative_to(source)) if d != source else d.name),
-            _fmt(r["solver_status"]), _fmt(r["success"]), _fmt(r.get("produced_by")),
+            _fmt(r.get("status")), _fmt(r["success"]), _fmt(r.get("produced_by")),
+            _fmt(r["solver_status"]), _fmt(disc["solver_status"]),
             _fmt(r["position_error_m"]), _fmt(r["orientation_error_rad"]),
-            _fmt(r["physical_inaccuracy_Ns"]), _fmt(r["solve_time_s"], ".1f"),
-            _fmt(r.get("total_time_s", r["solve_time_s"]), ".1f"), stages]))
+            _fmt(r["physical_inaccuracy_Ns"]), _fmt(disc["solve_time_s"], ".1f"),
+            _fmt(r.get("total_time_s", disc["solve_time_s"]), ".1f"), stages]))
     parts.append("</table>")
     return parts
 

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import signal
+import sys
+import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -42,14 +46,115 @@ class Progress:
 def run(*, task: Task, settings: Settings, engine: str, output: Path,
         method: str = "physical", progress: bool = True) -> dict:
     """Solves the task on the engine with the method, executes the plan in both engines
-    (virtual force off) and writes the result to `output`; returns result.json."""
+    (virtual force off) and writes the result to `output`; returns result.json.
+
+    A result.json already in `output` is removed first (a result of this run or none sits
+    beside its solver.log). Ctrl-C during the method ends it with the best plan so far
+    (``run_method``); from then on, while the result is made and written, a Ctrl-C is
+    noted and acted on (result.json with interrupted: true) once the result is written;
+    a second one abandons it.
+    """
     output = Path(output)
     output.mkdir(parents=True, exist_ok=True)
+    (output / "result.json").unlink(missing_ok=True)
     t_start = time.perf_counter()
     label = f"{task.contact_model} beta={task.beta:g} {engine}"
     out = run_method(method=method, task=task, settings=settings, engine=engine,
                      log_file=output / "solver.log",
                      progress=Progress(label) if progress else None, say=progress)
+    with _interrupts_deferred() as noted:
+        summary = _write(out, task=task, settings=settings, engine=engine, output=output,
+                         method=method, t_start=t_start, interrupted=lambda: noted["n"] > 0)
+    if noted["n"] and not summary["interrupted"]:  # after the result was made: it stands
+        raise KeyboardInterrupt
+    return {"engine": engine, **summary}
+
+
+@contextmanager
+def _interrupts_deferred():
+    """While the result is made: a first SIGINT is noted (n), a second raises
+    KeyboardInterrupt. Outside the main thread (a Dask worker) signals are left alone."""
+    noted = {"n": 0}
+    if threading.current_thread() is not threading.main_thread():
+        yield noted
+        return
+
+    def handler(signum, frame):
+        noted["n"] += 1
+        if noted["n"] > 1:
+            raise KeyboardInterrupt
+        print("drake-cito: interrupt noted; writing the result first (Ctrl-C again to "
+              "abandon it)", file=sys.stderr, flush=True)
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield noted
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def task_criteria(task: Task, engine: str, execution: dict) -> dict:
+    """The task's criteria on the executions (the stages' ``within_tolerances``): per
+    engine the position error within success_tolerance_m in the solving engine and
+    cross_engine_tolerance_m in the other, the orientation error within
+    orientation_tolerance_rad in both; a non-finite execution meets none."""
+    out = {}
+    for name, e in execution.items():
+        p_tol = task.success_tolerance_m if name == engine else task.cross_engine_tolerance_m
+        pos, ori = e["execution_error_m"], e["execution_orientation_error_rad"]
+        out[name] = {
+            "position_error_m": pos, "position_tolerance_m": p_tol,
+            "position_met": bool(e["finite"] and pos <= p_tol),
+            "orientation_error_rad": ori,
+            "orientation_tolerance_rad": task.orientation_tolerance_rad,
+            "orientation_met": bool(e["finite"] and ori <= task.orientation_tolerance_rad)}
+    return out
+
+
+def _discovery_block(out, plain_rollout_s: float) -> dict:
+    """Discovery's solver fields (result.json "discovery")."""
+    problem, sol = out.discovery.problem, out.discovery.solution
+    evals = problem.stats.evaluations
+    sim_s = min(plain_rollout_s * evals, problem.stats.rollout_time_s)
+    return {
+        "solver": sol.solver, "solver_status": sol.status, "solver_code": sol.solver_code,
+        "solver_message": sol.solver_message, "success": sol.success,
+        "iterations": sol.iterations, "evaluations": evals,
+        "solve_time_s": sol.solve_time_s, "cost": sol.cost,
+        "max_constraint_violation": sol.evaluation.violation,
+        "time_share": {
+            "simulation": sim_s / sol.solve_time_s,
+            "derivatives": (problem.stats.rollout_time_s - sim_s) / sol.solve_time_s,
+            "solver_and_python": 1 - problem.stats.rollout_time_s / sol.solve_time_s},
+        "ms_per_evaluation": 1e3 * problem.stats.rollout_time_s / max(evals, 1),
+        "unstable_rollouts": problem.stats.unstable_rollouts,
+    }
+
+
+def _plan_block(out, discovery: dict) -> dict:
+    """The reported plan's own numbers: discovery's block for its plan, else those of the
+    search stage that made it (cost under that stage's objective)."""
+    rec = out.plan_record
+    if rec.name == "discovery":
+        return {k: v for k, v in discovery.items() if k not in ("success", "unstable_rollouts")}
+    return {"solver": "cross_entropy", "solver_status": rec.status, "solver_code": None,
+            "solver_message": rec.note, "iterations": rec.iterations,
+            "evaluations": rec.rollouts, "solve_time_s": rec.time_s, "cost": rec.cost_after,
+            "max_constraint_violation": None, "time_share": None,
+            "ms_per_evaluation": 1e3 * rec.time_s / max(rec.rollouts, 1)}
+
+
+def method_status(*, interrupted: bool, failed: list, success: bool) -> str:
+    """The method's outcome: interrupted, stage_failed (a stage raised), met (the reported
+    plan meets the method's criterion) or not_met."""
+    if interrupted:
+        return "interrupted"
+    if failed:
+        return "stage_failed"
+    return "met" if success else "not_met"
+
+
+def _write(out, *, task, settings, engine, output, method, t_start, interrupted) -> dict:
     problem, sol = out.discovery.problem, out.discovery.solution
     eng = problem.engine
     plan = out.plan
@@ -65,38 +170,37 @@ def run(*, task: Task, settings: Settings, engine: str, output: Path,
     t0 = time.perf_counter()
     rollout(eng, problem.contact, *problem.split(sol.evaluation.x)[:2],
             steps_per_control=problem.spc)
-    plain = time.perf_counter() - t0
-    evals = problem.stats.evaluations
-    sim_s = min(plain * evals, problem.stats.rollout_time_s)
+    discovery = _discovery_block(out, time.perf_counter() - t0)
     h = settings.time_step_s
-    ex = execute(task=task, settings=settings, u=plan.u, x0=r.x[0], engines=ENGINES,
+    # Each engine from its own settled state, as the stages judged it.
+    ex = execute(task=task, settings=settings, u=plan.u, engines=ENGINES,
                  virtual_impulse_Ns=float(h * np.nansum(r.gamma_sim)))
-    total = time.perf_counter() - t_start
-    own = ex[engine]
+    criteria = task_criteria(task, engine, ex)
+    task_success = all(c["position_met"] and c["orientation_met"] for c in criteria.values())
+    was_interrupted = out.interrupted or interrupted()
+    # The method's criterion: paper, the solver's success (converged, or stalled after
+    # real progress, feasible); physical, a plan of its stages meeting every task criterion.
+    if method == "paper":
+        success = discovery["success"] and not was_interrupted
+    else:
+        success = task_success and not plan.virtual_force and not was_interrupted
+    failed = [{"stage": f.label or f.name, "note": f.note} for f in out.failed]
     summary = {
         "method": method, "contact_model": task.contact_model, "beta": task.beta,
-        "solver": sol.solver, "solver_status": sol.status, "solver_code": sol.solver_code,
-        "solver_message": sol.solver_message, "success": sol.success,
-        "iterations": sol.iterations, "evaluations": evals,
-        "unstable_rollouts": problem.stats.unstable_rollouts,
-        "solve_time_s": sol.solve_time_s, "total_time_s": total,
-        "virtual_force": plan.virtual_force, "produced_by": out.produced_by,
-        "interrupted": out.interrupted,
-        "phi0": float(r.phi_sim[0]), **m, "cost": sol.cost,
-        "task_success": bool(own["finite"]
-                             and own["execution_error_m"] <= task.success_tolerance_m),
+        **_plan_block(out, discovery),
+        "status": method_status(interrupted=was_interrupted, failed=failed, success=success),
+        "success": success, "task_success": task_success, "task_criteria": criteria,
         "paper_success": m["position_error_m"] < PAPER_SUCCESS_POSITION_ERROR_M,
+        "total_time_s": time.perf_counter() - t_start,
+        "virtual_force": plan.virtual_force, "produced_by": out.produced_by,
+        "interrupted": was_interrupted, "failed_stages": failed,
+        "phi0": float(r.phi_sim[0]), **m,
         "execution": ex,
+        "discovery": discovery,
         "stages": out.stages_json(),
         "final_object_position_W": [float(v) for v in r.p_WO],
         "final_object_rpy": [float(v) for v in r.rpy_WO],
         "goal_position_W": [float(v) for v in problem.p_goal],
-        "max_constraint_violation": sol.evaluation.violation,
-        "time_share": {
-            "simulation": sim_s / sol.solve_time_s,
-            "derivatives": (problem.stats.rollout_time_s - sim_s) / sol.solve_time_s,
-            "solver_and_python": 1 - problem.stats.rollout_time_s / sol.solve_time_s},
-        "ms_per_evaluation": 1e3 * problem.stats.rollout_time_s / max(evals, 1),
     }
     p = plan.p if plan.virtual_force else None
     k = p if (p is not None and task.contact_model == "vscm") else np.full(N, np.nan)
@@ -107,7 +211,9 @@ def run(*, task: Task, settings: Settings, engine: str, output: Path,
         "gamma_sim": r.gamma_sim, "t_ctrl": np.arange(N + 1) * task.control_period_s,
         "x_ctrl": r.x_ctrl, "u": plan.u, "gamma": r.gamma, "phi": r.phi, "k": k,
         "gamma_decision": gamma_param, "s": s if s.size else np.full(N, np.nan),
-        "v_WE": r.v_WE, "p_WE": r.p_WE, "cost_history": hist,
+        "v_WE": r.v_WE, "p_WE": r.p_WE,
+        # Discovery's evaluations: (evaluation, elapsed s, cost, violation) each.
+        "discovery_cost_history": hist,
         "u_discovery": problem.split(sol.evaluation.x)[0],
         # Each stage's plan, in the order of stage_labels.
         "stage_labels": np.array(list(out.stage_plans)),
@@ -115,4 +221,4 @@ def run(*, task: Task, settings: Settings, engine: str, output: Path,
     }
     write_result(output, task=task, settings=settings, engine=engine, summary=summary,
                  arrays=arrays)
-    return {"engine": engine, **summary}
+    return summary

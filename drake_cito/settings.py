@@ -124,6 +124,11 @@ class PhysicalSettings:
     # orientation_tolerance_rad; 1: the tolerances themselves).
     starts: int = 3
     start_margin: float = 0.5
+    # Which start (0, 1, ...) runs reach even when the discovered plan touches the cube
+    # (-1: none), and which starts from an alternative discovery, the paper's program on
+    # the search engine with the other solver (SNOPT <-> Ipopt) instead (-1: none).
+    forced_reach_start: int = 1
+    alternative_discovery_start: int = 2
     # Robust ends once its best plan executes within this fraction of each engine's
     # tolerances (and of orientation_tolerance_rad), and is left out when the best start
     # is within it already; 0: it runs to its stall rule or iteration limit.
@@ -291,6 +296,11 @@ def validate_settings(settings: Settings) -> Settings:
     if not isinstance(ph.starts, int) or ph.starts < 1:
         raise ValueError(f"physical.starts must be an integer >= 1, got {ph.starts!r}")
     check_number("physical.start_margin", ph.start_margin, lo=0)
+    for key in ("forced_reach_start", "alternative_discovery_start"):
+        value = getattr(ph, key)
+        if not isinstance(value, int) or isinstance(value, bool) or value < -1:
+            raise ValueError(f"physical.{key} must be an integer >= -1 (a start, or -1 for "
+                             f"none), got {value!r}")
     if not isinstance(ph.robust_starts, int) or ph.robust_starts < 1:
         raise ValueError(f"physical.robust_starts must be an integer >= 1, "
                          f"got {ph.robust_starts!r}")

@@ -15,8 +15,13 @@ from drake_cito.program import Evaluation, Problem, StopSolve
 #: The outcomes a solve can report (Solution.status).
 STATUSES = ("converged", "stalled", "iteration_limit", "time_limit", "interrupted", "failed",
             "numerical_error")
-#: The outcomes that count as success when the reported iterate is feasible.
+#: The outcomes that can count as success when the reported iterate is feasible
+#: ("stalled" only after real progress: ``succeeded``).
 SUCCESS_STATUSES = ("converged", "stalled")
+#: Real progress for the stall-after-progress rule: the reported cost is at most this
+#: fraction of the initial guess's (the stall rule's own mark of a found push,
+#: ``Problem.check_stall``).
+PROGRESS_FRACTION = 0.5
 
 # SNOPT's exit information codes (SNOPT 7 manual, section 8.6), by outcome.
 _SNOPT_CODES = {1: "converged", 2: "converged", 31: "iteration_limit", 32: "iteration_limit",
@@ -46,7 +51,8 @@ class Solution:
     solver_code: int | None  # the solver's own exit code (SNOPT info, Ipopt status);
                          # None when the solve ended by our stall rule or an interrupt
     solver_message: str  # the solver's own wording of its exit
-    success: bool        # status in SUCCESS_STATUSES and the reported iterate is feasible
+    success: bool        # ``succeeded``: converged, or stalled after real progress, with a
+                         # feasible reported iterate
     solve_time_s: float  # wall-clock of the solve [s]
     iterations: int      # major iterations (SNOPT) or iterations (Ipopt); -1 if unknown
     evaluation: Evaluation
@@ -133,6 +139,20 @@ def _choose(problem: Problem, x: np.ndarray | None, initial: Evaluation) -> Eval
     return initial
 
 
+def succeeded(status: str, *, cost: float, violation: float, initial_cost: float,
+              tolerance: float) -> bool:
+    """Whether a solve's outcome counts as success: the reported iterate is feasible
+    (violation <= tolerance) and the solver converged, or our stall rule stopped it after
+    real progress (stall after progress: cost <= PROGRESS_FRACTION * initial_cost; a cost
+    that never moved from the initial guess's is a stall, not a success)."""
+    if not (np.isfinite(cost) and violation <= tolerance):
+        return False
+    if status == "converged":
+        return True
+    return status == "stalled" and bool(np.isfinite(initial_cost)) and \
+        cost <= PROGRESS_FRACTION * initial_cost
+
+
 def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
     """Solves from the program's initial guess (u = 0 and the model's p, s).
 
@@ -180,7 +200,8 @@ def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
     ev = _choose(problem, x, initial)
     if not np.isfinite(ev.cost) and status in SUCCESS_STATUSES:
         status = "numerical_error"
-    success = status in SUCCESS_STATUSES and ev.violation <= cfg.feasibility_tolerance
+    success = succeeded(status, cost=ev.cost, violation=ev.violation,
+                        initial_cost=initial.cost, tolerance=cfg.feasibility_tolerance)
     return Solution(solver=cfg.solver, status=status, solver_code=code,
                     solver_message=message, success=success, solve_time_s=elapsed,
                     iterations=_iterations(cfg.solver, log_file), evaluation=ev)

@@ -26,7 +26,8 @@ from pathlib import Path
 from drake_cito.result import write_text
 
 COLUMNS = ("case", "contact_model", "beta", "goal_x_m", "goal_y_m", "engine", "method",
-           "status", "error", "solver_status", "success", "task_success",
+           "status", "error", "result_status", "solver_status", "discovery_status",
+           "success", "task_success",
            "position_error_m", "orientation_error_rad", "physical_inaccuracy_Ns",
            "execution_error_m_drake", "execution_error_m_mujoco",
            "execution_orientation_error_rad_drake", "execution_orientation_error_rad_mujoco",
@@ -60,6 +61,9 @@ def _row(task, engine: str, method: str, status: str, info: dict | None, error: 
             "solver_status", "success", "task_success", "position_error_m",
             "orientation_error_rad", "physical_inaccuracy_Ns", "solve_time_s",
             "total_time_s")})
+        # status: the sweep's (solved, failed, ...); result_status: the method's outcome.
+        row["result_status"] = info.get("status")
+        row["discovery_status"] = info.get("discovery", info).get("solver_status")
         for e in ("drake", "mujoco"):
             row[f"execution_error_m_{e}"] = ex.get(e, {}).get("execution_error_m")
             row[f"execution_orientation_error_rad_{e}"] = ex.get(e, {}).get(

@@ -38,14 +38,14 @@ def _stage_times(stages: list) -> dict:
 
 
 def _case_row(r: dict) -> dict:
-    ex = r["execution"]
+    ex, d = r["execution"], r["discovery"]
     return {
         "contact_model": r["contact_model"], "beta": r["beta"], "method": r["method"],
-        "total_time_s": r["total_time_s"], "solve_time_s": r["solve_time_s"],
+        "total_time_s": r["total_time_s"], "solve_time_s": d["solve_time_s"],
         "stage_time_s": _stage_times(r["stages"]),
-        "evaluations": r["evaluations"], "ms_per_evaluation": r["ms_per_evaluation"],
-        "time_share": r["time_share"], "position_error_m": r["position_error_m"],
-        "task_success": r["task_success"],
+        "evaluations": d["evaluations"], "ms_per_evaluation": d["ms_per_evaluation"],
+        "time_share": d["time_share"], "position_error_m": r["position_error_m"],
+        "task_success": r["task_success"], "success": r["success"], "status": r["status"],
         "execution_error_m": {e: v["execution_error_m"] for e, v in ex.items()},
         "execution_orientation_error_rad": {
             e: v["execution_orientation_error_rad"] for e, v in ex.items()},
@@ -81,11 +81,11 @@ def main():
               "(drake, mujoco), orientation rad (drake, mujoco), first contact s")
         for (model, beta), r in res.items():
             row = _case_row(r)
-            sh = r["time_share"]
+            sh = row["time_share"]
             ex, ori = row["execution_error_m"], row["execution_orientation_error_rad"]
             stages = " ".join(f"{n}={t:.1f}" for n, t in row["stage_time_s"].items())
             print(f"  {model} beta={beta:g}: {r['total_time_s']:6.1f} [{stages}] "
-                  f"{r['evaluations']:4d} {r['ms_per_evaluation']:6.1f} "
+                  f"{row['evaluations']:4d} {row['ms_per_evaluation']:6.1f} "
                   f"{100 * sh['simulation']:4.0f}/{100 * sh['derivatives']:3.0f}/"
                   f"{100 * sh['solver_and_python']:3.0f}  {r['position_error_m']:.4f}  "
                   f"{ex['drake']:.4f} {ex['mujoco']:.4f}  {ori['drake']:.3f} {ori['mujoco']:.3f}"
@@ -95,7 +95,8 @@ def main():
             write_text(out / engine / "table.md", md)
             write_text(out / engine / "table.csv", table_csv)
         median = statistics.median(r["total_time_s"] for r in res.values())
-        median_solve = statistics.median(r["solve_time_s"] for r in res.values())
+        median_solve = statistics.median(r["discovery"]["solve_time_s"]
+                                         for r in res.values())
         report[engine] = {"median_s": median, "median_solve_s": median_solve,
                           "cases": [_case_row(r) for r in res.values()]}
         print(f"  median total time: {median:.1f} s; median solve time: {median_solve:.1f} s")

@@ -30,8 +30,7 @@ def test_no_force_model_is_zero_everywhere():
 
 def test_execution_of_a_scripted_push_sees_real_contact(engines):
     task, settings = Task(beta=7.0), Settings()
-    x0 = engines["drake"].initial_state()
-    ex = execute(task=task, settings=settings, u=_scripted_push(), x0=x0)
+    ex = execute(task=task, settings=settings, u=_scripted_push())
     for name, e in ex.items():
         assert e["finite"]
         # The arm moves the cube 0.10-0.13 m along +x (test_engines), so 0.12-0.15 m short.

@@ -187,34 +187,6 @@ def test_settings_reject_bad_solver():
         validate_settings(dataclasses.replace(Settings(), solver=SolverSettings(solver="lbfgs")))
 
 
-def test_ctrl_c_during_a_solve_writes_the_best_iterate(tmp_path):
-    import signal
-    import subprocess
-    import sys
-    import time
-
-    out = tmp_path / "run"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "drake_cito.cli", "solve", "--contact-model", "scm", "--beta",
-         "7", "--engine", "mujoco", "--output", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 60
-    # SNOPT's print file grows under a temporary name while discovery runs.
-    while time.time() < deadline and not (out / ".solver.log.tmp").exists():
-        time.sleep(0.2)
-    time.sleep(1.5)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
-    info = json.loads((out / "result.json").read_text())
-    assert info["solver_status"] == "interrupted" and info["success"] is False
-    assert info["interrupted"] is True and info["produced_by"] == "discovery"
-    assert (out / "solver.log").is_file()  # renamed into place, complete
-    hist = np.load(out / "trajectory.npz")["cost_history"]
-    assert info["cost"] == pytest.approx(np.nanmin(hist[:, 2]))  # the best iterate
-    assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
-
-
 @pytest.mark.parametrize("solver", ["snopt", "ipopt"])
 def test_stall_rule_ends_the_solve_with_the_best_iterate(mujoco7, solver):
     problem = _problem(mujoco7, "scm", iterations=150, solver=solver, stall_evaluations=5)

@@ -30,9 +30,11 @@ class StageRecord:
 
     name: str
     status: str            # converged, stalled, target_met, iteration_limit, interrupted,
-                           # failed, skipped
+                           # failed, skipped (discovery: any of solve.STATUSES)
+    label: str = ""        # the name produced_by uses: "discovery", "polish[1]", ...
     time_s: float = 0.0    # wall-clock [s]
     rollouts: int = 0      # rollouts (or cost evaluations) it ran
+    iterations: int = 0    # its solver's or search's iterations (-1: unknown)
     engines: list = field(default_factory=list)  # the engines its cost used
     cost_before: float = float("nan")  # its own objective at the plan it was given
     cost_after: float = float("nan")   # and at the plan it returned
@@ -82,6 +84,12 @@ class StageContext:
     def say(self, text: str) -> None:
         if self.progress:
             print(text, flush=True)
+
+    def warn(self, text: str) -> None:
+        """A line on stderr, whatever `progress` says (a failed stage, an interrupt)."""
+        import sys
+
+        print(f"drake-cito: {text}", file=sys.stderr, flush=True)
 
 
 class Stage(ABC):

@@ -44,8 +44,9 @@ class Discovery(Stage):
         u, p, _ = self.problem.split(sol.evaluation.x)
         r = sol.evaluation.rollout
         record = StageRecord(
-            name=self.name, status=sol.status, time_s=sol.solve_time_s,
-            rollouts=self.problem.stats.evaluations, engines=[engine_name],
+            name=self.name, status=sol.status, label=self.name, time_s=sol.solve_time_s,
+            rollouts=self.problem.stats.evaluations, iterations=sol.iterations,
+            engines=[engine_name],
             cost_before=float(self.problem.stats.history[0][2]), cost_after=sol.cost,
             position_error_m={engine_name: float(np.linalg.norm(
                 r.p_WO - self.problem.p_goal))},

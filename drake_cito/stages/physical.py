@@ -119,7 +119,8 @@ class SearchStage(Stage):
         err = _errors(objective, res.u, names)
         record = StageRecord(
             name=self.name, status=res.status, time_s=res.time_s, rollouts=res.rollouts,
-            engines=names, cost_before=res.initial_cost, cost_after=res.cost,
+            iterations=res.iterations, engines=names, cost_before=res.initial_cost,
+            cost_after=res.cost,
             position_error_m=err["position_error_m"],
             orientation_error_rad=err["orientation_error_rad"])
         return Plan(u=res.u, p=None, virtual_force=False), record
@@ -154,13 +155,14 @@ def _touches(engine, u: np.ndarray, spc: int) -> bool:
 
 
 def search_stages(settings, seed: int) -> list[SearchStage]:
-    """reach and polish with the given sampler seed, on the search engine; in the second
-    start (seed 1) reach always runs, elsewhere only for a plan that never touches."""
+    """reach and polish with the given sampler seed, on the search engine; in start
+    PhysicalSettings.forced_reach_start reach always runs, elsewhere only for a plan that
+    never touches."""
     cfg = settings.physical
     search = cfg.search_engine
     reach = Reach("reach", engines=[search], search=replace(cfg.reach, seed=seed),
                   reach_weight=cfg.reach_weight)
-    reach.always = seed == 1
+    reach.always = seed == cfg.forced_reach_start
     return [reach,
             SearchStage("polish", engines=[search], search=replace(cfg.polish, seed=seed),
                         target_margin=cfg.polish_target_margin, strict_target=True)]
