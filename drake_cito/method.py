@@ -64,10 +64,16 @@ def run_method(*, method: str, task, settings, engine: str, log_file=None,
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     ctx = StageContext(task=task, settings=settings, engine=engine, progress=say)
+    closing_interrupted = False
     try:
-        return _run(method, ctx, log_file, progress)
+        out = _run(method, ctx, log_file, progress)
     finally:
-        ctx.close()
+        try:
+            ctx.close()
+        except KeyboardInterrupt:  # while the pool shuts down: the plan stands
+            closing_interrupted = True
+    out.interrupted = out.interrupted or closing_interrupted
+    return out
 
 
 def _run(method: str, ctx: StageContext, log_file, progress) -> MethodOutcome:

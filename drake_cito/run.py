@@ -2,17 +2,14 @@
 
 from __future__ import annotations
 
-import signal
-import sys
-import threading
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
 from drake_cito.contact import NoForce
 from drake_cito.execute import ENGINES, execute
+from drake_cito.interrupts import interrupts_deferred
 from drake_cito.method import run_method
 from drake_cito.result import write_result
 from drake_cito.rollout import rollout
@@ -48,49 +45,27 @@ def run(*, task: Task, settings: Settings, engine: str, output: Path,
     """Solves the task on the engine with the method, executes the plan in both engines
     (virtual force off) and writes the result to `output`; returns result.json.
 
-    A result.json already in `output` is removed first (a result of this run or none sits
-    beside its solver.log). Ctrl-C during the method ends it with the best plan so far
+    An earlier run's result.json and solver.log in `output` are removed first: the files
+    there are this run's or none. Ctrl-C during the method ends it with the best plan so far
     (``run_method``); from then on, while the result is made and written, a Ctrl-C is
     noted and acted on (result.json with interrupted: true) once the result is written;
     a second one abandons it.
     """
     output = Path(output)
     output.mkdir(parents=True, exist_ok=True)
-    (output / "result.json").unlink(missing_ok=True)
+    for stale in ("result.json", "solver.log"):  # an earlier run's
+        (output / stale).unlink(missing_ok=True)
     t_start = time.perf_counter()
     label = f"{task.contact_model} beta={task.beta:g} {engine}"
     out = run_method(method=method, task=task, settings=settings, engine=engine,
                      log_file=output / "solver.log",
                      progress=Progress(label) if progress else None, say=progress)
-    with _interrupts_deferred() as noted:
+    with interrupts_deferred("writing the result") as noted:
         summary = _write(out, task=task, settings=settings, engine=engine, output=output,
                          method=method, t_start=t_start, interrupted=lambda: noted["n"] > 0)
     if noted["n"] and not summary["interrupted"]:  # after the result was made: it stands
         raise KeyboardInterrupt
     return {"engine": engine, **summary}
-
-
-@contextmanager
-def _interrupts_deferred():
-    """While the result is made: a first SIGINT is noted (n), a second raises
-    KeyboardInterrupt. Outside the main thread (a Dask worker) signals are left alone."""
-    noted = {"n": 0}
-    if threading.current_thread() is not threading.main_thread():
-        yield noted
-        return
-
-    def handler(signum, frame):
-        noted["n"] += 1
-        if noted["n"] > 1:
-            raise KeyboardInterrupt
-        print("drake-cito: interrupt noted; writing the result first (Ctrl-C again to "
-              "abandon it)", file=sys.stderr, flush=True)
-
-    previous = signal.signal(signal.SIGINT, handler)
-    try:
-        yield noted
-    finally:
-        signal.signal(signal.SIGINT, previous)
 
 
 def task_criteria(task: Task, engine: str, execution: dict) -> dict:

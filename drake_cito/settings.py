@@ -111,8 +111,8 @@ class PhysicalSettings:
     # Cost of each control step that ends with a stray robot contact (any but the end
     # effector's body on the cube), dimensionless like the task cost (1e3 at the start).
     stray_contact_weight: float = 20.0
-    # The reach stage: in the first start it runs only when the discovered plan, executed,
-    # never touches the cube; in later starts always.
+    # The reach stage: it runs only when the plan it is given, executed, never touches the
+    # cube, except in start forced_reach_start.
     reach: SearchSettings = field(default_factory=lambda: SearchSettings(
         iterations=60, update="elitist", stall_iterations=20, restarts=0))
     # The polish stage: the task cost only, on the search engine.

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.solvers import CommonSolverOption, IpoptSolver, SnoptSolver, SolverOptions
 
+from drake_cito.interrupts import interrupts_deferred
 from drake_cito.program import Evaluation, Problem, StopSolve
 
 #: The outcomes a solve can report (Solution.status).
@@ -170,9 +171,10 @@ def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
         tmp_log.unlink(missing_ok=True)  # SNOPT appends to its print file
     options = _options(problem, solver, tmp_log)
     t0 = time.perf_counter()
-    initial = problem.evaluate(problem.initial_guess)
+    initial = None
     status, code, message, x = "interrupted", None, "", None
     try:
+        initial = problem.evaluate(problem.initial_guess)
         result = solver.Solve(problem.prog, problem.initial_guess, options)
         details = result.get_solver_details()
         if cfg.solver == "snopt":
@@ -195,16 +197,25 @@ def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
         else:
             raise
     elapsed = time.perf_counter() - t0
-    if tmp_log is not None and tmp_log.exists():
-        tmp_log.replace(log_file)
-    ev = _choose(problem, x, initial)
-    if not np.isfinite(ev.cost) and status in SUCCESS_STATUSES:
-        status = "numerical_error"
-    success = succeeded(status, cost=ev.cost, violation=ev.violation,
-                        initial_cost=initial.cost, tolerance=cfg.feasibility_tolerance)
+    if initial is None:  # interrupted within the initial guess's evaluation
+        if problem.best is None:  # no iterate at all
+            raise KeyboardInterrupt
+        initial = problem.best
+    # A Ctrl-C from here on is noted: the solve's outcome is made whole first.
+    with interrupts_deferred("finishing the solve") as noted:
+        if tmp_log is not None and tmp_log.exists():
+            tmp_log.replace(log_file)
+        ev = _choose(problem, x, initial)
+        if not np.isfinite(ev.cost) and status in SUCCESS_STATUSES:
+            status = "numerical_error"
+        if noted["n"]:
+            status, message = "interrupted", message or "KeyboardInterrupt"
+        success = succeeded(status, cost=ev.cost, violation=ev.violation,
+                            initial_cost=initial.cost, tolerance=cfg.feasibility_tolerance)
+        iterations = _iterations(cfg.solver, log_file)
     return Solution(solver=cfg.solver, status=status, solver_code=code,
                     solver_message=message, success=success, solve_time_s=elapsed,
-                    iterations=_iterations(cfg.solver, log_file), evaluation=ev)
+                    iterations=iterations, evaluation=ev)
 
 
 def metrics(problem: Problem, r) -> dict:

@@ -274,6 +274,9 @@ def test_two_identical_solves_give_identical_files(tmp_path):
         arrays.append(arr)
     np.testing.assert_array_equal(arrays[0]["u"], arrays[1]["u"])
     np.testing.assert_array_equal(arrays[0]["x"], arrays[1]["x"])
-    timing = ("solve_time_s", "time_share", "ms_per_evaluation", "stages", "total_time_s")
+    timing = ("solve_time_s", "time_share", "ms_per_evaluation", "stages", "total_time_s",
+              "discovery")
     assert {k: v for k, v in infos[0].items() if k not in timing} == \
         {k: v for k, v in infos[1].items() if k not in timing}
+    assert {k: v for k, v in infos[0]["discovery"].items() if k not in timing} == \
+        {k: v for k, v in infos[1]["discovery"].items() if k not in timing}

@@ -169,11 +169,12 @@ def test_success_uses_every_task_criterion(tiny_result):
     assert info["status"] == "not_met" and info["success"] is False
 
 
-def test_the_execution_block_is_a_fresh_execution_in_each_engine(tiny_result):
+def test_the_execution_block_is_a_fresh_execution_in_each_engine(tiny_result, capsys):
     """Each engine is executed from its own settled state, as the stages judged it: the
     block, a fresh execute() of the saved controls, `drake-cito execute` and the errors
     the plan's own stage measured agree to 1e-9 m (they used to differ by 7e-6 m in
     MuJoCo, started from Drake's settled cube)."""
+    from drake_cito.cli import main
     from drake_cito.execute import execute
     from drake_cito.result import load_result
 
@@ -181,10 +182,9 @@ def test_the_execution_block_is_a_fresh_execution_in_each_engine(tiny_result):
     _, arrays, task, settings = load_result(d)
     fresh = execute(task=task, settings=settings, u=arrays["u"])
     rec = [s for s in info["stages"] if s["label"] == info["produced_by"]][0]
-    cli = subprocess.run([sys.executable, "-m", "drake_cito.cli", "execute", "--result",
-                          str(d), "--json"], capture_output=True, text=True, timeout=300)
-    assert cli.returncode == 0, cli.stderr
-    cli = json.loads(cli.stdout)
+    capsys.readouterr()
+    assert main(["execute", "--result", str(d), "--json"]) == 0
+    cli = json.loads(capsys.readouterr().out)
     for name in ("drake", "mujoco"):
         saved = info["execution"][name]["execution_error_m"]
         assert abs(fresh[name]["execution_error_m"] - saved) <= 1e-9, name
@@ -283,6 +283,26 @@ def test_ctrl_c_while_the_result_is_made_still_writes_it(tmp_path, monkeypatch):
     assert set(info["execution"]) == {"drake", "mujoco"}
 
 
+def test_ctrl_c_at_the_first_evaluation_keeps_the_initial_guess():
+    """A Ctrl-C right after the initial guess's evaluation (where the first progress line
+    is printed, before the solver starts) used to escape the solve: no plan at all."""
+    from drake_cito.engines import make_engine
+    from drake_cito.program import Problem
+    from drake_cito.solve import solve
+
+    def interrupt(evaluation, *_):
+        if evaluation == 1:
+            raise KeyboardInterrupt
+
+    task, settings = Task(beta=7.0), Settings(workers=1)
+    problem = Problem(task, settings, make_engine("mujoco", task, settings),
+                      progress=interrupt)
+    sol = solve(problem)
+    assert sol.status == "interrupted" and sol.success is False
+    assert problem.stats.evaluations == 1
+    np.testing.assert_array_equal(sol.evaluation.x, problem.initial_guess)
+
+
 def _interrupt_after(tmp_path, line: str, *, discovery_iterations: int = 4):
     """Runs the tiny physical solve in a subprocess, sends SIGINT once stdout shows a line
     starting with `line` (the stage's own progress, whatever the machine's speed)."""
@@ -316,7 +336,9 @@ def test_ctrl_c_during_discovery_writes_its_best_iterate(tmp_path):
                                     discovery_iterations=150)
     assert info["produced_by"] == "discovery"
     assert info["solver_status"] == "interrupted"
-    assert (out / "solver.log").is_file()  # renamed into place, complete
+    # SNOPT's print file is renamed into place once it has started (a signal right after
+    # the initial guess's evaluation comes before it does).
+    assert (out / "solver.log").is_file() or info["iterations"] == -1
     hist = np.load(out / "trajectory.npz")["discovery_cost_history"]
     assert info["cost"] == pytest.approx(np.nanmin(hist[:, 2]))  # the best iterate
 
