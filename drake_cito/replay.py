@@ -19,6 +19,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from drake_cito.contact import make_contact_model
+from drake_cito.engines.base import CANONICAL_SIZE
 from drake_cito.engines.drake_scene import add_scene
 
 
@@ -109,7 +110,7 @@ def drake_replay(task, settings, u, p, x0: np.ndarray, *, contact=None) -> dict:
     plant.SetPositionsAndVelocities(plant_context, x0)
     h = settings.time_step_s
     K = int(round(task.horizon_s / h))
-    xs = np.empty((K + 1, 27))
+    xs = np.empty((K + 1, CANONICAL_SIZE))
     xs[0] = x0
     robot_bodies = {plant.get_body(b).name() for b in plant.GetBodyIndices(scene.robot)}
     contact_time = None

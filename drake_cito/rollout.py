@@ -20,17 +20,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_cito.contact.base import ContactModel
-from drake_cito.engines.base import Engine
+from drake_cito.engines.base import CANONICAL_SIZE, Engine
 
 
 @dataclass
 class Rollout:
     """One rollout. Shapes use K simulation steps and N control steps.
 
-    t: (K+1,) s; x: (K+1, 27) canonical states; phi_sim, gamma_sim: (K,) at the
-    start of each simulation step [m], [N]; per control step (end of step l):
-    x_ctrl (N+1, 27) (row 0 is x0), phi (N,) m, gamma (N,) N, v_WE (N, 3) m/s,
-    p_WE (N, 3) m; the final cube pose p_WO (3,) m and rpy_WO (3,) rad.
+    t: (K+1,) s; x: (K+1, CANONICAL_SIZE) canonical states; phi_sim, gamma_sim: (K,)
+    at the start of each simulation step [m], [N]; per control step (end of step l):
+    x_ctrl (N+1, CANONICAL_SIZE) (row 0 is x0), phi (N,) m, gamma (N,) N,
+    v_WE (N, 3) m/s, p_WE (N, 3) m; the final cube pose p_WO (3,) m and rpy_WO (3,) rad.
     Derivatives with respect to z (None unless asked for): dphi (N, nz),
     dgamma (N, nz), dv_WE (N, 3, nz), dp_WO (3, nz), drpy_WO (3, nz).
     """
@@ -102,11 +102,11 @@ def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
 
     x = engine.initial_state() if x0 is None else np.array(x0, dtype=float)
     engine.reset()
-    xs = np.empty((K + 1, 27))
+    xs = np.empty((K + 1, CANONICAL_SIZE))
     xs[0] = engine.to_canonical(x)
     phi_sim = np.empty(K)
     gamma_sim = np.empty(K)
-    x_ctrl = np.empty((N + 1, 27))
+    x_ctrl = np.empty((N + 1, CANONICAL_SIZE))
     x_ctrl[0] = xs[0]
     phi = np.empty(N)
     gamma = np.empty(N)
@@ -206,12 +206,12 @@ def _diverged(engine, N, K, derivatives, nz, xs, phi_sim, gamma_sim) -> Rollout:
     def nan(*shape):
         return np.full(shape, np.nan)
 
-    x = nan(K + 1, 27)
+    x = nan(K + 1, CANONICAL_SIZE)
     x[:len(xs)] = xs
     ph, ga = nan(K), nan(K)
     ph[:len(phi_sim)], ga[:len(gamma_sim)] = phi_sim, gamma_sim
     out = Rollout(t=np.arange(K + 1) * engine.time_step, x=x, phi_sim=ph, gamma_sim=ga,
-                  x_ctrl=nan(N + 1, 27), phi=nan(N), gamma=nan(N), v_WE=nan(N, 3),
+                  x_ctrl=nan(N + 1, CANONICAL_SIZE), phi=nan(N), gamma=nan(N), v_WE=nan(N, 3),
                   p_WE=nan(N, 3), p_WO=nan(3), rpy_WO=nan(3))
     if derivatives:
         out.dphi, out.dgamma, out.dv_WE = nan(N, nz), nan(N, nz), nan(N, 3, nz)

@@ -55,30 +55,22 @@ class SolverSettings:
 
 @dataclass
 class SearchSettings:
-    """Options of one cross-entropy search over u (``stages/search.py``)."""
+    """Options of one sampling search over u (``stages/search.py``): an elitist evolution
+    strategy whose mean is the best plan so far."""
 
     # Samples per iteration (the current mean is always one of them).
     samples: int = 48
-    # Best samples that define the next mean and spread.
-    elites: int = 8
     # Iteration limit.
     iterations: int = 60
-    # Initial standard deviation of each torque, as a fraction of its limit.
+    # Initial standard deviation of each torque, as a fraction of its limit; also the
+    # largest. The spread grows (x1.2) after an improving iteration and shrinks (x0.8)
+    # after one without, between sigma_min_fraction and sigma_fraction.
     sigma_fraction: float = 0.1
     # Smallest standard deviation, as a fraction of the limit (keeps the search alive).
     sigma_min_fraction: float = 0.002
-    # Weight of the previous mean and spread in each update (0: the elites only).
-    smoothing: float = 0.3
-    # "cem": the mean and spread follow the elites; "elitist": the mean is the best plan
-    # so far and the spread grows (x1.2) after an improving iteration, shrinks (x0.8)
-    # after one without, between sigma_min_fraction and sigma_fraction.
-    update: str = "cem"
-    # When the best cost improved by less than 0.1 % over this many iterations (0:
-    # never), restart around the best plan with the spread divided by restart_shrink,
-    # at most `restarts` times; then stop.
+    # Stop ("stalled") when the best cost improved by less than 0.1 % over this many
+    # iterations (0: never).
     stall_iterations: int = 20
-    restarts: int = 2
-    restart_shrink: float = 3.0
     # Share of each sample's noise that is smooth in time (linear between `knots`
     # evenly spaced control steps); the rest is independent per control step.
     smooth_fraction: float = 0.5
@@ -96,28 +88,20 @@ class PhysicalSettings:
     search_engine: str = "mujoco"
     # Weight of the reach term sum_l phi_l^2 [1/m^2] of the reach stage.
     reach_weight: float = 300.0
-    # Weights of the end effector's speed (the paper's w3 is 0.2) and of the cube's speed
-    # in the execution cost, (t_c / N) w sum_l ||v_l||^2 [s^2/m^2 per s]: they favour
-    # steady pushes over strikes.
+    # Weight of the end effector's speed in the execution cost (the paper's w3),
+    # (t_c / N) w sum_l ||xdot_l||^2 [s^2/m^2 per s]. Costs on the cube's speed and spin
+    # were measured and left out (README, "Measured alternatives").
     ee_speed_weight: float = 0.2
-    cube_speed_weight: float = 0.0
-    # Weight of the cube's angular speed, (t_c / N) w sum_l ||omega_l||^2 [s^2/rad^2 per s]:
-    # a struck cube that tumbles and hops (pitch 0.2 rad, 2 cm off the table) ends where
-    # the engines disagree most. Off by default: with robust_cost "errors", 25 (4 rad/s over
-    # 0.3 s costs what 0.02 m does) made the three MuJoCo cases worse (0.017 / 0.020 /
-    # 0.118 m in MuJoCo for beta = 7 / 6 / 5, against 0.002 / 0.002 / 0.035 m without it;
-    # one run each).
-    cube_spin_weight: float = 0.0
     # Cost of each control step that ends with a stray robot contact (any but the end
     # effector's body on the cube), dimensionless like the task cost (1e3 at the start).
     stray_contact_weight: float = 20.0
     # The reach stage: in the first start it runs only when the discovered plan, executed,
     # never touches the cube; in later starts always.
     reach: SearchSettings = field(default_factory=lambda: SearchSettings(
-        iterations=60, update="elitist", stall_iterations=20, restarts=0))
+        iterations=60, stall_iterations=20))
     # The polish stage: the task cost only, on the search engine.
     polish: SearchSettings = field(default_factory=lambda: SearchSettings(
-        iterations=100, update="elitist", stall_iterations=25, restarts=0))
+        iterations=100, stall_iterations=25))
     # Independent starts of reach and polish (sampler seeds 0, 1, ...); the best polished
     # plan goes on. A later start is left out once one meets the task's tolerances in
     # both engines with this margin (a fraction of each engine's position tolerance and of
@@ -128,23 +112,15 @@ class PhysicalSettings:
     # tolerances (and of orientation_tolerance_rad), and is left out when the best start
     # is within it already; 0: it runs to its stall rule or iteration limit.
     target_margin: float = 0.5
-    # The same for polish, with success_tolerance_m in its engine. Off: a run with 0.5 here
-    # and robust_cost "errors" met 3 of the 6 VSCM cases, the defaults all 6 (one run each;
-    # the polished plans stopped at about 8 mm and carried over worse).
-    polish_target_margin: float = 0.0
-    # The robust stage: the worse of the two engines' costs (False: leave it out).
+    # The robust stage: the worse of the two engines' costs, each engine's divided by
+    # (its position tolerance / success_tolerance_m)^2 (False: leave it out).
     robust: bool = True
-    # How each engine's tolerances enter robust's cost (stages/objective.py): "weighted",
-    # its whole cost divided by (tolerance / success_tolerance_m)^2; or "errors", position
-    # and orientation errors each measured in their tolerances (see polish_target_margin
-    # for the one run that used it).
-    robust_cost: str = "weighted"
     # Robust runs from the best start first; while its plan misses the tolerances, from
     # the next best, up to this many starts (Drake, beta = 5: the third, from the start
     # that had scored worst, met them).
     robust_starts: int = 3
     robust_search: SearchSettings = field(default_factory=lambda: SearchSettings(
-        iterations=60, update="elitist", stall_iterations=20, restarts=0))
+        iterations=60, stall_iterations=20))
 
 
 @dataclass
@@ -215,16 +191,11 @@ def _check_search(name: str, s: SearchSettings) -> None:
 
     if not isinstance(s.samples, int) or s.samples < 2:
         raise ValueError(f"{name}.samples must be an integer >= 2, got {s.samples!r}")
-    if not isinstance(s.elites, int) or not 1 <= s.elites <= s.samples:
-        raise ValueError(f"{name}.elites must be an integer in 1 ... samples, got {s.elites!r}")
     for key in ("iterations", "stall_iterations", "seed"):
         if not isinstance(getattr(s, key), int) or getattr(s, key) < 0:
             raise ValueError(f"{name}.{key} must be an integer >= 0, got {getattr(s, key)!r}")
     check_number(f"{name}.sigma_fraction", s.sigma_fraction, lo=0, lo_open=True)
     check_number(f"{name}.sigma_min_fraction", s.sigma_min_fraction, lo=0, lo_open=True)
-    check_number(f"{name}.smoothing", s.smoothing, lo=0, hi=1, hi_open=True)
-    if s.update not in ("cem", "elitist"):
-        raise ValueError(f"{name}.update must be cem or elitist, got {s.update!r}")
 
 
 def _check_list(name: str, value, size: int) -> list:
@@ -285,8 +256,6 @@ def validate_settings(settings: Settings) -> Settings:
                          f"got {ph.search_engine!r}")
     check_number("physical.reach_weight", ph.reach_weight, lo=0)
     check_number("physical.ee_speed_weight", ph.ee_speed_weight, lo=0)
-    check_number("physical.cube_speed_weight", ph.cube_speed_weight, lo=0)
-    check_number("physical.cube_spin_weight", ph.cube_spin_weight, lo=0)
     check_number("physical.stray_contact_weight", ph.stray_contact_weight, lo=0)
     if not isinstance(ph.starts, int) or ph.starts < 1:
         raise ValueError(f"physical.starts must be an integer >= 1, got {ph.starts!r}")
@@ -295,10 +264,6 @@ def validate_settings(settings: Settings) -> Settings:
         raise ValueError(f"physical.robust_starts must be an integer >= 1, "
                          f"got {ph.robust_starts!r}")
     check_number("physical.target_margin", ph.target_margin, lo=0, hi=1)
-    check_number("physical.polish_target_margin", ph.polish_target_margin, lo=0, hi=1)
-    if ph.robust_cost not in ("weighted", "errors"):
-        raise ValueError(f"physical.robust_cost must be weighted or errors, "
-                         f"got {ph.robust_cost!r}")
     for key in ("reach", "polish", "robust_search"):
         _check_search(f"physical.{key}", getattr(ph, key))
     return settings

@@ -220,3 +220,30 @@ def test_drake_cost_gradient_in_contact_matches_central_differences(engines):
         h = 1e-6
         fd = (problem.evaluate(x + h * d).cost - problem.evaluate(x - h * d).cost) / (2 * h)
         assert ev.grad @ d == pytest.approx(fd, rel=1e-3, abs=1e-6)
+
+
+def test_state_sizes_and_robot_links_come_from_the_models(engines):
+    """Both engines read their sizes and the robot's links from the models they load:
+    Drake's state is the canonical one; MuJoCo's is qpos then qvel of its model; the links
+    whose collision geometry counts as the robot's are the same in both (the links of the
+    arm's URDF with collision spheres), each paired with the cube's box and the table."""
+    from drake_cito.engines.base import CANONICAL_SIZE
+
+    drake, mj = engines["drake"], engines["mujoco"]
+    plant = drake.scene.plant
+    assert drake.nx == drake.ndx == plant.num_multibody_states() == CANONICAL_SIZE
+    assert (mj.nx, mj.ndx) == (mj.model.nq + mj.model.nv, 2 * mj.model.nv) == (27, 26)
+    for e in (drake, mj):
+        x = e.initial_state()
+        assert x.shape == (e.nx,) and e.to_canonical(x).shape == (CANONICAL_SIZE,)
+        np.testing.assert_allclose(e.from_canonical(e.to_canonical(x)), x, atol=1e-15)
+    drake_links = {plant.get_body(b).name() for b in plant.GetBodyIndices(drake.scene.robot)
+                   if plant.GetCollisionGeometriesForBody(plant.get_body(b))}
+    m = mj.model
+    robot_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] in mj._robot_bodies]
+    mj_links = {m.body(int(m.geom_bodyid[g])).name for g in robot_geoms}
+    assert drake_links == mj_links == {"right_l3", "right_l4", "right_l5", "right_l6",
+                                       "right_hand"}
+    paired = [sorted((int(m.pair_geom1[i]), int(m.pair_geom2[i]))) for i in range(m.npair)]
+    for g in robot_geoms:  # each robot sphere against the cube's box and the table's
+        assert sum(g in p for p in paired) == 2

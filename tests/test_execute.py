@@ -1,4 +1,4 @@
-"""Execution with the virtual force off, the cross-entropy search, and the physical method."""
+"""Execution with the virtual force off, the sampling search, and the physical method."""
 
 import json
 
@@ -120,22 +120,19 @@ def test_engines_agree_on_a_scripted_push(engines):
     assert abs(travel["drake"] - travel["mujoco"]) < 0.01
 
 
-@pytest.mark.parametrize("update,ratio", [("cem", 1e-2), ("elitist", 0.1)])
-def test_cross_entropy_finds_a_known_optimum(update, ratio):
+def test_cross_entropy_finds_a_known_optimum():
     """A quadratic bowl over the 140 torques, scaled by the limits, minimum at a known u.
-    Measured after 200 iterations: cem 1.1e-3 of the initial cost, elitist 4.9e-2 (the
-    greedy update trades precision for staying in the best basin)."""
+    Measured after 200 iterations: 4.9e-2 of the initial cost (the greedy update trades
+    precision for staying in the best basin; README, "Measured alternatives")."""
     target = 0.05 * TORQUE_LIMITS_NM * np.linspace(-1.0, 1.0, N * 7).reshape(N, 7)
 
     def cost(U):
         return np.sum(((U - target) / TORQUE_LIMITS_NM) ** 2, axis=(1, 2))
 
     s = SearchSettings(samples=48, iterations=200, sigma_fraction=0.02, stall_iterations=0,
-                       smooth_fraction=0.0, update=update)
+                       smooth_fraction=0.0)
     res = cross_entropy(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM, settings=s)
-    assert res.cost < ratio * res.initial_cost
-    if update == "cem":
-        assert (np.abs(res.u - target) / TORQUE_LIMITS_NM).max() < 0.01
+    assert res.cost < 0.1 * res.initial_cost
     again = cross_entropy(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM, settings=s)
     np.testing.assert_array_equal(res.u, again.u)  # the same seed, the same search
 
@@ -167,7 +164,7 @@ def test_cross_entropy_stops_when_its_target_is_met():
         return bowl(U)
 
     s = SearchSettings(samples=48, iterations=200, sigma_fraction=0.02, stall_iterations=0,
-                       smooth_fraction=0.0, update="cem")
+                       smooth_fraction=0.0)
     full = cross_entropy(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM, settings=s)
     threshold = 0.2 * full.initial_cost
     asked = []
@@ -201,42 +198,42 @@ def test_cross_entropy_keeps_the_best_on_interrupt():
     assert res.status == "interrupted" and res.cost <= res.initial_cost
 
 
-def test_objective_measures_errors_in_tolerances(engines):
-    """With tolerances measured as errors, an error at its tolerance costs the same
-    whatever the error and the engine, w1 (t_s / ||p_err,0||)^2; weighted, the paper's cost
-    over (p_tol / t_s)^2; without tolerances, the paper's task cost."""
+def test_objective_divides_each_engine_by_its_tolerance(engines):
+    """With tolerances, each engine's cost is the paper's task cost over (p_tol / t_s)^2
+    (an error at p_tol costs what one at t_s does without them); without, the paper's
+    task cost alike in every engine; the speed and stray-contact terms as documented."""
     from drake_cito.stages.objective import ExecutionObjective
 
     task = Task(beta=7.0)
     tol = [(0.02, 0.05), (0.03, 0.05)]
-    obj = ExecutionObjective(task, Settings(), [engines["mujoco"], engines["drake"]],
-                             tolerances=tol)
+    weighted = ExecutionObjective(task, Settings(), [engines["mujoco"], engines["drake"]],
+                                  tolerances=tol)
     paper = ExecutionObjective(task, Settings(), [engines["mujoco"]])
     goal = task.goal_position_W()
     p0 = np.linalg.norm(goal - np.asarray(task.object_position_W))
-    unit = task.weights().w1 * (task.success_tolerance_m / p0) ** 2
+    w, t_s = task.weights(), task.success_tolerance_m
 
-    def run(dx, roll):
+    def run(dx, roll, v=0.0, stray=0):
+        s = np.zeros(N, dtype=int)
+        s[:stray] = 1
         return {"p_WO": goal + np.array([dx, 0.0, 0.0]), "rpy_WO": np.array([roll, 0, 0]),
-                "v_WE": np.zeros((N, 3)), "v_WO": np.zeros((N, 3)), "w_WO": np.zeros((N, 3)),
-                "phi": np.zeros(N),
-                "stray_contacts": np.zeros(N, dtype=int)}
+                "v_WE": np.full((N, 3), v), "v_WO": np.zeros((N, 3)), "w_WO": np.zeros((N, 3)),
+                "phi": np.zeros(N), "stray_contacts": s}
 
-    for i, (p_tol, o_tol) in enumerate(tol):
-        assert obj._terms(run(p_tol, 0.0), i)["cost"] == pytest.approx(unit)
-        assert obj._terms(run(0.0, o_tol), i)["cost"] == pytest.approx(unit)
-        assert obj._terms(run(p_tol, o_tol), i)["cost"] == pytest.approx(2 * unit)
-    w = task.weights()
-    assert paper._terms(run(0.02, 0.05), 0)["cost"] == pytest.approx(
-        w.w1 * (0.02 / p0) ** 2 + w.w2 * 0.05 ** 2)
-    weighted = ExecutionObjective(task, Settings(), [engines["mujoco"], engines["drake"]],
-                                  tolerances=tol, measure="weighted")
-    for i, (p_tol, _) in enumerate(tol):  # the paper's cost over (p_tol / t_s)^2
+    e = w.w1 * (0.02 / p0) ** 2 + w.w2 * 0.05 ** 2
+    assert paper._terms(run(0.02, 0.05), 0)["cost"] == pytest.approx(e)
+    for i, (p_tol, _) in enumerate(tol):
         assert weighted._terms(run(0.02, 0.05), i)["cost"] == pytest.approx(
-            (w.w1 * (0.02 / p0) ** 2 + w.w2 * 0.05 ** 2) / (p_tol / 0.02) ** 2)
-    with pytest.raises(ValueError, match="measure"):
-        ExecutionObjective(task, Settings(), [engines["mujoco"]], tolerances=tol[:1],
-                           measure="scaled")
+            e / (p_tol / t_s) ** 2)
+        # A position error at the engine's tolerance costs what t_s costs in the paper's.
+        assert weighted._terms(run(p_tol, 0.0), i)["cost"] == pytest.approx(
+            w.w1 * (t_s / p0) ** 2)
+    # (t_c / N) w_E sum ||xdot||^2 with xdot = (1, 1, 1) m/s, and 20 per stray step.
+    a = task.control_period_s / task.num_control_steps
+    speed = a * Settings().physical.ee_speed_weight * 3 * N
+    assert paper._terms(run(0.0, 0.0, v=1.0), 0)["cost"] == pytest.approx(speed)
+    assert paper._terms(run(0.0, 0.0, stray=2), 0)["cost"] == pytest.approx(
+        2 * Settings().physical.stray_contact_weight)
     with pytest.raises(ValueError, match="tolerances"):
         ExecutionObjective(task, Settings(), [engines["mujoco"]], tolerances=[(0.0, 0.05)])
 
@@ -296,11 +293,11 @@ def test_a_bounded_objective_gives_the_same_search_with_fewer_rollouts(engines):
 
     task, settings = Task(beta=7.0), Settings()
     tol = [(0.02, 0.05), (0.03, 0.05)]
-    s = SearchSettings(samples=8, iterations=4, update="elitist", stall_iterations=0)
+    s = SearchSettings(samples=8, iterations=4, stall_iterations=0)
     runs = {}
     for lazy in (True, False):
         obj = ExecutionObjective(task, settings, [engines["mujoco"], engines["drake"]],
-                                 tolerances=tol, measure="weighted")
+                                 tolerances=tol)
         cost = obj if lazy else (lambda U, _o=obj: _o(U))  # no supports_bound: exact
         runs[lazy] = (cross_entropy(cost, _scripted_push(), TORQUE_LIMITS_NM, settings=s),
                       obj.rollouts)
@@ -318,7 +315,7 @@ def test_physical_stages_follow_any_contact_model(model):
     from drake_cito.method import run_method
     from drake_cito.settings import PhysicalSettings, SolverSettings
 
-    short = SearchSettings(samples=8, iterations=3, update="elitist", stall_iterations=0)
+    short = SearchSettings(samples=8, iterations=3, stall_iterations=0)
     settings = Settings(workers=1, solver=SolverSettings(max_iterations=3),
                         physical=PhysicalSettings(starts=1, robust=False, reach=short,
                                                   polish=short))

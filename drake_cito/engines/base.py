@@ -8,7 +8,7 @@ one time step at a time, and linearises that step. The rollout in
 ``drake_cito.rollout`` chains the steps and their Jacobians; contact models
 stay outside the engines.
 
-Canonical state (both engines convert to it, shape (27,)):
+Canonical state (both engines convert to it, shape (CANONICAL_SIZE,) = (27,)):
     [q_robot (7) rad, quat_WO (w, x, y, z), p_WO (3) m,
      v_robot (7) rad/s, w_WO (3) rad/s in world, v_WO (3) m/s in world]
 which is Drake's own ordering for this scene.
@@ -22,8 +22,16 @@ from typing import Callable
 
 import numpy as np
 
+#: The robot's joints (positions, velocities and torques each).
 NQ_ROBOT = 7
+#: Size of the canonical state, and where each part of it lies.
 CANONICAL_SIZE = 27
+Q_ROBOT = slice(0, 7)        # rad
+QUAT_WO = slice(7, 11)       # (w, x, y, z)
+P_WO = slice(11, 14)         # m
+V_ROBOT = slice(14, 21)      # rad/s
+W_WO = slice(21, 24)         # rad/s, world
+V_WO = slice(24, 27)         # m/s, world
 
 
 @dataclass
@@ -102,12 +110,13 @@ class Engine(ABC):
         """
         if getattr(self, "_x0_settled", None) is None:
             x = self.nominal_state()
-            robot = self.to_canonical(x)[[*range(7), *range(14, 21)]]
+            xn = self.to_canonical(x)
+            q, v = xn[Q_ROBOT].copy(), xn[V_ROBOT].copy()
             for _ in range(int(round(self.settle_time_s / self.time_step))):
                 x = self.step(x, np.zeros(NQ_ROBOT), lambda phi: 0.0).x_next
             xc = self.to_canonical(x)
-            xc[[*range(7), *range(14, 21)]] = robot
-            xc[21:27] = 0.0
+            xc[Q_ROBOT], xc[V_ROBOT] = q, v
+            xc[W_WO], xc[V_WO] = 0.0, 0.0
             self._x0_settled = self.from_canonical(xc)
         return self._x0_settled.copy()
 
@@ -153,7 +162,7 @@ class Engine(ABC):
             obs = self.observe(x)
             phi[l], v_WE[l], p_WE[l] = obs.phi, obs.v_WE, obs.p_WE
             xc = self.to_canonical(x)
-            w_WO[l], v_WO[l] = xc[21:24], xc[24:27]
+            w_WO[l], v_WO[l] = xc[W_WO], xc[V_WO]
             stray[l] = self.stray_contacts(x)
         return {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "v_WO": v_WO, "w_WO": w_WO,
                 "stray_contacts": stray, "p_WO": obs.p_WO, "rpy_WO": obs.rpy_WO}
@@ -178,11 +187,11 @@ class Engine(ABC):
 
     @abstractmethod
     def to_canonical(self, x: np.ndarray) -> np.ndarray:
-        """x in the canonical layout, shape (27,)."""
+        """x in the canonical layout, shape (CANONICAL_SIZE,)."""
 
     @abstractmethod
     def from_canonical(self, xc: np.ndarray) -> np.ndarray:
-        """The engine state for a canonical state (27,)."""
+        """The engine state for a canonical state (CANONICAL_SIZE,)."""
 
 
 def rpy_from_matrix(R: np.ndarray) -> np.ndarray:
@@ -204,7 +213,7 @@ def quat_to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
 
 def object_pose_series(x: np.ndarray) -> dict:
     """Cube position p_WO (K, 3) [m] and roll-pitch-yaw rpy_WO (K, 3) [rad] of
-    canonical states x (K, 27)."""
+    canonical states x (K, CANONICAL_SIZE)."""
     x = np.asarray(x, dtype=float)
-    rpy = np.array([rpy_from_matrix(quat_to_matrix(q)) for q in x[:, 7:11]])
-    return {"p_WO": x[:, 11:14], "rpy_WO": rpy}
+    rpy = np.array([rpy_from_matrix(quat_to_matrix(q)) for q in x[:, QUAT_WO]])
+    return {"p_WO": x[:, P_WO], "rpy_WO": rpy}

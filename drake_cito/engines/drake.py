@@ -14,7 +14,8 @@ translational Jacobians of the two contact candidates and n_W the cube face's
 inward normal. The step itself is
 the plant's discrete update (``CalcForcedDiscreteVariableUpdate``), with its
 own contacts and friction. For derivatives the same computation runs on the
-AutoDiffXd-converted Diagram, seeded with x (27), u (7) and gamma (1).
+AutoDiffXd-converted Diagram, seeded with x (the plant's 27 states), u (7) and
+gamma (1).
 """
 
 from __future__ import annotations
@@ -25,13 +26,10 @@ from pydrake.math import RollPitchYaw_
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_cito.engines.base import Engine, Observation, StepResult
+from drake_cito.engines.base import CANONICAL_SIZE, NQ_ROBOT, Engine, Observation, StepResult
 from drake_cito.engines.drake_scene import add_scene
 from drake_cito.settings import Settings
 from drake_cito.task import Task
-
-NX = 27
-NSEED = NX + 7 + 1  # x, u, gamma
 
 
 class _Side:
@@ -58,9 +56,7 @@ class DrakeEngine(Engine):
     """The scene of one task in Drake."""
 
     name = "drake"
-    nx = NX
     execute_cost = 6.0  # about 25 ms an execute
-    ndx = NX
 
     def __init__(self, task: Task, settings: Settings):
         builder = DiagramBuilder()
@@ -74,11 +70,17 @@ class DrakeEngine(Engine):
         self._double = _Side(diagram, plant.get_name(), task, scene.robot, scene.cube)
         self._ad = _Side(diagram.ToAutoDiffXd(), plant.get_name(), task, scene.robot, scene.cube)
         self.robot_v = np.array([plant.GetJointByName(f"right_j{i}").velocity_start()
-                                 for i in range(7)])
-        if not np.array_equal(self.robot_v, np.arange(7)):
+                                 for i in range(NQ_ROBOT)])
+        if not np.array_equal(self.robot_v, np.arange(NQ_ROBOT)):
             raise RuntimeError("expected the robot's velocities first in the plant")
+        # The plant's state is the canonical one (base.py); its sizes come from the plant.
+        self.nx = self.ndx = plant.num_multibody_states()
+        self._nq = plant.num_positions()
+        if self.nx != CANONICAL_SIZE:
+            raise RuntimeError(f"expected {CANONICAL_SIZE} plant states, got {self.nx}")
+        self._nseed = self.nx + NQ_ROBOT + 1  # x, u, gamma
         x0 = plant.GetPositionsAndVelocities(plant.CreateDefaultContext())
-        x0[:7] = task.q0()
+        x0[:NQ_ROBOT] = task.q0()
         self._x0 = x0
 
     # -- Engine interface ---------------------------------------------------
@@ -103,24 +105,24 @@ class DrakeEngine(Engine):
             s.diagram.CalcForcedDiscreteVariableUpdate(s.context, s.discrete)
             return StepResult(x_next=s.discrete.get_vector().CopyToVector(), phi=phi,
                               gamma=gamma)
-        s = self._ad
-        x_ad = InitializeAutoDiff(np.asarray(x, dtype=float), NSEED, 0)[:, 0]
-        u_ad = InitializeAutoDiff(np.asarray(u, dtype=float), NSEED, NX)[:, 0]
+        s, nx, nseed = self._ad, self.nx, self._nseed
+        x_ad = InitializeAutoDiff(np.asarray(x, dtype=float), nseed, 0)[:, 0]
+        u_ad = InitializeAutoDiff(np.asarray(u, dtype=float), nseed, nx)[:, 0]
         s.plant.SetPositionsAndVelocities(s.plant_context, x_ad)
         d = self._candidate_gap(s)
         phi_ad = _norm(d)
         phi = phi_ad.value()
         gamma = float(gamma_of_phi(phi))
-        e = np.zeros(NSEED)
-        e[NSEED - 1] = 1.0
+        e = np.zeros(nseed)
+        e[nseed - 1] = 1.0
         f = self._generalized_forces(s, u_ad, AutoDiffXd(gamma, e))
         s.force_port.FixValue(s.plant_context, f)
         s.diagram.CalcForcedDiscreteVariableUpdate(s.context, s.discrete)
         xn = s.discrete.get_vector().CopyToVector()
         J = ExtractGradient(xn)
         return StepResult(x_next=ExtractValue(xn)[:, 0], phi=phi, gamma=gamma,
-                          A=J[:, :NX], B=J[:, NX:NX + 7], G=J[:, NSEED - 1],
-                          phi_x=phi_ad.derivatives()[:NX])
+                          A=J[:, :nx], B=J[:, nx:nx + NQ_ROBOT], G=J[:, nseed - 1],
+                          phi_x=phi_ad.derivatives()[:nx])
 
     def _no_force_step(self, x, u) -> np.ndarray:
         """``step`` with gamma = 0 written out for ``Engine.execute``: the generalized
@@ -131,21 +133,21 @@ class DrakeEngine(Engine):
         plant, ctx = s.plant, s.plant_context
         plant.SetPositionsAndVelocities(ctx, x)
         f = np.zeros(plant.num_velocities())
-        f[:7] = u + plant.CalcBiasTerm(ctx)[:7]
+        f[:NQ_ROBOT] = u + plant.CalcBiasTerm(ctx)[:NQ_ROBOT]
         s.force_port.FixValue(ctx, f)
         s.diagram.CalcForcedDiscreteVariableUpdate(s.context, s.discrete)
         return s.discrete.get_vector().CopyToVector()
 
     def observe(self, x, *, derivatives=False) -> Observation:
         s = self._ad if derivatives else self._double
-        xx = InitializeAutoDiff(np.asarray(x, dtype=float), NX, 0)[:, 0] if derivatives \
-            else np.asarray(x, dtype=float)
+        xx = InitializeAutoDiff(np.asarray(x, dtype=float), self.nx, 0)[:, 0] \
+            if derivatives else np.asarray(x, dtype=float)
         s.plant.SetPositionsAndVelocities(s.plant_context, xx)
         d = self._candidate_gap(s)
         p_WE = s.plant.CalcPointsPositions(s.plant_context, s.ee_frame, s.p_EC, s.world)[:, 0]
         J_E = s.plant.CalcJacobianTranslationalVelocity(
             s.plant_context, JacobianWrtVariable.kV, s.ee_frame, s.p_EC, s.world, s.world)
-        v_WE = J_E @ xx[14:]
+        v_WE = J_E @ xx[self._nq:]
         X_WO = s.plant.EvalBodyPoseInWorld(s.plant_context, s.cube_body)
         p_WO = X_WO.translation()
         if not derivatives:
@@ -169,7 +171,7 @@ class DrakeEngine(Engine):
         return (p_WE - p_WC)[:, 0]
 
     def _generalized_forces(self, s: _Side, u, gamma):
-        """Applied generalized forces of paper eq. 2, shape (13,)."""
+        """Applied generalized forces of paper eq. 2, shape (plant.num_velocities(),)."""
         plant, ctx = s.plant, s.plant_context
         bias = plant.CalcBiasTerm(ctx)  # gravity is off for the arm, see the module notes
         R_WO = plant.EvalBodyPoseInWorld(ctx, s.cube_body).rotation()
@@ -181,7 +183,7 @@ class DrakeEngine(Engine):
             J_E = plant.CalcJacobianTranslationalVelocity(
                 ctx, JacobianWrtVariable.kV, s.ee_frame, s.p_EC, s.world, s.world)
             f = f - J_E.T @ lam_W
-        f[:7] = f[:7] + u + bias[:7]
+        f[:NQ_ROBOT] = f[:NQ_ROBOT] + u + bias[:NQ_ROBOT]
         return f
 
     def stray_contacts(self, x) -> int:

@@ -20,12 +20,11 @@ import mujoco
 import numpy as np
 
 from drake_cito.engines.base import Engine, Observation, StepResult, quat_to_matrix, rpy_from_matrix
-from drake_cito.engines.mujoco_derivatives import NV, TRANSITION_EPS, Derivatives
-from drake_cito.engines.mujoco_scene import EE_SITE, OBJ_SITE, ROBOT_LINKS, build_model
+from drake_cito.engines.mujoco_derivatives import TRANSITION_EPS, Derivatives
+from drake_cito.engines.mujoco_scene import EE_SITE, OBJ_SITE, build_model
 from drake_cito.settings import Settings
 from drake_cito.task import Task
 
-NQ = 14
 #: Entries of a step Jacobian above this are checked for a discontinuity.
 JUMP_THRESHOLD = 1e4
 #: MuJoCo's warnings that mean a step diverged (or, for CTRL, that MuJoCo replaced a
@@ -46,12 +45,16 @@ class MujocoEngine(Derivatives, Engine):
     """The scene of one task in MuJoCo."""
 
     name = "mujoco"
-    nx = NQ + NV
-    ndx = 2 * NV
 
     def __init__(self, task: Task, settings: Settings):
         _route_warnings()
         self.model = build_model(task, settings)
+        # State sizes from the model: qpos (nq = 14) then qvel (nv = 13); tangent 2 nv.
+        self.nq, self.nv = self.model.nq, self.model.nv
+        self.nx, self.ndx = self.nq + self.nv, 2 * self.nv
+        cube_joint = self.model.joint("cube").id
+        if (self.model.jnt_qposadr[cube_joint], self.model.jnt_dofadr[cube_joint]) != (7, 7):
+            raise RuntimeError("expected the robot's 7 joints first, then the cube's")
         self.data = mujoco.MjData(self.model)
         self._scratch = mujoco.MjData(self.model)
         self.time_step = settings.time_step_s
@@ -67,8 +70,11 @@ class MujocoEngine(Derivatives, Engine):
         self._x0 = x0
         self._A = np.zeros((self.ndx, self.ndx))
         self._B = np.zeros((self.ndx, self.model.nu))
-        self._robot_bodies = {self.model.body(n).id for n in ROBOT_LINKS}
         self._ee_body = self.model.body(task.ee_candidate.frame).id
+        # The robot's bodies: the arm's tree, the one that holds the end effector.
+        root = self.model.body_rootid[self._ee_body]
+        self._robot_bodies = {b for b in range(self.model.nbody)
+                              if self.model.body_rootid[b] == root}
         # _stray_pair[g1, g2]: a contact of geometries g1, g2 would be a stray robot
         # contact (a robot body in it, and not the end effector's body on the cube).
         body = np.asarray(self.model.geom_bodyid, dtype=int)
@@ -80,9 +86,9 @@ class MujocoEngine(Derivatives, Engine):
         self._cube_box = {i for i in range(self.model.ngeom)
                           if self.model.geom_bodyid[i] == self.cube_body
                           and self.model.geom_type[i] == mujoco.mjtGeom.mjGEOM_BOX}
-        self._jac_p = np.zeros((3, NV))
-        self._jac_p2 = np.zeros((3, NV))
-        self._bias_buffer = np.empty(NV)
+        self._jac_p = np.zeros((3, self.nv))
+        self._jac_p2 = np.zeros((3, self.nv))
+        self._bias_buffer = np.empty(self.nv)
         # Columns e_i x n_O (i = 0, 1, 2): d n_W / d theta = R_WO [e_i x n_O] for a small
         # rotation theta about cube axis i.
         self._dn_O = np.cross(np.eye(3), self.n_O).T
@@ -99,7 +105,7 @@ class MujocoEngine(Derivatives, Engine):
         return self._x0.copy()
 
     def to_canonical(self, x: np.ndarray) -> np.ndarray:
-        qpos, qvel = x[:NQ], x[NQ:]
+        qpos, qvel = x[:self.nq], x[self.nq:]
         quat = qpos[10:14]
         R = quat_to_matrix(quat)
         return np.concatenate([qpos[:7], quat, qpos[7:10], qvel[:7], R @ qvel[10:13],
@@ -114,20 +120,20 @@ class MujocoEngine(Derivatives, Engine):
         return np.concatenate([qpos, qvel])
 
     def _set(self, d, x):
-        d.qpos[:] = x[:NQ]
-        d.qvel[:] = x[NQ:]
+        d.qpos[:] = x[:self.nq]
+        d.qvel[:] = x[self.nq:]
 
     def _perturbed(self, x, i, eps):
         """x moved by eps along tangent direction i (positions integrated on the manifold)."""
         xp = x.copy()
-        if i < NV:
-            dq = np.zeros(NV)
+        if i < self.nv:
+            dq = np.zeros(self.nv)
             dq[i] = eps
-            qpos = xp[:NQ].copy()
+            qpos = xp[:self.nq].copy()
             mujoco.mj_integratePos(self.model, qpos, dq, 1.0)
-            xp[:NQ] = qpos
+            xp[:self.nq] = qpos
         else:
-            xp[NQ + i - NV] += eps
+            xp[self.nq + i - self.nv] += eps
         return xp
 
     # -- kinematics and the control law ---------------------------------------
@@ -145,7 +151,7 @@ class MujocoEngine(Derivatives, Engine):
     def _bias(self, d):
         """C_hat = qfrc_bias of the robot's dofs (7,) [N m], from d's kinematics and velocities."""
         mujoco.mj_comVel(self.model, d)
-        bias = np.empty(NV)
+        bias = np.empty(self.nv)
         mujoco.mj_rne(self.model, d, 0, bias)
         return bias[:7]
 
@@ -190,7 +196,7 @@ class MujocoEngine(Derivatives, Engine):
         mujoco.mj_jacSite(m, d, self._jac_p2, None, self.obj_site)
         phi_x = np.zeros(self.ndx)
         if phi > 0:
-            phi_x[:NV] = gap @ (self._jac_p - self._jac_p2) / phi
+            phi_x[:self.nv] = gap @ (self._jac_p - self._jac_p2) / phi
         jac_E = self._jac_p[:, :7].copy()
         n_W = self._normal_W(d).copy()
         mujoco.mjd_transitionFD(m, d, TRANSITION_EPS, 0, self._A, self._B, None, None)

@@ -12,7 +12,6 @@ import numpy as np
 
 from drake_cito.engines.base import quat_to_matrix, rpy_from_matrix
 
-NV = 13
 #: Finite-difference step of the smooth, contact-free control law and observations.
 FD_EPS = 1e-6
 #: Step of mjd_transitionFD: smaller than the cube's resting penetration, so
@@ -77,7 +76,7 @@ class Derivatives:
             d.qvel[i] = v0 + FD_EPS
             mujoco.mj_comVel(m, d)
             mujoco.mj_rne(m, d, 0, bias)
-            J[:, NV + i] = (bias[:7] - bias0) / FD_EPS
+            J[:, self.nv + i] = (bias[:7] - bias0) / FD_EPS
             d.qvel[i] = v0
         if self.reaction:
             # d n_W / d theta_i = R_WO (e_i x n_O) for a rotation theta about cube axis i.
@@ -99,9 +98,9 @@ class Derivatives:
         phi, gap = y[0], self._gap(d)
         obs.phi_x = np.zeros(self.ndx)
         if phi > 0:
-            obs.phi_x[:NV] = gap @ (self._jac_p - self._jac_p2) / phi
+            obs.phi_x[:self.nv] = gap @ (self._jac_p - self._jac_p2) / phi
         obs.v_WE_x = np.zeros((3, self.ndx))
-        obs.v_WE_x[:, NV:NV + 7] = self._jac_p[:, :7]
+        obs.v_WE_x[:, self.nv:self.nv + 7] = self._jac_p[:, :7]
         for i in range(7):
             yi = self._obs_vector(d, self._perturbed(x, i, FD_EPS))
             obs.v_WE_x[:, i] = (yi[4:7] - y[4:7]) / FD_EPS

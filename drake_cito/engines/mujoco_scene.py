@@ -26,7 +26,6 @@ from drake_cito import resources as models
 from drake_cito.settings import Settings
 from drake_cito.task import Task
 
-ROBOT_LINKS = ("right_l3", "right_l4", "right_l5", "right_l6", "right_hand")
 EE_SITE = "ee_candidate"
 OBJ_SITE = "object_candidate"
 
@@ -47,6 +46,9 @@ def _quat_x_to(n: np.ndarray) -> np.ndarray:
 def build_model(task: Task, settings: Settings) -> mujoco.MjModel:
     """Compiles the scene of ``task`` with the engine parameters of ``settings``."""
     spec = mujoco.MjSpec.from_file(str(models.resolve(models.SAWYER_URL)))
+    # The robot's collision geometries, read before the cube and the table join the spec
+    # (in the arm's URDF only right_l3 ... right_hand carry any).
+    robot_geoms = [g for body in spec.bodies for g in body.geoms]
     spec.compiler.fusestatic = False
     spec.option.timestep = settings.time_step_s
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
@@ -86,7 +88,6 @@ def build_model(task: Task, settings: Settings) -> mujoco.MjModel:
     for g in spec.geoms:
         g.contype = 0
         g.conaffinity = 0
-    robot_geoms = [g for name in ROBOT_LINKS for g in spec.body(name).geoms]
     cube_box = [g for g in cube.geoms if g.type == mujoco.mjtGeom.mjGEOM_BOX]
     corners = [g for g in cube.geoms if g.type == mujoco.mjtGeom.mjGEOM_SPHERE]
     (table_box,) = list(table.geoms)

@@ -1,33 +1,23 @@
 """The cost of a plan as a robot would execute it: the virtual force off.
 
-    J(u) = E(u) + (t_c / N) (w_E sum_l ||xdot_l||^2 + w_O sum_l ||v_WO,l||^2
-                             + w_w sum_l ||omega_WO,l||^2)
+    J(u) = E(u) + (t_c / N) w_E sum_l ||xdot_l||^2
            + w_stray #{l: a stray robot contact at the end of step l}
            + w_reach sum_l phi_l^2
 
-with the errors' part E either the paper's task cost (w1, w2 of the task's contact
-model)
+with E the paper's task cost (w1, w2 of the task's contact model),
 
-    E = w1 ||p_err / ||p_err,0|| ||^2 + w2 ||theta_err||^2
+    E = w1 ||p_err / ||p_err,0|| ||^2 + w2 ||theta_err||^2,
 
-or, given tolerances (p_tol, theta_tol) per engine and measure "errors", the errors
-measured in them,
-
-    E = w1 (t_s / ||p_err,0||)^2 ((||p_err|| / p_tol)^2 + (||theta_err|| / theta_tol)^2)
-
-(t_s = Task.success_tolerance_m: E is the paper's position term where p_tol = t_s,
-and an orientation error at its tolerance costs as much as a position error at its);
-with measure "weighted", the whole J of each engine divided by (p_tol / t_s)^2 (J
-grows like the square of the errors, so this asks for errors within p_tol there).
-The end effector's and the cube's speeds and the cube's angular speed are weighed by
-PhysicalSettings (a push that strikes the cube and flings the arm away, or sets the
-cube tumbling and hopping, is what engines disagree on most), a stray
-contact is any robot contact other than the end effector's body on the cube (the
+and xdot_l the end effector's velocity (w_E = PhysicalSettings.ee_speed_weight). A
+stray contact is any robot contact other than the end effector's body on the cube (the
 forearm sweeping the cube, the hand dragging on the table: what a robot should not
 do, and where the engines' friction differs most), the rollout that of
 tau = u + C_hat and the engine's own contacts. w_reach [1/m^2] pulls the arm's
 candidate toward the cube's (a stage that must bring the arm into contact uses it;
-0 elsewhere). Over several engines the worse J counts.
+0 elsewhere). Given a position tolerance p_tol per engine, that engine's J is
+divided by (p_tol / t_s)^2 (t_s = Task.success_tolerance_m: J grows like the square
+of the errors, so this asks for errors within p_tol there). Over several engines the
+worse J counts.
 """
 
 from __future__ import annotations
@@ -39,15 +29,13 @@ class ExecutionObjective:
     """J(u) on one or more engines; callable on a batch U (S, N, 7)."""
 
     def __init__(self, task, settings, engines, *, reach_weight: float = 0.0,
-                 tolerances=None, measure: str = "errors", pool=None):
+                 tolerances=None, pool=None):
         """engines: Engine objects; tolerances: (position [m], orientation [rad]) per
-        engine (default: the paper's task cost, alike in every engine); measure: how
-        they enter, "errors" or "weighted" (module notes);
+        engine, the position one dividing that engine's cost (module notes; default:
+        the paper's task cost, alike in every engine);
         pool: a RolloutPool that runs batches in worker processes (default: here)."""
         cfg = settings.physical
         self.ee_speed_weight = cfg.ee_speed_weight
-        self.cube_speed_weight = cfg.cube_speed_weight
-        self.cube_spin_weight = cfg.cube_spin_weight
         self.stray_weight = cfg.stray_contact_weight
         if not engines:
             raise ValueError("engines must name at least one engine")
@@ -57,9 +45,7 @@ class ExecutionObjective:
             tolerances = np.asarray(tolerances, dtype=float).reshape(len(self.engines), 2)
             if not np.all(tolerances > 0):
                 raise ValueError("tolerances must be positive")
-        if measure not in ("errors", "weighted"):
-            raise ValueError(f"measure must be errors or weighted, got {measure!r}")
-        self.tolerances, self.measure = tolerances, measure
+        self.tolerances = tolerances
         self.pool = pool
         self.w = task.weights()
         self.spc = settings.steps_per_control(task.control_period_s)
@@ -84,19 +70,12 @@ class ExecutionObjective:
         w, a = self.w, self.task.control_period_s / self.task.num_control_steps
         pos = float(np.linalg.norm(r["p_WO"] - self.goal))
         rpy = r["rpy_WO"]
-        t_s, divide = self.task.success_tolerance_m, 1.0
-        if self.tolerances is not None and self.measure == "errors":
-            p_tol, o_tol = self.tolerances[i]
-            scale = w.w1 * (t_s / self.p0_norm) ** 2
-            errors = scale * ((pos / p_tol) ** 2 + (rpy @ rpy) / o_tol ** 2)
-        else:
-            errors = w.w1 * (pos / self.p0_norm) ** 2 + w.w2 * rpy @ rpy
-            if self.tolerances is not None:
-                divide = (self.tolerances[i][0] / t_s) ** 2
+        errors = w.w1 * (pos / self.p0_norm) ** 2 + w.w2 * rpy @ rpy
+        divide = 1.0
+        if self.tolerances is not None:
+            divide = (self.tolerances[i][0] / self.task.success_tolerance_m) ** 2
         task_cost = (errors
                      + a * self.ee_speed_weight * np.sum(r["v_WE"] ** 2)
-                     + a * self.cube_speed_weight * np.sum(r["v_WO"] ** 2)
-                     + a * self.cube_spin_weight * np.sum(r["w_WO"] ** 2)
                      + self.stray_weight * np.count_nonzero(r["stray_contacts"]))
         reach = self.reach_weight * float(r["phi"] @ r["phi"])
         task_cost, reach = task_cost / divide, reach / divide

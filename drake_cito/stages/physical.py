@@ -6,9 +6,10 @@ Each is a sampling search over u (``search.py``) with the virtual force off
 * reach: task cost + w_reach sum phi_l^2 on the search engine, run only when the
   plan it is given never touches the cube when executed;
 * polish: the task cost alone on the search engine;
-* robust: the worse of both engines' costs, each by its tolerances
-  (success_tolerance_m in the solving engine, cross_engine_tolerance_m in the other,
-  orientation_tolerance_rad in both; PhysicalSettings.robust_cost says how).
+* robust: the worse of both engines' costs, each divided by the square of its
+  position tolerance over success_tolerance_m (success_tolerance_m in the solving
+  engine, cross_engine_tolerance_m in the other); it stops once its plan is within a
+  fraction of those and of orientation_tolerance_rad in both.
 """
 
 from __future__ import annotations
@@ -42,14 +43,11 @@ def _errors(objective: ExecutionObjective, u: np.ndarray, names: list[str]) -> d
 
 
 def within_tolerances(position_error_m: dict, orientation_error_rad: dict,
-                      ctx: StageContext, margin: float, *, strict: bool = False) -> bool:
+                      ctx: StageContext, margin: float) -> bool:
     """Whether every engine's execution errors (by engine name) are within margin times
-    its tolerances (``_tolerances``; strict: success_tolerance_m in every engine). A
-    non-finite error is never within."""
+    its tolerances (``_tolerances``). A non-finite error is never within."""
     names = list(position_error_m)
     for name, (p_tol, o_tol) in zip(names, _tolerances(names, ctx)):
-        if strict:
-            p_tol = ctx.task.success_tolerance_m
         if not (position_error_m[name] <= margin * p_tol
                 and orientation_error_rad[name] <= margin * o_tol):
             return False
@@ -57,7 +55,7 @@ def within_tolerances(position_error_m: dict, orientation_error_rad: dict,
 
 
 def _target(objective: ExecutionObjective, names: list[str], ctx: StageContext,
-            margin: float, *, strict: bool):
+            margin: float):
     """stop(j) for the search: sample j of the last batch is ``within_tolerances``.
     None if margin <= 0."""
     if margin <= 0:
@@ -66,7 +64,7 @@ def _target(objective: ExecutionObjective, names: list[str], ctx: StageContext,
     def stop(j: int) -> bool:
         pos = dict(zip(names, objective.last_position_error_m[:, j]))
         ori = dict(zip(names, objective.last_orientation_error_rad[:, j]))
-        return within_tolerances(pos, ori, ctx, margin, strict=strict)
+        return within_tolerances(pos, ori, ctx, margin)
     return stop
 
 
@@ -74,18 +72,17 @@ class SearchStage(Stage):
     """A sampling search on the named engines ("solving" is the solve's own).
 
     target_margin > 0: the search ends once its best plan executes within that fraction
-    of the tolerances (``_target``; strict_target: the solving engine's tolerance in
-    every engine)."""
+    of the tolerances (``_target``)."""
 
     def __init__(self, name: str, *, engines, search, reach_weight: float = 0.0,
-                 target_margin: float = 0.0, strict_target: bool = False,
-                 tolerance_measure: str | None = None):
-        """tolerance_measure: "errors" or "weighted", how each engine's tolerances
-        (``_tolerances``) enter the cost (``objective.py``); None: the paper's task cost."""
+                 target_margin: float = 0.0, by_tolerances: bool = False):
+        """by_tolerances: each engine's cost divided by (its position tolerance
+        (``_tolerances``) / success_tolerance_m)^2 (``objective.py``); False: the
+        paper's task cost alike in every engine."""
         self.name, self._engines, self.search = name, list(engines), search
         self.reach_weight = float(reach_weight)
-        self.tolerance_measure = tolerance_measure
-        self.target_margin, self.strict_target = float(target_margin), strict_target
+        self.by_tolerances = by_tolerances
+        self.target_margin = float(target_margin)
 
     def engine_names(self, ctx: StageContext) -> list[str]:
         names = [ctx.engine_name if e == "solving" else e for e in self._engines]
@@ -104,8 +101,7 @@ class SearchStage(Stage):
         objective = ExecutionObjective(ctx.task, ctx.settings, [ctx.engine(n) for n in names],
                                        reach_weight=self.reach_weight,
                                        tolerances=_tolerances(names, ctx)
-                                       if self.tolerance_measure else None,
-                                       measure=self.tolerance_measure or "errors",
+                                       if self.by_tolerances else None,
                                        pool=ctx.pool())
 
         def progress(it, elapsed, best):
@@ -113,7 +109,7 @@ class SearchStage(Stage):
                 ctx.say(f"[{self.name} on {'+'.join(names)}] iteration {it:3d}  "
                         f"{elapsed:6.1f} s  best cost {best:10.4f}")
 
-        stop = _target(objective, names, ctx, self.target_margin, strict=self.strict_target)
+        stop = _target(objective, names, ctx, self.target_margin)
         res = cross_entropy(objective, plan.u, TORQUE_LIMITS_NM, settings=self.search,
                             progress=progress, stop=stop)
         err = _errors(objective, res.u, names)
@@ -162,8 +158,7 @@ def search_stages(settings, seed: int) -> list[SearchStage]:
                   reach_weight=cfg.reach_weight)
     reach.always = seed == 1
     return [reach,
-            SearchStage("polish", engines=[search], search=replace(cfg.polish, seed=seed),
-                        target_margin=cfg.polish_target_margin, strict_target=True)]
+            SearchStage("polish", engines=[search], search=replace(cfg.polish, seed=seed))]
 
 
 def assess(plan: Plan, ctx: StageContext) -> dict:
@@ -171,8 +166,7 @@ def assess(plan: Plan, ctx: StageContext) -> dict:
     yardstick that picks among the starts (one rollout per engine)."""
     names = robust_stage(ctx.settings).engine_names(ctx)
     objective = ExecutionObjective(ctx.task, ctx.settings, [ctx.engine(n) for n in names],
-                                   tolerances=_tolerances(names, ctx),
-                                   measure=ctx.settings.physical.robust_cost)
+                                   tolerances=_tolerances(names, ctx))
     err = _errors(objective, plan.u, names)
     return {"cost": max(t["cost"] for t in err.pop("terms")), **err}
 
@@ -182,4 +176,4 @@ def robust_stage(settings) -> SearchStage:
     return SearchStage("robust", engines=["solving", "drake", "mujoco"],
                        search=settings.physical.robust_search,
                        target_margin=settings.physical.target_margin,
-                       tolerance_measure=settings.physical.robust_cost)
+                       by_tolerances=True)

@@ -1,8 +1,13 @@
-"""A cross-entropy search over the controls u, for costs without useful gradients.
+"""A sampling search over the controls u, for costs without useful gradients.
 
 Real contact makes the execution cost (virtual force off) piecewise smooth at
 best: SNOPT on its gradients jumps off contact. A sampling search needs only
 cost values, and a batch of rollouts is cheap (MuJoCo: milliseconds each).
+
+The search is an elitist evolution strategy: the mean is the best plan so far,
+and the spread grows after an iteration that improved on it and shrinks after
+one that did not. (A cross-entropy update, restarts and elite averaging were
+measured and left out: README, "Measured alternatives".)
 """
 
 from __future__ import annotations
@@ -27,8 +32,8 @@ class SearchResult:
     iterations: int
     rollouts: int
     time_s: float
-    status: str            # "target_met" (stop said so), "stalled" (no progress after
-                           # the last restart), "iteration_limit" or "interrupted"
+    status: str            # "target_met" (stop said so), "stalled" (no progress over
+                           # stall_iterations), "iteration_limit" or "interrupted"
     history: list = field(default_factory=list)  # (iteration, elapsed s, best cost)
 
 
@@ -38,9 +43,9 @@ def cross_entropy(cost_batch, u0: np.ndarray, limits: np.ndarray, *,
 
     Args:
       cost_batch: maps U (S, N, 7) to costs (S,); non-finite costs lose. If it has
-        ``supports_bound`` and the update is "elitist", it is called with
-        bound=the best cost so far: that update uses a sample only if it beats the
-        best, so costs at or above it need not be exact (only be at least it).
+        ``supports_bound``, it is called with bound=the best cost so far: the search
+        uses a sample only if it beats the best, so costs at or above it need not be
+        exact (only be at least it).
       u0: (N, 7) starting controls [N m].
       limits: (7,) torque limits [N m].
       settings: the search options.
@@ -51,10 +56,8 @@ def cross_entropy(cost_batch, u0: np.ndarray, limits: np.ndarray, *,
     """
     u0 = np.asarray(u0, dtype=float)
     lim = np.broadcast_to(np.asarray(limits, dtype=float), u0.shape)
-    if settings.elites < 1 or settings.elites > settings.samples:
-        raise ValueError("elites must be in 1 ... samples")
     rng = np.random.default_rng(settings.seed)
-    lazy = settings.update == "elitist" and getattr(cost_batch, "supports_bound", False)
+    lazy = getattr(cost_batch, "supports_bound", False)
     N = u0.shape[0]
     knots = max(2, min(settings.knots, N))
     # Linear interpolation from the knots to the N control steps, (N, knots).
@@ -67,7 +70,7 @@ def cross_entropy(cost_batch, u0: np.ndarray, limits: np.ndarray, *,
     sigma, sigma_min = sigma0.copy(), settings.sigma_min_fraction * lim
     best_u = mean.copy()
     best = initial = float(np.nan_to_num(cost_batch(mean[None])[0], nan=np.inf))
-    rollouts, history, status, it, restarts, last_restart = 1, [], "iteration_limit", 0, 0, 0
+    rollouts, history, status, it = 1, [], "iteration_limit", 0
     if stop is not None and np.isfinite(best) and stop(0):
         return SearchResult(u=best_u, cost=best, initial_cost=initial, iterations=0,
                             rollouts=rollouts, time_s=time.perf_counter() - t0,
@@ -82,32 +85,22 @@ def cross_entropy(cost_batch, u0: np.ndarray, limits: np.ndarray, *,
             c = cost_batch(U, bound=best) if lazy else cost_batch(U)
             c = np.nan_to_num(np.asarray(c, dtype=float), nan=np.inf)
             rollouts += len(U)
-            order = np.argsort(c, kind="stable")
-            improved = c[order[0]] < best
+            j = int(np.argmin(c))  # the first of equal costs
+            improved = c[j] < best
             if improved:
-                best, best_u = float(c[order[0]]), U[order[0]].copy()
-            if settings.update == "elitist":
-                mean = best_u.copy()
-                sigma = np.clip(sigma * (1.2 if improved else 0.8), sigma_min, sigma0)
-            else:
-                elite = U[order[:settings.elites]]
-                a = settings.smoothing
-                mean = a * mean + (1 - a) * elite.mean(axis=0)
-                sigma = np.maximum(a * sigma + (1 - a) * elite.std(axis=0), sigma_min)
+                best, best_u = float(c[j]), U[j].copy()
+            mean = best_u.copy()
+            sigma = np.clip(sigma * (1.2 if improved else 0.8), sigma_min, sigma0)
             history.append((it, time.perf_counter() - t0, best))
             if progress is not None:
                 progress(it, time.perf_counter() - t0, best)
-            if improved and stop is not None and stop(int(order[0])):
+            if improved and stop is not None and stop(j):
                 status = "target_met"
                 break
             w = settings.stall_iterations
-            if w > 0 and it - last_restart > w and history[-1 - w][2] - best <= 1e-3 * abs(best):
-                if restarts >= settings.restarts:
-                    status = "stalled"
-                    break
-                restarts, last_restart = restarts + 1, it
-                mean = best_u.copy()
-                sigma = np.maximum(sigma0 / settings.restart_shrink ** restarts, sigma_min)
+            if w > 0 and it > w and history[-1 - w][2] - best <= 1e-3 * abs(best):
+                status = "stalled"
+                break
     except KeyboardInterrupt:
         status = "interrupted"
     return SearchResult(u=best_u, cost=best, initial_cost=initial, iterations=it,
