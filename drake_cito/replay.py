@@ -90,10 +90,13 @@ def drake_replay(task, settings, u, p, x0: np.ndarray, *, contact=None) -> dict:
     contact: the contact model giving the virtual force (default: the task's;
     ``NoForce()`` executes the plan as a robot would, tau = u + C_hat).
 
-    Returns t (K+1,) s, x (K+1, 27) canonical states, contact_time_s (the first
-    time a robot geometry touches the cube, None if never), and per step the
-    robot-on-cube contact force contact_force_W (K, 3) N and its mean point
-    contact_point_W (K, 3) m (NaN without contact).
+    Returns t (K+1,) s, x (K+1, 27) canonical states, contact_time_s (the time k h of
+    the first state k at which a robot geometry touches the cube, None if never), and
+    per simulation step k = 0 ... K-1 the robot-on-cube contact force
+    contact_force_W (K, 3) N that step applies (from state k to state k + 1: the plant's
+    contact results at state k; its impulse is h contact_force_W[k]) and its mean point
+    contact_point_W (K, 3) m (NaN without contact). ``mujoco_replay`` uses the same
+    rows.
     """
     builder = DiagramBuilder()
     scene = add_scene(builder, task, settings)
@@ -118,6 +121,7 @@ def drake_replay(task, settings, u, p, x0: np.ndarray, *, contact=None) -> dict:
     point = np.full((K, 3), np.nan)  # where it acts (mean contact point) [m]
     sim.Initialize()
     for k in range(1, K + 1):
+        # State k - 1: the contact results of the step from it to state k.
         results = plant.get_contact_results_output_port().Eval(plant_context)
         pts = []
         for i in range(results.num_point_pair_contacts()):
@@ -140,26 +144,37 @@ def drake_replay(task, settings, u, p, x0: np.ndarray, *, contact=None) -> dict:
 
 
 def mujoco_replay(task, settings, u, p, x0: np.ndarray, *, contact=None) -> dict:
-    """The same controls in MuJoCo from canonical state x0, the control law computed
-    from MuJoCo's own state (contact as for ``drake_replay``). Returns t, x
-    (canonical), contact_time_s and the robot-on-cube contact force
-    contact_force_W (K, 3) N at the start of each step."""
+    """The same controls in MuJoCo from canonical state x0 (27,), the control law
+    computed from MuJoCo's own state (contact as for ``drake_replay``), stepped as
+    ``rollout`` steps it. Returns t (K+1,) s, x (K+1, 27) canonical states,
+    contact_time_s and contact_force_W (K, 3) N with the rows of ``drake_replay``: row
+    k is the force step k applies (from state k to state k + 1), read from that step's
+    own contact list and constraint forces (``MujocoEngine.robot_cube_force``); NaN
+    from a diverged step on."""
     from drake_cito.engines.mujoco import MujocoEngine
-    from drake_cito.rollout import rollout
 
     engine = MujocoEngine(task, settings)
     contact = make_contact_model(task) if contact is None else contact
     spc = settings.steps_per_control(task.control_period_s)
-    r = rollout(engine, contact, u, p if contact.has_parameter else None,
-                steps_per_control=spc, x0=engine.from_canonical(x0))
-    force = np.zeros((len(r.t) - 1, 3))
+    u = np.asarray(u, dtype=float)
+    h = settings.time_step_s
+    K = u.shape[0] * spc
+    xs = np.full((K + 1, CANONICAL_SIZE), np.nan)
+    xs[0] = x0
+    force = np.full((K, 3), np.nan)
     contact_time = None
-    for k, xc in enumerate(r.x[1:]):
-        if not np.all(np.isfinite(xc)):
-            force[k:] = np.nan
+    engine.reset()
+    x = engine.from_canonical(x0)
+    for k in range(K):
+        l = k // spc
+        param = p[l] if contact.has_parameter else 0.0
+        res = engine.step(x, u[l], lambda phi: contact.gamma(phi, param)[0])
+        if not np.all(np.isfinite(res.x_next)):
             break
-        touching, f = engine.robot_cube_contact(engine.from_canonical(xc))
-        force[k] = f
+        touching, force[k] = engine.robot_cube_force()
         if touching and contact_time is None:
-            contact_time = (k + 1) * settings.time_step_s
-    return {"t": r.t, "x": r.x, "contact_time_s": contact_time, "contact_force_W": force}
+            contact_time = k * h
+        x = res.x_next
+        xs[k + 1] = engine.to_canonical(x)
+    return {"t": np.arange(K + 1) * h, "x": xs, "contact_time_s": contact_time,
+            "contact_force_W": force}

@@ -329,3 +329,45 @@ def test_physical_stages_follow_any_contact_model(model):
     assert set(polish.position_error_m) == {"mujoco"}
     assert out.produced_by == "polish[0]" and not out.plan.virtual_force
     np.testing.assert_array_equal(out.plan.u, out.stage_plans["polish[0]"])
+
+
+def test_contact_force_rows_are_the_same_steps_in_both_engines(engines):
+    """Row k of contact_force_W is the force simulation step k applies (state k to k + 1)
+    in both replays. On the scripted push (virtual force off) the first nonzero row is
+    the first state in contact in each engine, the engines within one step of each other
+    (measured: Drake 0.37 s, MuJoCo 0.36 s), and that step is the one in which the cube's
+    velocity first changes, by no more than the robot's push gives it (the table's
+    friction takes the rest). MuJoCo's replay steps as ``rollout`` does, bit for bit."""
+    from drake_cito.replay import drake_replay, mujoco_replay
+
+    task, settings = Task(beta=7.0), Settings()
+    h = settings.time_step_s
+    mass = float(engines["mujoco"].model.body_mass[engines["mujoco"].cube_body])  # kg
+    x0 = engines["drake"].initial_state()
+    runs = {"drake": drake_replay(task, settings, _scripted_push(), None, x0,
+                                  contact=NoForce()),
+            "mujoco": mujoco_replay(task, settings, _scripted_push(), None, x0,
+                                    contact=NoForce())}
+    first, impulse = {}, {}
+    for name, run in runs.items():
+        f, v = run["contact_force_W"], run["x"][:, 24:27]
+        assert f.shape == (len(run["t"]) - 1, 3)
+        k = int(np.flatnonzero(np.linalg.norm(f, axis=1) > 0)[0])
+        first[name] = k
+        assert k == round(run["contact_time_s"] / h), name
+        dv = np.diff(v, axis=0)  # (K, 3): the velocity change over each step
+        # The cube still along the table until step k (MuJoCo settles Drake's x0 a little
+        # vertically, 2 mm/s in its first step) ...
+        assert np.abs(dv[:k, :2]).max() < 1e-6, name
+        assert dv[k, 0] > 0.01, name              # ... which pushes it along +x
+        assert f[k, 0] * h >= mass * dv[k, 0], name
+        impulse[name] = h * np.linalg.norm(f, axis=1).sum()
+        # Over the whole push the robot gives at least the cube's largest momentum.
+        assert h * f[:, 0].sum() >= mass * v[:, 0].max(), name
+    assert abs(first["drake"] - first["mujoco"]) <= 1
+    # The impulses differ (measured 0.19 against 0.090 N s: Drake's arm presses the cube
+    # into the table while it pushes, MuJoCo's lifts it), but not by more than this.
+    assert 0.4 < impulse["mujoco"] / impulse["drake"] < 2.5
+    e = engines["mujoco"]
+    r = rollout(e, NoForce(), _scripted_push(), steps_per_control=SPC, x0=e.from_canonical(x0))
+    np.testing.assert_array_equal(runs["mujoco"]["x"], r.x)

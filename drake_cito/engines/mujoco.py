@@ -309,10 +309,19 @@ class MujocoEngine(Derivatives, Engine):
 
     def robot_cube_contact(self, x) -> tuple[bool, np.ndarray]:
         """(whether a robot geometry penetrates the cube at x, the robot's contact force
-        on the cube (3,) in world [N]), from MuJoCo's constraint solve at x."""
-        m, d = self.model, self._scratch
-        self._set(d, x)
-        mujoco.mj_forward(m, d)
+        on the cube (3,) in world [N]), from MuJoCo's constraint solve at x with the
+        controls left at zero: the force is not that of a step under eq. 2 (for that,
+        ``robot_cube_force`` after the step)."""
+        self._set(self._scratch, x)
+        mujoco.mj_forward(self.model, self._scratch)
+        return self.robot_cube_force(self._scratch)
+
+    def robot_cube_force(self, d=None) -> tuple[bool, np.ndarray]:
+        """(whether a robot geometry penetrates the cube, the robot's contact force on
+        the cube (3,) in world [N]) in d's contact list and constraint forces (default:
+        the engine's data). After ``step``, these are the step's own: its contacts are
+        those of the state it started from, its forces those it applied over the step."""
+        m, d = self.model, (self.data if d is None else d)
         touching, f_W = False, np.zeros(3)
         f_C = np.zeros(6)
         for i, c in enumerate(d.contact[:d.ncon]):
