@@ -11,6 +11,7 @@ Subcommands:
   record       write an offline meshcat recording (HTML) of a result
   plot         write the figures of a result (and the paper's Fig. 2)
   report       write one static HTML page from a directory of results
+  robustness   execute a result in perturbed worlds, open loop or with MPC
 """
 
 from __future__ import annotations
@@ -145,9 +146,70 @@ def cmd_solve(args) -> int:
           f"{res['position_error_m']:.4f} m, physical inaccuracy "
           f"{res['physical_inaccuracy_Ns']:.4f} N s -> {args.output}/result.json")
     _print_execution(res["execution"])
+    if args.robustness and not res["interrupted"]:
+        _solve_robustness(args, task, settings)
     if res["interrupted"]:
         print("drake-cito: interrupted; result.json holds the best iterate", file=sys.stderr)
         return 130
+    return 0
+
+
+def _solve_robustness(args, task, settings) -> None:
+    """solve's small robustness set on its result (open loop, both engines; --no-robustness
+    skips it)."""
+    from drake_cito.result import load_result
+    from drake_cito.robustness import SOLVE_SAMPLES, robustness, table, write_robustness
+
+    _, arrays, _, _ = load_result(Path(args.output))
+    print(f"robustness: {SOLVE_SAMPLES} perturbed worlds per engine, open loop "
+          f"(--no-robustness skips this)", flush=True)
+    res = robustness(task=task, settings=settings, plan_u=arrays["u"],
+                     controllers=["open-loop"], samples=SOLVE_SAMPLES, seed=0)
+    write_robustness(Path(args.output), res)
+    print(table(res))
+
+
+def _scale(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a scale must be a number, got {text!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"a scale must be finite and >= 0, got {text!r}")
+    return value
+
+
+def cmd_robustness(args) -> int:
+    from drake_cito.perturbation import load_perturbations
+    from drake_cito.result import load_result
+    from drake_cito.robustness import progress, robustness, table, write_robustness
+
+    perturbations = load_perturbations(args.perturbations)
+    if args.samples < 1:
+        raise ValueError(f"--samples must be >= 1, got {args.samples}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    info, arrays, task, settings = load_result(Path(args.result))
+    out = Path(args.output or args.result)
+    out.mkdir(parents=True, exist_ok=True)
+    engines = ("drake", "mujoco") if args.engine == "both" else (args.engine,)
+    controllers = list(dict.fromkeys(args.controller))
+    res = robustness(task=task, settings=settings, plan_u=arrays["u"],
+                     controllers=controllers, engines=engines, samples=args.samples,
+                     seed=args.seed, perturbations=perturbations,
+                     planner_engine=args.planner_engine, scales=args.scales,
+                     say=None if args.quiet else progress)
+    res["result"] = Path(args.result).name
+    path = write_robustness(out, res)
+    from drake_cito.robustness_plot import plot_robustness
+
+    png = plot_robustness(res, out / "robustness.png", tolerance_m=task.success_tolerance_m)
+    print(table(res))
+    print(f"-> {path}, {png}")
+    if args.json:
+        from drake_cito.robustness import json_line
+
+        print(json_line(res))
     return 0
 
 
@@ -235,7 +297,8 @@ def cmd_compare(args) -> int:
 def cmd_record(args) -> int:
     from drake_cito.recording import record
 
-    out = record(Path(args.result), Path(args.output), engine=args.engine)
+    out = record(Path(args.result), Path(args.output), engine=args.engine,
+                 controller=args.controller)
     print(f"recording written to {out}")
     return 0
 
@@ -292,6 +355,9 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--robust", action=argparse.BooleanOptionalAction, default=None,
                            help="physical method: end with the worse of both engines as the "
                                 "cost (default: on)")
+            p.add_argument("--robustness", action=argparse.BooleanOptionalAction, default=True,
+                           help="after the solve, execute the plan open loop in 8 perturbed "
+                                "worlds per engine (robustness.json; default: on)")
         p.set_defaults(func=func)
     p = sub.add_parser("sweep", help="solve a grid of betas and goal offsets on Dask")
     _common(p)
@@ -321,10 +387,29 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--result", required=True)
         if name == "record":
             p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="drake")
+            p.add_argument("--controller", choices=("open-loop", "mpc"), default="open-loop",
+                           help="mpc: show the plan executed by the MPC (nominal worlds)")
             p.add_argument("--output", required=True, help="the .html file to write")
         else:
             p.add_argument("--output", default=None, help="directory (default: the result's)")
         p.set_defaults(func=func)
+    p = sub.add_parser("robustness", help="execute a result in perturbed worlds")
+    p.add_argument("--result", required=True)
+    p.add_argument("--controller", nargs="+", choices=("open-loop", "mpc"),
+                   default=["open-loop"], help="one or more of open-loop, mpc")
+    p.add_argument("--samples", type=int, default=32, help="perturbed worlds per engine")
+    p.add_argument("--seed", type=int, default=0, help="seed of the perturbations' draws")
+    p.add_argument("--perturbations", default=None, help="YAML file overriding the ranges")
+    p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="both")
+    p.add_argument("--planner-engine", choices=("mujoco", "drake"), default="mujoco",
+                   help="the MPC's planner model (nominal parameters)")
+    p.add_argument("--scales", nargs="+", type=_scale, default=[1.0],
+                   help="perturbation scales; the first is the main test, all make the "
+                        "success-rate curve (e.g. 1 0.5 2)")
+    p.add_argument("--output", default=None, help="directory (default: the result's)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON line last")
+    p.set_defaults(func=cmd_robustness)
     p = sub.add_parser("report", help="one static HTML page from a results directory")
     p.add_argument("--from", dest="source", required=True)
     p.add_argument("--output", required=True)

@@ -64,10 +64,18 @@ def _arrow_pose(p_start, vec):
     return RigidTransform(R, p_start), max(n, 1e-6)
 
 
-def record(result_dir: Path, output: Path, engine: str = "drake") -> Path:
-    """Writes an offline HTML recording of a result; returns its path."""
+def record(result_dir: Path, output: Path, engine: str = "drake",
+           controller: str = "open-loop") -> Path:
+    """Writes an offline HTML recording of a result; returns its path.
+
+    controller "mpc": the plan executed by the MPC (``control/mpc.py``, MuJoCo planner)
+    in the nominal world of each engine, virtual force off, instead of the replay as
+    solved; the contact-force arrow is then left out.
+    """
     if engine not in ("drake", "mujoco", "both"):
         raise ValueError(f"engine must be drake, mujoco or both, got {engine!r}")
+    if controller not in ("open-loop", "mpc"):
+        raise ValueError(f"controller must be open-loop or mpc, got {controller!r}")
     info, arrays, task, settings = load_result(result_dir)
     u, p, x0 = arrays["u"], decision_parameter(task, arrays, info), arrays["x"][0]
     contact = plan_contact_model(task, info)
@@ -77,6 +85,18 @@ def record(result_dir: Path, output: Path, engine: str = "drake") -> Path:
         runs["drake"] = dr["x"]
     if engine in ("mujoco", "both"):
         runs["mujoco"] = mujoco_replay(task, settings, u, p, x0, contact=contact)["x"]
+    if controller == "mpc":
+        from drake_cito.contact import NoForce
+        from drake_cito.control import make_controller
+        from drake_cito.control.world import make_world
+        from drake_cito.perturbation import NOMINAL
+
+        mpc = make_controller("mpc", task=task, settings=settings)
+        for name in runs:
+            world = make_world(name, task=task, settings=settings, sample=NOMINAL)
+            runs[name] = world.execute(mpc, u)["x"]
+        contact, arrays = NoForce(), {**arrays, "gamma_sim": 0.0 * arrays["gamma_sim"]}
+        dr = {**dr, "contact_force_W": np.zeros_like(dr["contact_force_W"])}
     meshcat = Meshcat()
     offsets = {"drake": 0.0, "mujoco": SIDE_BY_SIDE_M if engine == "both" else 0.0}
     shift = {name: np.array([0.0, offsets[name], 0.0]) for name in runs}

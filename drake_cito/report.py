@@ -2,7 +2,8 @@
 
 It leads with the results themselves: the execution table (each plan played with
 the virtual force off, in both engines), the outcome and the paper's metrics,
-the stages and times; then the reproduction tables, engine comparisons,
+the stages and times, the robustness test (robustness.json: the plans executed in
+perturbed worlds, open loop and with MPC); then the reproduction tables, engine comparisons,
 figures and links to the recordings."""
 
 from __future__ import annotations
@@ -103,6 +104,33 @@ def _results_section(results: list[tuple[Path, dict]], source: Path) -> list[str
     return parts
 
 
+def _robustness_section(files: list[Path], source: Path) -> list[str]:
+    """Per robustness.json below source: each world engine and controller's success rate,
+    median and worst error, contact share and MPC planning time."""
+    parts = ["<h2>Robustness: each plan executed in perturbed worlds</h2>",
+             "<table><tr><th>case</th><th>world</th><th>controller</th><th>samples (seed)</th>"
+             "<th>success</th><th>median error [m]</th><th>worst error [m]</th>"
+             "<th>contact share</th><th>planning time, median [s] (real-time factor)</th>"
+             "</tr>"]
+    for f in files:
+        try:
+            r = json.loads(f.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise ValueError(f"{f} is not valid JSON") from None
+        case = str(f.parent.relative_to(source)) if f.parent != source else f.parent.name
+        for engine, per in r["summary"].items():
+            for controller, s in per.items():
+                plan = (f"{s['planning_time_median_s']:.4f} ({s['real_time_factor']:.2f})"
+                        if "planning_time_median_s" in s else "-")
+                parts.append(_row([
+                    html.escape(case), _fmt(engine), _fmt(controller),
+                    f"{r['samples']} ({r['seed']})", f"{100 * s['success_rate']:.0f} %",
+                    _fmt(s["median_error_m"]), _fmt(s["worst_error_m"]),
+                    _fmt(s["contact_share"], ".2f"), plan]))
+    parts.append("</table>")
+    return parts
+
+
 def build_report(source: Path, output: Path) -> Path:
     """Writes the report of everything under `source` (one result or many) to `output`."""
     source, output = Path(source), Path(output)
@@ -120,6 +148,9 @@ def build_report(source: Path, output: Path) -> Path:
     parts = ["<h1>drake_cito report</h1>"]
     if results:
         parts += _results_section(results, source)
+    robust = sorted(source.rglob("robustness.json"))
+    if robust:
+        parts += _robustness_section(robust, source)
     for table in tables:
         parts.append(_md_table_to_html(table.read_text()))
     comparisons = sorted(source.rglob("comparison.json"))

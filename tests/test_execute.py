@@ -268,7 +268,7 @@ def test_physical_method_pushes_by_contact_in_both_engines(tmp_path):
     from drake_cito.cli import main
 
     assert main(["solve", "--contact-model", "vscm", "--beta", "7", "--engine", "mujoco",
-                 "--output", str(tmp_path)]) == 0
+                 "--no-robustness", "--output", str(tmp_path)]) == 0
     info = json.loads((tmp_path / "result.json").read_text())
     ex = info["execution"]
     assert info["method"] == "physical" and info["virtual_force"] is False

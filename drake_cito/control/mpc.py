@@ -1,0 +1,141 @@
+"""Model-predictive control by predictive sampling (as in MuJoCo MPC).
+
+At every control step l (every Task.control_period_s, 50 ms) the controller replans the
+remaining controls u[l:] (N - l, 7) N m from the observed state:
+
+1. the nominal is its last plan's remaining steps (the warm start: the plan itself at the
+   first step);
+2. it draws `samples` smooth variations of it: Gaussian offsets at knots every
+   `knot_steps` control steps (standard deviation noise_fraction times each joint's torque
+   limit), linearly interpolated between knots and clipped to the limits;
+3. it rolls each out on the planner model (a nominal engine, MuJoCo by default) from the
+   observed state with the virtual force off (Engine.execute(..., x0=...), which starts
+   anywhere: the rollout covers the remaining steps and ends at t = horizon);
+4. it keeps the cheapest; the nominal is replaced only by a strictly cheaper sample.
+
+The cost is the paper's task cost at the end of the horizon (as in
+``stages/objective.py``): w1 ||p_err|| ^2 / ||p_err,0||^2 + w2 ||theta_err||^2 with the
+task's weights, p_err the cube centre to the goal and theta_err its roll-pitch-yaw. The
+torque of a step is held between replans. With samples = 0 the controller only repeats
+the plan and its execution is the open-loop execution, bit for bit.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from drake_cito.control.base import Controller, control_index
+from drake_cito.task import TORQUE_LIMITS_NM
+
+#: Samples per replan besides the nominal.
+SAMPLES = 16
+#: Standard deviation of a knot's offset, as a fraction of each joint's torque limit [-].
+NOISE_FRACTION = 0.05
+#: Control steps between two knots of a variation.
+KNOT_STEPS = 2
+
+
+class PredictiveSampling(Controller):
+    """Replans the remaining controls at every control step on a nominal planner model."""
+
+    name = "mpc"
+
+    def __init__(self, *, task, settings, planner_engine: str = "mujoco", seed: int = 0,
+                 samples: int = SAMPLES, noise_fraction: float = NOISE_FRACTION,
+                 knot_steps: int = KNOT_STEPS):
+        """planner_engine: "mujoco" or "drake" (the nominal scene); seed: of the sampling
+        (the same seed, the same executions); samples >= 0; noise_fraction >= 0 [-];
+        knot_steps >= 1."""
+        from drake_cito.engines import make_engine
+
+        if planner_engine not in ("mujoco", "drake"):
+            raise ValueError(f"planner engine must be mujoco or drake, got {planner_engine!r}")
+        if isinstance(samples, bool) or not isinstance(samples, int) or samples < 0:
+            raise ValueError(f"samples must be an integer >= 0, got {samples!r}")
+        if not (np.isfinite(noise_fraction) and noise_fraction >= 0):
+            raise ValueError(f"noise_fraction must be >= 0, got {noise_fraction!r}")
+        if isinstance(knot_steps, bool) or not isinstance(knot_steps, int) or knot_steps < 1:
+            raise ValueError(f"knot_steps must be an integer >= 1, got {knot_steps!r}")
+        self.planner = make_engine(planner_engine, task, settings)
+        self.planner_engine = planner_engine
+        # MuJoCo's execute works in the MjData it is given (a new one costs about as much
+        # as a short rollout); Drake's ignores it.
+        self._data = None
+        if planner_engine == "mujoco":
+            import mujoco
+
+            self._data = mujoco.MjData(self.planner.model)
+        self.seed, self.samples = int(seed), samples
+        self.noise_fraction, self.knot_steps = float(noise_fraction), knot_steps
+        self.spc = settings.steps_per_control(task.control_period_s)
+        self.goal = task.goal_position_W()
+        self.p0 = float(np.linalg.norm(self.goal - np.asarray(task.object_position_W)))
+        w = task.weights()
+        self.w1, self.w2 = w.w1, w.w2
+
+    def reset(self, *, task, settings, plan_u: np.ndarray) -> None:
+        plan_u = np.asarray(plan_u, dtype=float)
+        if plan_u.shape != (task.num_control_steps, 7):
+            raise ValueError(f"plan_u must have shape ({task.num_control_steps}, 7), "
+                             f"got {plan_u.shape}")
+        self.plan = plan_u.copy()
+        self.tc, self.h = task.control_period_s, settings.time_step_s
+        self.rng = np.random.default_rng(self.seed)
+        self._planned = -1
+        self.planning_time_s: list[float] = []
+        self.improvements = 0
+
+    def control(self, *, t: float, x_observed: np.ndarray) -> np.ndarray:
+        N = self.plan.shape[0]
+        l = control_index(t, self.tc, N)
+        if l != self._planned:
+            self._planned = l
+            t0 = time.perf_counter()
+            self._replan(l, x_observed)
+            self.planning_time_s.append(time.perf_counter() - t0)
+        return self.plan[l]
+
+    def stats(self) -> dict:
+        return {"planning_time_s": list(self.planning_time_s),
+                "improvements": self.improvements}
+
+    def cost(self, r: dict) -> float:
+        """The paper's task cost of a rollout's end state (module notes); inf if it
+        diverged."""
+        if not np.all(np.isfinite(r["p_WO"])):
+            return float("inf")
+        e = np.linalg.norm(r["p_WO"] - self.goal) / self.p0
+        rpy = r["rpy_WO"]
+        return float(self.w1 * e * e + self.w2 * rpy @ rpy)
+
+    def variations(self, nominal: np.ndarray) -> np.ndarray:
+        """`samples` smooth variations of nominal (M, 7): (samples, M, 7) N m."""
+        M = nominal.shape[0]
+        knots = np.arange(0, M + self.knot_steps - 1, self.knot_steps)
+        knots = np.append(knots[knots < M - 1], M - 1) if M > 1 else np.array([0])
+        sigma = self.noise_fraction * TORQUE_LIMITS_NM
+        z = self.rng.normal(size=(self.samples, len(knots), 7)) * sigma
+        steps = np.arange(M)
+        dU = np.empty((self.samples, M, 7))
+        for j in range(7):
+            for s in range(self.samples):
+                dU[s, :, j] = np.interp(steps, knots, z[s, :, j])
+        return np.clip(nominal + dU, -TORQUE_LIMITS_NM, TORQUE_LIMITS_NM)
+
+    def _replan(self, l: int, x_observed: np.ndarray) -> None:
+        nominal = self.plan[l:]
+        if self.samples == 0:
+            return
+        x0 = self.planner.from_canonical(x_observed)
+        run = self.planner.execute
+        best_cost = self.cost(run(nominal, steps_per_control=self.spc, x0=x0, data=self._data))
+        best = None
+        for U in self.variations(nominal):
+            c = self.cost(run(U, steps_per_control=self.spc, x0=x0, data=self._data))
+            if c < best_cost:
+                best_cost, best = c, U
+        if best is not None:
+            self.plan[l:] = best
+            self.improvements += 1

@@ -1,0 +1,236 @@
+"""Perturbed worlds that execute any Controller: a Drake Simulator and MuJoCo.
+
+A world is built once per perturbation sample (``perturbation.Sample``) and reused for
+every controller executed in it. Building it applies the sample to the scene: each
+body's friction (through the settings the scene is built from), the cube's mass and
+rotational inertia (Drake: the body's spatial inertia in the context; MuJoCo: the
+compiled model's body_mass and body_inertia), then settles the cube on the table for
+Engine.settle_time_s with the arm held at q0, puts the arm back at q0 at rest and moves
+the settled cube by the sample's shift and yaw (``perturbation.shifted_start``). The
+goal stays the task's. Executing runs the horizon at the simulation step with
+tau = torque_factor * (u + C_hat) and no virtual force; the controller sees the state
+with the cube's pose noisy (``perturbation.ObservationNoise``).
+
+``execute`` returns t (K+1,) s, x (K+1, 27) canonical states, touching (K,) bool (a robot
+geometry on the cube at the start of step k), first_contact_time_s and the controller's
+stats; ``summarize`` turns that into the numbers the robustness test reports.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drake_cito.engines.base import NQ_ROBOT, object_pose_series
+from drake_cito.perturbation import ObservationNoise, Sample, perturbed_settings, shifted_start
+
+WORLDS = ("drake", "mujoco")
+_ARM = [*range(7), *range(14, 21)]
+
+
+def _settled(xc: np.ndarray, q0: np.ndarray) -> np.ndarray:
+    """A settled canonical state with the arm back at q0, at rest, and the cube at rest."""
+    x = np.array(xc, dtype=float)
+    x[_ARM] = np.concatenate([q0, np.zeros(NQ_ROBOT)])
+    x[21:27] = 0.0
+    return x
+
+
+class _World:
+    name = ""
+
+    def __init__(self, task, settings, sample: Sample):
+        self.task, self.settings, self.sample = task, settings, sample
+        self.h = settings.time_step_s
+        self.K = int(round(task.horizon_s / self.h))
+
+    def execute(self, controller, plan_u: np.ndarray) -> dict:
+        """Runs `controller` (reset here with plan_u (N, 7) N m) over the horizon."""
+        controller.reset(task=self.task, settings=self.settings, plan_u=plan_u)
+        out = self._run(controller, ObservationNoise(self.sample))
+        out["stats"] = controller.stats()
+        return out
+
+
+class MujocoWorld(_World):
+    """The perturbed scene in MuJoCo, stepped with mj_step1 / mj_step2."""
+
+    name = "mujoco"
+
+    def __init__(self, task, settings, sample: Sample):
+        import mujoco
+
+        from drake_cito.engines.mujoco import MujocoEngine
+
+        super().__init__(task, settings, sample)
+        self._mj = mujoco
+        engine = MujocoEngine(task, perturbed_settings(settings, sample))
+        m = engine.model
+        m.body_mass[engine.cube_body] *= sample.cube_mass_factor
+        m.body_inertia[engine.cube_body] *= sample.cube_mass_factor
+        self.engine = engine
+        xc = _settled(engine.to_canonical(engine.initial_state()), task.q0())
+        self.x0 = shifted_start(xc, sample)
+        body = np.asarray(m.geom_bodyid, dtype=int)
+        robot = np.isin(body, list(engine._robot_bodies))
+        box = np.zeros(m.ngeom, dtype=bool)
+        box[list(engine._cube_box)] = True
+        # _touch[g1, g2]: a contact of g1, g2 is a robot geometry on the cube's box.
+        self._touch = (robot[:, None] & box[None, :]) | (box[:, None] & robot[None, :])
+
+    def _run(self, controller, noise) -> dict:
+        mj, e = self._mj, self.engine
+        m, d = e.model, e.data
+        mj.mj_resetData(m, d)
+        x = e.from_canonical(self.x0)
+        d.qpos[:], d.qvel[:] = x[:e.model.nq], x[e.model.nq:]
+        factor = np.asarray(self.sample.torque_factor, dtype=float)
+        xs = np.full((self.K + 1, 27), np.nan)
+        xs[0] = self.x0
+        touching = np.zeros(self.K, dtype=bool)
+        d.ctrl[7] = 0.0
+        for k in range(self.K):
+            e._clear_warnings(d)
+            mj.mj_step1(m, d)
+            n = d.ncon
+            if n:
+                g = d.contact.geom[:n]
+                touching[k] = bool(np.any(self._touch[g[:, 0], g[:, 1]] & (d.contact.dist[:n] < 0)))
+            xc = xs[k]
+            u = controller.control(t=k * self.h, x_observed=noise(xc))
+            d.ctrl[:7] = factor * (np.asarray(u, dtype=float) + d.qfrc_bias[:7])
+            mj.mj_step2(m, d)
+            x_next = e._next_state(d)
+            if not np.all(np.isfinite(x_next)):
+                break
+            xs[k + 1] = e.to_canonical(x_next)
+        return _trajectory(xs, touching, self.h)
+
+
+class DrakeWorld(_World):
+    """The perturbed scene in a Drake Simulator, the controller a LeafSystem."""
+
+    name = "drake"
+
+    def __init__(self, task, settings, sample: Sample):
+        from pydrake.multibody.tree import SpatialInertia
+        from pydrake.systems.analysis import Simulator
+        from pydrake.systems.framework import DiagramBuilder
+
+        from drake_cito.control.drake_system import ControllerSystem
+        from drake_cito.engines.drake_scene import add_scene
+
+        super().__init__(task, settings, sample)
+        builder = DiagramBuilder()
+        scene = add_scene(builder, task, perturbed_settings(settings, sample))
+        plant = scene.plant
+        self.system = builder.AddSystem(ControllerSystem(plant, self.h))
+        builder.Connect(plant.get_state_output_port(), self.system.get_input_port(0))
+        builder.Connect(self.system.GetOutputPort("tau"), plant.get_actuation_input_port())
+        self.diagram = builder.Build()
+        self.plant, self.scene = plant, scene
+        self.sim = Simulator(self.diagram)
+        cube = plant.GetBodyByName("cube", scene.cube)
+        M = cube.default_spatial_inertia()
+        self._inertia = (cube, SpatialInertia(M.get_mass() * sample.cube_mass_factor,
+                                              M.get_com(), M.get_unit_inertia()))
+        self._robot = {int(b) for b in plant.GetBodyIndices(scene.robot)}
+        self._cube = int(cube.index())
+        x = plant.GetPositionsAndVelocities(plant.CreateDefaultContext())
+        x[:7] = task.q0()
+        from drake_cito.control.open_loop import OpenLoop
+
+        hold = OpenLoop()  # u = 0: the arm held by C_hat while the cube settles
+        hold.reset(task=task, settings=settings,
+                   plan_u=np.zeros((task.num_control_steps, 7)))
+        n = int(round(0.3 / self.h))  # Engine.settle_time_s
+        xs = self._simulate(hold, lambda xc: np.array(xc), x, n)["x"]
+        self.x0 = shifted_start(_settled(xs[-1], task.q0()), sample)
+
+    def _reset(self, x0: np.ndarray):
+        ctx = self.sim.get_mutable_context()
+        self.diagram.SetDefaultContext(ctx)
+        pc = self.plant.GetMyMutableContextFromRoot(ctx)
+        cube, M = self._inertia
+        cube.SetSpatialInertiaInBodyFrame(pc, M)
+        self.plant.SetPositionsAndVelocities(pc, x0)
+        ctx.SetTime(0.0)
+        return pc
+
+    def _simulate(self, controller, noise, x0, K) -> dict:
+        pc = self._reset(x0)
+        self.system.start(controller=controller, noise=noise,
+                          torque_factor=self.sample.torque_factor)
+        self.sim.Initialize()
+        xs = np.full((K + 1, 27), np.nan)
+        xs[0] = x0
+        touching = np.zeros(K, dtype=bool)
+        port = self.plant.get_contact_results_output_port()
+        for k in range(1, K + 1):
+            results = port.Eval(pc)
+            for i in range(results.num_point_pair_contacts()):
+                info = results.point_pair_contact_info(i)
+                pair = {int(info.bodyA_index()), int(info.bodyB_index())}
+                if self._cube in pair and pair & self._robot:
+                    touching[k - 1] = True
+                    break
+            self.sim.AdvanceTo(k * self.h)
+            xs[k] = self.plant.GetPositionsAndVelocities(pc)
+            if not np.all(np.isfinite(xs[k])):
+                xs[k:] = np.nan
+                break
+        return _trajectory(xs, touching, self.h)
+
+    def _run(self, controller, noise) -> dict:
+        return self._simulate(controller, noise, self.x0, self.K)
+
+
+def _trajectory(xs: np.ndarray, touching: np.ndarray, h: float) -> dict:
+    hits = np.flatnonzero(touching)
+    return {"t": np.arange(len(xs)) * h, "x": xs, "touching": touching,
+            "first_contact_time_s": round(float(hits[0] * h), 6) if hits.size else None}
+
+
+def make_world(name: str, *, task, settings, sample: Sample):
+    """The world `name` ("drake" or "mujoco") with the sample's perturbation applied."""
+    if name == "drake":
+        return DrakeWorld(task, settings, sample)
+    if name == "mujoco":
+        return MujocoWorld(task, settings, sample)
+    raise ValueError(f"engine must be one of {', '.join(WORLDS)}, got {name!r}")
+
+
+def contact_share(x: np.ndarray, touching: np.ndarray) -> float:
+    """The fraction of the cube's travel (path length of its centre, x (K+1, 27)) made in
+    the steps during which the arm touched it (touching (K,)); 0 if it never moved."""
+    steps = np.linalg.norm(np.diff(x[:, 11:14], axis=0), axis=1)
+    total = float(steps.sum())
+    return float(steps[touching].sum() / total) if total > 1e-9 else 0.0
+
+
+def summarize(run: dict, *, task) -> dict:
+    """The robustness numbers of one execution: final_error_m (cube centre to the goal),
+    final_orientation_error_rad (norm of its roll-pitch-yaw), success (both within the
+    task's tolerances), the final position (3,) m, first_contact_time_s, contact_time_s
+    (time the arm touched the cube), contact_share and, for an MPC, its planning times."""
+    x, h = run["x"], float(run["t"][1] - run["t"][0])
+    out = {"first_contact_time_s": run["first_contact_time_s"],
+           "contact_time_s": round(float(np.count_nonzero(run["touching"]) * h), 6)}
+    if not np.all(np.isfinite(x)):
+        out.update(finite=False, final_error_m=float("nan"),
+                   final_orientation_error_rad=float("nan"), success=False,
+                   final_object_position_W=None, contact_share=float("nan"))
+    else:
+        pose = object_pose_series(x[-1:])
+        p, rpy = pose["p_WO"][0], pose["rpy_WO"][0]
+        err = float(np.linalg.norm(p - task.goal_position_W()))
+        ori = float(np.linalg.norm(rpy))
+        out.update(finite=True, final_error_m=err, final_orientation_error_rad=ori,
+                   success=bool(err <= task.success_tolerance_m
+                                and ori <= task.orientation_tolerance_rad),
+                   final_object_position_W=[float(v) for v in p],
+                   contact_share=contact_share(x, run["touching"]))
+    times = run.get("stats", {}).get("planning_time_s")
+    if times:
+        out["planning_time_median_s"] = float(np.median(times))
+        out["planning_time_max_s"] = float(np.max(times))
+    return out

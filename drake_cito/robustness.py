@@ -1,0 +1,184 @@
+"""The robustness test: a plan executed in perturbed worlds, open loop and with feedback.
+
+For each sample of the perturbations (``perturbation.py``, seeded) and each world engine,
+the world is built once (``control/world.py``) and every controller executes the plan in
+it with the virtual force off. The result (``robustness.json``) holds, per sample, the
+perturbation and per engine and controller the final error and orientation, success,
+the first contact, the time in contact and the contact share; in all, per engine and
+controller, the success rate, the median and worst error, the mean contact share and,
+for the MPC, its planning time per control step and the real-time factor (median
+planning time / control period).
+
+A scale curve repeats the test with every range and noise times each scale of `scales`
+(the same seed, so the same draws scaled) and reports the success rates.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from drake_cito.control import CONTROLLERS, make_controller
+from drake_cito.control.world import WORLDS, make_world, summarize
+from drake_cito.perturbation import Perturbations, sample_perturbations, validate_perturbations
+
+#: The small set `solve` runs on its result (samples, controllers).
+SOLVE_SAMPLES = 8
+
+
+def _check(controllers, engines, planner_engine):
+    bad = [c for c in controllers if c not in CONTROLLERS]
+    if bad or not controllers:
+        raise ValueError(f"controller must be among {', '.join(CONTROLLERS)}, got {bad}")
+    bad = [e for e in engines if e not in WORLDS]
+    if bad or not engines:
+        raise ValueError(f"engine must be among {', '.join(WORLDS)}, got {bad}")
+    if planner_engine not in WORLDS:
+        raise ValueError(f"planner engine must be one of {', '.join(WORLDS)}, "
+                         f"got {planner_engine!r}")
+
+
+def aggregate(rows: list[dict], *, control_period_s: float) -> dict:
+    """success_rate, median_error_m, worst_error_m (NaN errors, diverged runs, count as
+    infinitely far), contact_share (mean), and for a controller that planned,
+    planning_time_median_s (over every replan of every sample) and real_time_factor."""
+    err = np.array([r["final_error_m"] if r["finite"] else np.inf for r in rows])
+    out = {"samples": len(rows),
+           "success_rate": float(np.mean([r["success"] for r in rows])),
+           "median_error_m": float(np.median(err)),
+           "worst_error_m": float(np.max(err)),
+           "contact_share": float(np.nanmean([r["contact_share"] for r in rows]))}
+    times = [t for r in rows for t in r.get("_planning_time_s", [])]
+    if times:
+        med = float(np.median(times))
+        out.update(planning_time_median_s=med, planning_time_max_s=float(np.max(times)),
+                   real_time_factor=med / control_period_s)
+    return out
+
+
+def robustness(*, task, settings, plan_u: np.ndarray, **kwargs) -> dict:
+    """Runs the test on one plan, plan_u (N, 7) N m; returns robustness.json's content
+    (``robustness_of_plans``'s keywords)."""
+    return robustness_of_plans(task=task, settings=settings, plans={"plan": plan_u},
+                               **kwargs)["plan"]
+
+
+def robustness_of_plans(*, task, settings, plans: dict, controllers=("open-loop",),
+                        engines=WORLDS, samples: int = 32, seed: int = 0,
+                        perturbations: Perturbations | None = None,
+                        planner_engine: str = "mujoco", scales=(1.0,), say=None) -> dict:
+    """The test on several plans of one task, {name: u (N, 7) N m}, each world built once
+    for all of them; returns {name: robustness.json's content}.
+
+    scales: the perturbations' scales; the first is the main test (its per-sample rows
+    and summary), every scale gets a success rate per engine and controller in
+    ``scale_curve``. say: a function printing a progress line (None: quiet).
+    """
+    controllers, engines = list(controllers), list(engines)
+    _check(controllers, engines, planner_engine)
+    perturbations = validate_perturbations(perturbations or Perturbations())
+    scales = [float(s) for s in scales]
+    if not scales or any(not np.isfinite(s) or s < 0 for s in scales):
+        raise ValueError(f"scales must be numbers >= 0, got {scales}")
+    plans = {k: np.asarray(u, dtype=float) for k, u in plans.items()}
+    for k, u in plans.items():
+        if u.shape != (task.num_control_steps, 7):
+            raise ValueError(f"plan {k}: u must have shape ({task.num_control_steps}, 7), "
+                             f"got {u.shape}")
+    say = say or (lambda _msg: None)
+    built = {}
+
+    def controller(name):
+        if name not in built:
+            built[name] = make_controller(name, task=task, settings=settings,
+                                          planner_engine=planner_engine, seed=seed)
+        return built[name]
+
+    curve, main = {k: [] for k in plans}, {}
+    for scale in scales:
+        draws = sample_perturbations(perturbations.scaled(scale), samples=samples, seed=seed)
+        rows = {k: [{"index": i, "perturbation": s.to_json()} for i, s in enumerate(draws)]
+                for k in plans}
+        for engine in engines:
+            for i, s in enumerate(draws):
+                world = make_world(engine, task=task, settings=settings, sample=s)
+                for k, u in plans.items():
+                    rows[k][i][engine] = {}
+                    for name in controllers:
+                        c = controller(name)
+                        if hasattr(c, "seed"):
+                            c.seed = seed * 100_003 + i  # each sample its own sampling noise
+                        run = world.execute(c, u)
+                        summ = summarize(run, task=task)
+                        summ["_planning_time_s"] = run["stats"].get("planning_time_s", [])
+                        rows[k][i][engine][name] = summ
+                        say(f"[robustness x{scale:g}] {k} {engine} sample {i + 1}/{samples} "
+                            f"{name}: {summ['final_error_m'] * 100:.1f} cm, "
+                            f"{summ['final_orientation_error_rad']:.3f} rad"
+                            f"{' ok' if summ['success'] else ''}")
+        for k in plans:
+            summary = {e: {c: aggregate([r[e][c] for r in rows[k]],
+                                        control_period_s=task.control_period_s)
+                           for c in controllers} for e in engines}
+            for r in rows[k]:
+                for e in engines:
+                    for c in controllers:
+                        r[e][c].pop("_planning_time_s")
+            curve[k].append({"scale": scale, **{e: {c: summary[e][c]["success_rate"]
+                                                     for c in controllers} for e in engines}})
+            main.setdefault(k, (rows[k], summary))
+    common = {"controllers": controllers, "engines": engines, "samples": samples,
+              "seed": seed, "planner_engine": planner_engine,
+              "goal_position_W": [float(v) for v in task.goal_position_W()],
+              "tolerances": {"position_m": task.success_tolerance_m,
+                             "orientation_rad": task.orientation_tolerance_rad},
+              "perturbations": {f: getattr(perturbations, f)
+                                for f in perturbations.__dataclass_fields__},
+              "scale": scales[0]}
+    return {k: {**common, "summary": main[k][1], "scale_curve": curve[k],
+                "per_sample": main[k][0]} for k in plans}
+
+
+def json_line(res: dict) -> str:
+    """The one line --json prints: per engine the success rate, median and worst error
+    (a single controller flat; several: one block per controller inside each engine)."""
+    keys = ("success_rate", "median_error_m", "worst_error_m")
+    cs = res["controllers"]
+    line = {"controller": cs[0] if len(cs) == 1 else cs, "samples": res["samples"],
+            "seed": res["seed"]}
+    for e in res["engines"]:
+        blocks = {c: {k: res["summary"][e][c][k] for k in keys} for c in cs}
+        line[e] = blocks[cs[0]] if len(cs) == 1 else blocks
+    return json.dumps(line)
+
+
+def table(res: dict) -> str:
+    """A Markdown table of the summary: one row per engine and controller."""
+    lines = ["| world | controller | success | median error | worst error | contact share "
+             "| planning (median) |", "|---|---|---|---|---|---|---|"]
+    for e, per in res["summary"].items():
+        for c, s in per.items():
+            plan = (f"{s['planning_time_median_s'] * 1e3:.1f} ms "
+                    f"(x{s['real_time_factor']:.2f} real time)"
+                    if "planning_time_median_s" in s else "-")
+            lines.append(f"| {e} | {c} | {s['success_rate'] * 100:.0f} % "
+                         f"| {s['median_error_m'] * 100:.1f} cm "
+                         f"| {s['worst_error_m'] * 100:.1f} cm "
+                         f"| {s['contact_share']:.2f} | {plan} |")
+    return "\n".join(lines)
+
+
+def write_robustness(out_dir: Path, res: dict) -> Path:
+    """robustness.json in out_dir, written atomically."""
+    from drake_cito.result import write_text
+
+    path = Path(out_dir) / "robustness.json"
+    write_text(path, json.dumps(res, indent=1, allow_nan=True) + "\n")
+    return path
+
+
+def progress(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
