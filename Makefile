@@ -15,14 +15,18 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # The main job: the paper's VSCM case (beta = 7) solved on Drake from zero torques,
-# replayed in both engines, plotted and recorded; everything lands in out/vscm_beta7.
+# replayed in both engines, plotted and recorded, executed in 32 perturbed worlds per engine
+# open loop and with MPC (ending with that table); everything lands in out/vscm_beta7.
 run: $(STAMP)
 	$(BIN)/drake-cito task --beta 7
-	$(BIN)/drake-cito solve --contact-model vscm --beta 7 --engine drake --output out/vscm_beta7
+	$(BIN)/drake-cito solve --contact-model vscm --beta 7 --engine drake --no-robustness --output out/vscm_beta7
 	$(BIN)/drake-cito compare-engines --result out/vscm_beta7
 	$(BIN)/drake-cito plot --result out/vscm_beta7
 	$(BIN)/drake-cito record --result out/vscm_beta7 --engine both --output out/vscm_beta7/recording.html
+	$(BIN)/drake-cito robustness --result out/vscm_beta7 --controller open-loop mpc --scales 1 0.5 2 --quiet
+	$(BIN)/drake-cito record --result out/vscm_beta7 --engine both --controller mpc --output out/vscm_beta7/recording_mpc.html
 	$(BIN)/drake-cito report --from out/vscm_beta7 --output out/vscm_beta7/report.html
+	@cat out/vscm_beta7/robustness.md
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

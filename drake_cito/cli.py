@@ -204,8 +204,13 @@ def cmd_robustness(args) -> int:
     from drake_cito.robustness_plot import plot_robustness
 
     png = plot_robustness(res, out / "robustness.png", tolerance_m=task.success_tolerance_m)
-    print(table(res))
-    print(f"-> {path}, {png}")
+    from drake_cito.result import write_text
+
+    text = (f"Robustness of {Path(args.result).name}: {args.samples} perturbed worlds per "
+            f"engine, seed {args.seed}\n\n{table(res)}\n")
+    write_text(out / "robustness.md", text)
+    print(text)
+    print(f"-> {path}, {png}, {out / 'robustness.md'}")
     if args.json:
         from drake_cito.robustness import json_line
 

@@ -14,10 +14,10 @@ Each field of a sample acts as follows:
                               density, so the centre of mass stays);
     torque_factor (7,) [-]    the torque each joint applies, tau = f * (u + C_hat);
     observation_seed          seeds the noise on what a closed-loop controller sees of
-                              the cube's pose (Gaussian, standard deviations
-                              observation_position_noise_m per axis and
-                              observation_orientation_noise_rad per axis of a rotation
-                              vector); the world itself is not noisy.
+                              the cube's pose (Gaussian, in the table's plane: standard
+                              deviations observation_position_noise_m on x and y and
+                              observation_orientation_noise_rad on the yaw;
+                              ``ObservationNoise``); the world itself is not noisy.
 """
 
 
@@ -46,9 +46,9 @@ class Perturbations:
     cube_mass_factor_range: float = 0.2
     # Each joint's applied torque times a factor in [1 - r, 1 + r] [-].
     torque_factor_range: float = 0.03
-    # Standard deviation of the observed cube position's noise, per axis [m].
+    # Standard deviation of the observed cube position's noise, on x and on y [m].
     observation_position_noise_m: float = 0.001
-    # Standard deviation of the observed cube orientation's noise, per axis [rad].
+    # Standard deviation of the observed cube yaw's noise [rad].
     observation_orientation_noise_rad: float = 0.01
 
     def scaled(self, scale: float) -> "Perturbations":
@@ -159,7 +159,13 @@ def shifted_start(xc: np.ndarray, sample: Sample) -> np.ndarray:
 
 
 class ObservationNoise:
-    """Noise on the cube's pose in observed canonical states, seeded per sample."""
+    """Noise on the cube's pose in observed canonical states, seeded per sample.
+
+    The noise is that of a pose estimate in the table's plane: x and y (standard
+    deviation observation_position_noise_m each) and the yaw about the vertical
+    (observation_orientation_noise_rad). Height, roll and pitch are left exact: noise
+    there would show a cube at rest as sunk into the table or floating above it, which a
+    planner's model then drops or pushes out."""
 
     def __init__(self, sample: Sample):
         self._rng = np.random.default_rng(sample.observation_seed)
@@ -167,18 +173,14 @@ class ObservationNoise:
         self._so = sample.observation_orientation_noise_rad
 
     def __call__(self, xc: np.ndarray) -> np.ndarray:
-        """xc (27,) with the cube's position and orientation noisy (a copy)."""
+        """xc (27,) with the cube's x, y and yaw noisy (a copy)."""
         x = np.array(xc, dtype=float)
         if self._sp == 0.0 and self._so == 0.0:
             return x
-        dp = self._rng.normal(0.0, self._sp, 3) if self._sp > 0 else np.zeros(3)
-        dr = self._rng.normal(0.0, self._so, 3) if self._so > 0 else np.zeros(3)
-        x[11:14] += dp
-        angle = float(np.linalg.norm(dr))
-        if angle > 0:
-            axis = dr / angle
-            dq = np.array([np.cos(angle / 2), *(np.sin(angle / 2) * axis)])
-            x[7:11] = _quat_mul(dq, x[7:11])
+        dp = self._rng.normal(0.0, self._sp, 2) if self._sp > 0 else np.zeros(2)
+        dyaw = self._rng.normal(0.0, self._so) if self._so > 0 else 0.0
+        x[11:13] += dp
+        x[7:11] = _quat_mul(_yaw_quat(dyaw), x[7:11])
         return x
 
 

@@ -143,12 +143,13 @@ def build_report(source: Path, output: Path) -> Path:
         except (json.JSONDecodeError, UnicodeDecodeError):
             raise ValueError(f"{f} is not valid JSON") from None
     tables = sorted(source.rglob("table.md"))
-    if not results and not tables:
-        raise ValueError(f"{source} holds no result (no result.json or table.md below it)")
+    robust = sorted(source.rglob("robustness.json"))
+    if not results and not tables and not robust:
+        raise ValueError(f"{source} holds no result (no result.json, table.md or "
+                         f"robustness.json below it)")
     parts = ["<h1>drake_cito report</h1>"]
     if results:
         parts += _results_section(results, source)
-    robust = sorted(source.rglob("robustness.json"))
     if robust:
         parts += _robustness_section(robust, source)
     for table in tables:

@@ -32,7 +32,7 @@ from drake_cito.task import TORQUE_LIMITS_NM
 #: Samples per replan besides the nominal.
 SAMPLES = 16
 #: Standard deviation of a knot's offset, as a fraction of each joint's torque limit [-].
-NOISE_FRACTION = 0.05
+NOISE_FRACTION = 0.02
 #: Control steps between two knots of a variation.
 KNOT_STEPS = 2
 

@@ -1,0 +1,245 @@
+"""Perturbed worlds, the controllers that execute a plan in them, and the robustness test."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drake_cito.cli import main
+from drake_cito.control import make_controller
+from drake_cito.control.mpc import PredictiveSampling
+from drake_cito.control.open_loop import OpenLoop
+from drake_cito.control.world import contact_share, make_world, summarize
+from drake_cito.engines.base import object_pose_series
+from drake_cito.execute import execute
+from drake_cito.perturbation import (
+    NOMINAL,
+    Perturbations,
+    load_perturbations,
+    sample_perturbations,
+)
+from drake_cito.result import TASK_VERSION
+from drake_cito.settings import Settings
+from drake_cito.task import Task
+from drake_cito.yaml_io import dump_yaml
+
+DATA = Path(__file__).parent / "data"
+
+
+def _plan() -> np.ndarray:
+    """The physical method's VSCM beta = 7 plan solved on MuJoCo (tests/data/README.md)."""
+    return np.array(json.loads((DATA / "vscm_b7_mujoco_u.json").read_text())["u"])
+
+
+@pytest.fixture(scope="module")
+def case():
+    return Task(beta=7.0), Settings()
+
+
+def test_samples_are_seeded_independent_and_within_their_ranges():
+    p = Perturbations()
+    a = sample_perturbations(p, samples=64, seed=3)
+    assert a == sample_perturbations(p, samples=64, seed=3)
+    assert a != sample_perturbations(p, samples=64, seed=4)
+    shift = np.array([s.cube_shift_W for s in a])
+    yaw = np.array([s.cube_yaw_rad for s in a])
+    fric = np.array([s.friction_factor for s in a])
+    mass = np.array([s.cube_mass_factor for s in a])
+    torque = np.array([s.torque_factor for s in a])
+    assert np.abs(shift).max() <= 0.005 and np.abs(shift).max() > 0.004
+    assert np.abs(yaw).max() <= 0.05 and np.abs(fric - 1).max() <= 0.2
+    assert np.abs(mass - 1).max() <= 0.2 and np.abs(torque - 1).max() <= 0.03
+    assert fric.shape == (64, 3) and torque.shape == (64, 7)
+    # independent draws: the friction factors of different bodies are uncorrelated
+    assert abs(np.corrcoef(fric[:, 0], fric[:, 1])[0, 1]) < 0.4
+    # scaling the ranges scales the same draws
+    half = sample_perturbations(p.scaled(0.5), samples=64, seed=3)
+    assert np.allclose(np.array([s.cube_shift_W for s in half]), 0.5 * shift)
+    assert all(s.torque_factor == [1.0] * 7 for s in
+               sample_perturbations(p.scaled(0.0), samples=3, seed=0))
+
+
+def test_a_world_moves_the_cube_but_not_the_goal(case):
+    task, settings = case
+    (s,) = sample_perturbations(Perturbations(), samples=1, seed=0)
+    nominal = make_world("mujoco", task=task, settings=settings, sample=NOMINAL)
+    moved = make_world("mujoco", task=task, settings=settings, sample=s)
+    d = moved.x0[11:13] - nominal.x0[11:13]
+    assert np.allclose(d, s.cube_shift_W, atol=2e-6)  # settling differs by microns at most
+    yaw = object_pose_series(moved.x0[None])["rpy_WO"][0, 2]
+    assert yaw == pytest.approx(s.cube_yaw_rad, abs=1e-6)
+    assert np.allclose(task.goal_position_W(), [0.979 + 0.25, 0.0, 0.097])
+    # the sample's mass and friction reach the compiled model
+    m0, m1 = nominal.engine.model, moved.engine.model
+    cube = moved.engine.cube_body
+    assert m1.body_mass[cube] == pytest.approx(m0.body_mass[cube] * s.cube_mass_factor)
+    f = s.friction_factor
+    mu = 2 * (0.5 * f[1]) * (0.5 * f[2]) / (0.5 * f[1] + 0.5 * f[2])  # cube on table
+    assert np.isclose(m1.pair_friction[:, 0], mu).any()
+    drake = make_world("drake", task=task, settings=settings, sample=s)
+    cube_d, M = drake._inertia
+    assert M.get_mass() == pytest.approx(0.1 * s.cube_mass_factor)
+
+
+def test_contact_share_is_the_touched_part_of_the_path():
+    x = np.zeros((5, 27))
+    x[:, 11] = [0.0, 0.01, 0.03, 0.03, 0.07]  # steps of 1, 2, 0, 4 cm
+    assert contact_share(x, np.array([True, True, False, False])) == pytest.approx(0.3 / 0.7)
+    assert contact_share(np.zeros((3, 27)), np.array([True, True])) == 0.0
+
+
+@pytest.mark.parametrize("engine", ["mujoco", "drake"])
+def test_open_loop_world_is_the_execution_of_execute_py(case, engine):
+    """The world executor against the established execution (execute.py) from the same
+    start, nominal world: the same physics by two code paths."""
+    task, settings = case
+    u = _plan()
+    world = make_world(engine, task=task, settings=settings, sample=NOMINAL)
+    run = world.execute(OpenLoop(), u)
+    ref = execute(task=task, settings=settings, u=u, x0=world.x0, engines=(engine,))[engine]
+    s = summarize(run, task=task)
+    assert abs(s["final_error_m"] - ref["execution_error_m"]) < 1e-9
+    assert s["first_contact_time_s"] == pytest.approx(ref["first_contact_time_s"], abs=0.011)
+    assert s["contact_time_s"] > 0
+
+
+@pytest.mark.parametrize("engine", ["mujoco", "drake"])
+def test_repeat_only_planner_is_open_loop_bit_for_bit(case, engine):
+    task, settings = case
+    (s,) = sample_perturbations(Perturbations(), samples=1, seed=1)
+    world = make_world(engine, task=task, settings=settings, sample=s)
+    u = _plan()
+    a = world.execute(OpenLoop(), u)
+    b = world.execute(PredictiveSampling(task=task, settings=settings, samples=0), u)
+    assert np.array_equal(a["x"], b["x"]) and np.array_equal(a["touching"], b["touching"])
+    assert a["touching"].any()  # the plan reaches the cube: not a trivial equality
+    assert len(b["stats"]["planning_time_s"]) == task.num_control_steps
+
+
+def _result_dir(tmp_path, u) -> Path:
+    d = tmp_path / "result"
+    d.mkdir()
+    (d / "task.yaml").write_text(dump_yaml(Task(beta=7.0)))
+    (d / "settings.yaml").write_text(dump_yaml(Settings()))
+    np.savez(d / "trajectory.npz", u=u)
+    (d / "result.json").write_text(json.dumps({"task_version": TASK_VERSION}))
+    return d
+
+
+def test_robustness_command_writes_json_and_figure(tmp_path, capsys):
+    d = _result_dir(tmp_path, _plan())
+    code = main(["robustness", "--result", str(d), "--samples", "2", "--engine", "mujoco",
+                 "--scales", "1", "0.5", "--quiet", "--json"])
+    out = capsys.readouterr().out.strip().splitlines()
+    assert code == 0
+    line = json.loads(out[-1])
+    assert line["controller"] == "open-loop" and line["samples"] == 2 and line["seed"] == 0
+    assert set(line["mujoco"]) == {"success_rate", "median_error_m", "worst_error_m"}
+    res = json.loads((d / "robustness.json").read_text())
+    rows = res["per_sample"]
+    assert len(rows) == 2 and rows[0]["perturbation"]["cube_shift_W"] != [0, 0]
+    errors = [r["mujoco"]["open-loop"]["final_error_m"] for r in rows]
+    assert line["mujoco"]["worst_error_m"] == max(errors)
+    assert [c["scale"] for c in res["scale_curve"]] == [1.0, 0.5]
+    assert (d / "robustness.png").stat().st_size > 10_000
+    # the report shows the table and the figure
+    from drake_cito.report import build_report
+
+    rob = tmp_path / "rob"
+    rob.mkdir()
+    for name in ("robustness.json", "robustness.png"):
+        (rob / name).write_bytes((d / name).read_bytes())
+    page = build_report(rob, tmp_path / "report.html").read_text()
+    assert "Robustness: each plan executed in perturbed worlds" in page
+    assert f"{100 * line['mujoco']['success_rate']:.0f} %" in page and "robustness.png" in page
+
+
+_BAD = {
+    "unknown perturbation field": (["--perturbations", "P"], "cube_shiftt_m: 0.01\n",
+                                   "cube_shiftt_m"),
+    "negative range": (["--perturbations", "P"], "cube_yaw_rad: -0.1\n", "cube_yaw_rad"),
+    "factor range of 1": (["--perturbations", "P"], "torque_factor_range: 1.0\n",
+                          "torque_factor_range"),
+    "zero samples": (["--samples", "0"], None, "--samples"),
+    "unknown controller": (["--controller", "pid"], None, "--controller"),
+    "unknown planner": (["--controller", "mpc", "--planner-engine", "bullet"], None,
+                        "--planner-engine"),
+}
+
+
+def _exit_code(argv) -> int:
+    """main's exit code, also where argparse exits (SystemExit) before main returns."""
+    try:
+        return main(argv)
+    except SystemExit as e:
+        return e.code
+
+
+@pytest.mark.parametrize("case_name", sorted(_BAD))
+def test_robustness_rejects_bad_input_with_one_line(tmp_path, capsys, case_name):
+    args, text, word = _BAD[case_name]
+    d = _result_dir(tmp_path, _plan())
+    if text is not None:
+        (tmp_path / "p.yaml").write_text(text)
+        args = [str(tmp_path / "p.yaml") if a == "P" else a for a in args]
+    assert _exit_code(["robustness", "--result", str(d), *args]) == 2
+    err = capsys.readouterr().err
+    assert word in err and len(err.strip().splitlines()) == 1
+    assert not (d / "robustness.json").exists()
+
+
+def test_bad_perturbations_and_controllers_in_python():
+    with pytest.raises(ValueError, match="friction_factor_range"):
+        load_perturbations(friction_factor_range=float("nan"))
+    with pytest.raises(ValueError, match="samples"):
+        sample_perturbations(Perturbations(), samples=0, seed=0)
+    with pytest.raises(ValueError, match="controller"):
+        make_controller("pid", task=Task(beta=7.0), settings=Settings())
+    with pytest.raises(ValueError, match="planner engine"):
+        make_controller("mpc", task=Task(beta=7.0), settings=Settings(), planner_engine="x")
+
+
+@pytest.mark.parametrize("flag", [[], ["--no-robustness"]])
+def test_solve_runs_a_small_robustness_set_unless_told_not_to(tmp_path, monkeypatch, flag):
+    """cmd_solve's hook on its result (the solve itself replaced by a stored plan)."""
+    import drake_cito.robustness
+    import drake_cito.run
+
+    def fake_run(*, task, settings, engine, output, method):
+        _result_dir(tmp_path, _plan())
+        return {"solver_status": "converged", "produced_by": "polish",
+                "total_time_s": 0.0, "position_error_m": 0.0, "physical_inaccuracy_Ns": 0.0,
+                "execution": {}, "interrupted": False}
+
+    monkeypatch.setattr(drake_cito.run, "run", fake_run)
+    monkeypatch.setattr(drake_cito.robustness, "SOLVE_SAMPLES", 1)
+    out = tmp_path / "result"
+    assert main(["solve", "--beta", "7", "--engine", "mujoco", "--output", str(out),
+                 *flag]) == 0
+    if flag:
+        assert not (out / "robustness.json").exists()
+    else:
+        res = json.loads((out / "robustness.json").read_text())
+        assert res["samples"] == 1 and res["controllers"] == ["open-loop"]
+        assert set(res["summary"]) == {"drake", "mujoco"}
+
+
+def test_mpc_brings_a_perturbed_cube_closer_than_open_loop_in_mujoco(case):
+    """The issue asks for a sample on which open loop misses and MPC succeeds. None was
+    found with today's plans: on 16 samples of seed 7 with the beta = 7 MuJoCo plan open
+    loop succeeded once and MPC reduced the position error in 12 of the 15 misses, but left
+    the orientation above 0.05 rad in all of them (README, robustness). So this tests what
+    MPC measurably improves, on sample 7 of seed 7 (found in that search): open loop
+    3.25 cm and 0.204 rad from the goal, MPC 0.24 cm and 0.052 rad."""
+    task, settings = case
+    s = sample_perturbations(Perturbations(), samples=8, seed=7)[7]
+    world = make_world("mujoco", task=task, settings=settings, sample=s)
+    u = _plan()
+    a = summarize(world.execute(OpenLoop(), u), task=task)
+    mpc = PredictiveSampling(task=task, settings=settings, seed=7)
+    b = summarize(world.execute(mpc, u), task=task)
+    assert not a["success"] and a["final_error_m"] > 0.03
+    assert b["final_error_m"] < 0.005
+    assert b["final_orientation_error_rad"] < a["final_orientation_error_rad"] / 2
+    assert mpc.stats()["improvements"] > 0
