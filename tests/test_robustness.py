@@ -243,3 +243,24 @@ def test_mpc_brings_a_perturbed_cube_closer_than_open_loop_in_mujoco(case):
     assert b["final_error_m"] < 0.005
     assert b["final_orientation_error_rad"] < a["final_orientation_error_rad"] / 2
     assert mpc.stats()["improvements"] > 0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 16's targets need plans that keep contact "
+                   "(item 3); measured on today's strikes: open loop 6 %, MPC 9-12 % (README)")
+@pytest.mark.parametrize("engine", ["mujoco", "drake"])
+@pytest.mark.parametrize("beta", [5, 6, 7])
+def test_the_six_physical_cases_meet_the_robustness_targets(tmp_path, engine, beta):
+    """VSCM at beta = 5, 6, 7 solved on each engine, then the standard set (32 samples,
+    seed 0) in both worlds: open loop >= 50 % and MPC >= 90 % success (issue 16)."""
+    from drake_cito.result import load_result
+    from drake_cito.robustness import robustness
+
+    assert main(["solve", "--contact-model", "vscm", "--beta", str(beta), "--engine", engine,
+                 "--no-robustness", "--output", str(tmp_path)]) == 0
+    _, arrays, task, settings = load_result(tmp_path)
+    res = robustness(task=task, settings=settings, plan_u=arrays["u"],
+                     controllers=["open-loop", "mpc"], samples=32, seed=0)
+    for world in ("drake", "mujoco"):
+        assert res["summary"][world]["open-loop"]["success_rate"] >= 0.5, world
+        assert res["summary"][world]["mpc"]["success_rate"] >= 0.9, world
