@@ -147,74 +147,12 @@ def cmd_solve(args) -> int:
           f"{res['physical_inaccuracy_Ns']:.4f} N s -> {args.output}/result.json")
     _print_execution(res["execution"])
     if args.robustness and not res["interrupted"]:
-        _solve_robustness(args, task, settings)
+        from drake_cito.robustness_cli import solve_robustness
+
+        solve_robustness(args, task, settings)
     if res["interrupted"]:
         print("drake-cito: interrupted; result.json holds the best iterate", file=sys.stderr)
         return 130
-    return 0
-
-
-def _solve_robustness(args, task, settings) -> None:
-    """solve's small robustness set on its result (open loop, both engines; --no-robustness
-    skips it)."""
-    from drake_cito.result import load_result
-    from drake_cito.robustness import SOLVE_SAMPLES, robustness, table, write_robustness
-
-    _, arrays, _, _ = load_result(Path(args.output))
-    print(f"robustness: {SOLVE_SAMPLES} perturbed worlds per engine, open loop "
-          f"(--no-robustness skips this)", flush=True)
-    res = robustness(task=task, settings=settings, plan_u=arrays["u"],
-                     controllers=["open-loop"], samples=SOLVE_SAMPLES, seed=0)
-    write_robustness(Path(args.output), res)
-    print(table(res))
-
-
-def _scale(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"a scale must be a number, got {text!r}") from None
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"a scale must be finite and >= 0, got {text!r}")
-    return value
-
-
-def cmd_robustness(args) -> int:
-    from drake_cito.perturbation import load_perturbations
-    from drake_cito.result import load_result
-    from drake_cito.robustness import progress, robustness, table, write_robustness
-
-    perturbations = load_perturbations(args.perturbations)
-    if args.samples < 1:
-        raise ValueError(f"--samples must be >= 1, got {args.samples}")
-    if args.seed < 0:
-        raise ValueError(f"--seed must be >= 0, got {args.seed}")
-    info, arrays, task, settings = load_result(Path(args.result))
-    out = Path(args.output or args.result)
-    out.mkdir(parents=True, exist_ok=True)
-    engines = ("drake", "mujoco") if args.engine == "both" else (args.engine,)
-    controllers = list(dict.fromkeys(args.controller))
-    res = robustness(task=task, settings=settings, plan_u=arrays["u"],
-                     controllers=controllers, engines=engines, samples=args.samples,
-                     seed=args.seed, perturbations=perturbations,
-                     planner_engine=args.planner_engine, scales=args.scales,
-                     say=None if args.quiet else progress)
-    res["result"] = Path(args.result).name
-    path = write_robustness(out, res)
-    from drake_cito.robustness_plot import plot_robustness
-
-    png = plot_robustness(res, out / "robustness.png", tolerance_m=task.success_tolerance_m)
-    from drake_cito.result import write_text
-
-    text = (f"Robustness of {Path(args.result).name}: {args.samples} perturbed worlds per "
-            f"engine, seed {args.seed}\n\n{table(res)}\n")
-    write_text(out / "robustness.md", text)
-    print(text)
-    print(f"-> {path}, {png}, {out / 'robustness.md'}")
-    if args.json:
-        from drake_cito.robustness import json_line
-
-        print(json_line(res))
     return 0
 
 
@@ -330,7 +268,15 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_robustness(args) -> int:
+    from drake_cito.robustness_cli import robustness_command
+
+    return robustness_command(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from drake_cito.robustness_cli import robustness_scale
+
     parser = _Parser(prog="drake-cito", description=__doc__,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -408,7 +354,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="both")
     p.add_argument("--planner-engine", choices=("mujoco", "drake"), default="mujoco",
                    help="the MPC's planner model (nominal parameters)")
-    p.add_argument("--scales", nargs="+", type=_scale, default=[1.0],
+    p.add_argument("--scales", nargs="+", type=robustness_scale, default=[1.0],
                    help="perturbation scales; the first is the main test, all make the "
                         "success-rate curve (e.g. 1 0.5 2)")
     p.add_argument("--output", default=None, help="directory (default: the result's)")

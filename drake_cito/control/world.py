@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_cito.engines.base import NQ_ROBOT, object_pose_series
+from drake_cito.engines.base import NQ_ROBOT, Engine, object_pose_series
 from drake_cito.perturbation import ObservationNoise, Sample, perturbed_settings, shifted_start
 
 WORLDS = ("drake", "mujoco")
@@ -142,7 +142,7 @@ class DrakeWorld(_World):
         hold = OpenLoop()  # u = 0: the arm held by C_hat while the cube settles
         hold.reset(task=task, settings=settings,
                    plan_u=np.zeros((task.num_control_steps, 7)))
-        n = int(round(0.3 / self.h))  # Engine.settle_time_s
+        n = int(round(Engine.settle_time_s / self.h))
         xs = self._simulate(hold, lambda xc: np.array(xc), x, n)["x"]
         self.x0 = shifted_start(_settled(xs[-1], task.q0()), sample)
 

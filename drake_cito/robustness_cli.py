@@ -1,0 +1,73 @@
+"""The command line's robustness parts: the `robustness` subcommand and `solve`'s small set
+(kept here so that cli.py stays short; cli.py owns the parser and main)."""
+
+import argparse
+import math
+from pathlib import Path
+
+
+def solve_robustness(args, task, settings) -> None:
+    """solve's small robustness set on its result (open loop, both engines; --no-robustness
+    skips it)."""
+    from drake_cito.result import load_result
+    from drake_cito.robustness import SOLVE_SAMPLES, robustness, table, write_robustness
+
+    _, arrays, _, _ = load_result(Path(args.output))
+    print(f"robustness: {SOLVE_SAMPLES} perturbed worlds per engine, open loop "
+          f"(--no-robustness skips this)", flush=True)
+    res = robustness(task=task, settings=settings, plan_u=arrays["u"],
+                     controllers=["open-loop"], samples=SOLVE_SAMPLES, seed=0)
+    write_robustness(Path(args.output), res)
+    print(table(res))
+
+
+def robustness_scale(text: str) -> float:
+    """argparse type of --scales: a finite number >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a scale must be a number, got {text!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"a scale must be finite and >= 0, got {text!r}")
+    return value
+
+
+def robustness_command(args) -> int:
+    """`drake-cito robustness`: runs the test on a result, writes robustness.json, .md and
+    .png, prints the table (and with --json the summary line last)."""
+    from drake_cito.perturbation import load_perturbations
+    from drake_cito.result import load_result
+    from drake_cito.robustness import progress, robustness, table, write_robustness
+
+    perturbations = load_perturbations(args.perturbations)
+    if args.samples < 1:
+        raise ValueError(f"--samples must be >= 1, got {args.samples}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    info, arrays, task, settings = load_result(Path(args.result))
+    out = Path(args.output or args.result)
+    out.mkdir(parents=True, exist_ok=True)
+    engines = ("drake", "mujoco") if args.engine == "both" else (args.engine,)
+    controllers = list(dict.fromkeys(args.controller))
+    res = robustness(task=task, settings=settings, plan_u=arrays["u"],
+                     controllers=controllers, engines=engines, samples=args.samples,
+                     seed=args.seed, perturbations=perturbations,
+                     planner_engine=args.planner_engine, scales=args.scales,
+                     say=None if args.quiet else progress)
+    res["result"] = Path(args.result).name
+    path = write_robustness(out, res)
+    from drake_cito.robustness_plot import plot_robustness
+
+    png = plot_robustness(res, out / "robustness.png", tolerance_m=task.success_tolerance_m)
+    from drake_cito.result import write_text
+
+    text = (f"Robustness of {Path(args.result).name}: {args.samples} perturbed worlds per "
+            f"engine, seed {args.seed}\n\n{table(res)}\n")
+    write_text(out / "robustness.md", text)
+    print(text)
+    print(f"-> {path}, {png}, {out / 'robustness.md'}")
+    if args.json:
+        from drake_cito.robustness import json_line
+
+        print(json_line(res))
+    return 0
