@@ -11,6 +11,7 @@ Subcommands:
   record       write an offline meshcat recording (HTML) of a result
   plot         write the figures of a result (and the paper's Fig. 2)
   report       write one static HTML page from a directory of results
+  robustness   execute a result in perturbed worlds, open loop or with MPC
 """
 
 from __future__ import annotations
@@ -149,6 +150,10 @@ def cmd_solve(args) -> int:
     _print_execution(res["execution"])
     for f in res["failed_stages"]:
         print(f"drake-cito: stage {f['stage']} failed: {f['note']}", file=sys.stderr)
+    if args.robustness and not res["interrupted"]:
+        from drake_cito.robustness_cli import solve_robustness
+
+        solve_robustness(args, task, settings)
     if res["interrupted"]:
         print(f"drake-cito: interrupted; result.json holds the best plan so far "
               f"({res['produced_by']})", file=sys.stderr)
@@ -241,7 +246,8 @@ def cmd_compare(args) -> int:
 def cmd_record(args) -> int:
     from drake_cito.recording import record
 
-    out = record(Path(args.result), Path(args.output), engine=args.engine)
+    out = record(Path(args.result), Path(args.output), engine=args.engine,
+                 controller=args.controller)
     print(f"recording written to {out}")
     return 0
 
@@ -268,7 +274,15 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_robustness(args) -> int:
+    from drake_cito.robustness_cli import robustness_command
+
+    return robustness_command(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from drake_cito.robustness_cli import robustness_scale
+
     parser = _Parser(prog="drake-cito", description=__doc__,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -298,6 +312,9 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--robust", action=argparse.BooleanOptionalAction, default=None,
                            help="physical method: end with the worse of both engines as the "
                                 "cost (default: on)")
+            p.add_argument("--robustness", action=argparse.BooleanOptionalAction, default=True,
+                           help="after the solve, execute the plan open loop in 8 perturbed "
+                                "worlds per engine (robustness.json; default: on)")
         p.set_defaults(func=func)
     p = sub.add_parser("sweep", help="solve a grid of betas and goal offsets on Dask")
     _common(p)
@@ -327,10 +344,29 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--result", required=True)
         if name == "record":
             p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="drake")
+            p.add_argument("--controller", choices=("open-loop", "mpc"), default="open-loop",
+                           help="mpc: show the plan executed by the MPC (nominal worlds)")
             p.add_argument("--output", required=True, help="the .html file to write")
         else:
             p.add_argument("--output", default=None, help="directory (default: the result's)")
         p.set_defaults(func=func)
+    p = sub.add_parser("robustness", help="execute a result in perturbed worlds")
+    p.add_argument("--result", required=True)
+    p.add_argument("--controller", nargs="+", choices=("open-loop", "mpc"),
+                   default=["open-loop"], help="one or more of open-loop, mpc")
+    p.add_argument("--samples", type=int, default=32, help="perturbed worlds per engine")
+    p.add_argument("--seed", type=int, default=0, help="seed of the perturbations' draws")
+    p.add_argument("--perturbations", default=None, help="YAML file overriding the ranges")
+    p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="both")
+    p.add_argument("--planner-engine", choices=("mujoco", "drake"), default="mujoco",
+                   help="the MPC's planner model (nominal parameters)")
+    p.add_argument("--scales", nargs="+", type=robustness_scale, default=[1.0],
+                   help="perturbation scales; the first is the main test, all make the "
+                        "success-rate curve (e.g. 1 0.5 2)")
+    p.add_argument("--output", default=None, help="directory (default: the result's)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON line last")
+    p.set_defaults(func=cmd_robustness)
     p = sub.add_parser("report", help="one static HTML page from a results directory")
     p.add_argument("--from", dest="source", required=True)
     p.add_argument("--output", required=True)
