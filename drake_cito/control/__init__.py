@@ -1,0 +1,1 @@
+"""Feedback controllers that a world engine calls at every simulation step."""
