@@ -101,7 +101,7 @@ def test_bad_input_is_a_value_error(settings):
 
 
 def test_push_keeps_contact_and_ends_at_the_goal_in_mujoco(settings):
-    # Measured: 6.3 mm, 0.010 rad, contact share 0.38 (the physical method's strike for
+    # Measured: 7.6 mm, 0.0001 rad, contact share 0.38 (the physical method's strike for
     # the 0.25 m goal: 0.10 in MuJoCo, 0.14 in Drake).
     err, ori, share = _execute(SHORT, settings)
     assert err <= SHORT.success_tolerance_m / 2
@@ -113,7 +113,7 @@ def test_push_keeps_contact_and_ends_at_the_goal_in_mujoco(settings):
 def test_push_absorbs_a_misplaced_cube(settings, shift_m, yaw_rad):
     # The cube 5 mm further or nearer along the push and turned by 0.05 rad, the
     # perturbation's bounds: the plate meets it where it is and turns it back.
-    # Measured: 8.3 / 6.3 mm, 0.013 / 0.007 rad, contact share 0.34 / 0.44.
+    # Measured: 9.7 / 6.4 mm, 0.006 / 0.014 rad, contact share 0.39 / 0.39.
     err, ori, share = _execute(SHORT, settings, shift_m=shift_m, yaw_rad=yaw_rad)
     assert err <= SHORT.success_tolerance_m / 2
     assert ori <= SHORT.orientation_tolerance_rad
@@ -121,7 +121,7 @@ def test_push_absorbs_a_misplaced_cube(settings, shift_m, yaw_rad):
 
 
 def test_the_same_controller_pushes_in_a_drake_world(settings):
-    # Measured: 5.9 mm, 0.007 rad, contact share 0.37 (MuJoCo: 6.3 mm, 0.010 rad, 0.38).
+    # Measured: 6.3 mm, 0.008 rad, contact share 0.28 (MuJoCo: 7.6 mm, 0.0001 rad, 0.38).
     err, ori, share = _execute(SHORT, settings, world="drake")
     assert err <= SHORT.success_tolerance_m / 2
     assert ori <= SHORT.orientation_tolerance_rad / 2

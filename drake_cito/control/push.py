@@ -75,8 +75,11 @@ GRAVITY_M_S2 = 9.81
 CUBE_PERIOD_S = 0.05
 LATERAL_TAU_S = 0.1
 #: The plate pushes off the face's centre by YAW_GAIN_M_RAD [m/rad] times the cube's
-#: yaw, towards the end of the face that lags, so that the push turns it back.
-YAW_GAIN_M_RAD = 0.2
+#: yaw, towards the end of the face that lags, so that the push turns it back. Chosen
+#: on ten fixed corner cases per engine (the cube shifted 5 mm and turned 0.05 rad,
+#: beta = 7 and 6, goal 0.08 m), largest final orientation MuJoCo / Drake: 0.076 /
+#: 0.074 rad with 0, 0.060 / 0.066 with 0.2, 0.038 / 0.044 with 0.4.
+YAW_GAIN_M_RAD = 0.4
 
 
 def quintic(s0, v0, a0, s1, v1, a1, T) -> np.ndarray:
