@@ -10,8 +10,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from drake_cito.control.push import (CONTACT_SPEED_M_S, GRAVITY_M_S2, PushController, PushPath,
-                                     contact_share, release_speed)
+from drake_cito.control.push import (
+    CONTACT_SPEED_M_S,
+    GRAVITY_M_S2,
+    PushController,
+    PushPath,
+    contact_share,
+    release_speed,
+)
 from drake_cito.engines import make_engine
 from drake_cito.engines.base import quat_to_matrix, rpy_from_matrix
 from drake_cito.task import Task
