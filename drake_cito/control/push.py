@@ -204,6 +204,9 @@ class PushController(Controller):
     out from the first observation only, the arm still under its own feedback).
     """
 
+    #: Its name among the controllers.
+    name = "push"
+
     def __init__(self, *, feedback: bool = True):
         self.feedback = feedback
         self.model = None
