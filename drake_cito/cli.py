@@ -352,8 +352,10 @@ def build_parser() -> argparse.ArgumentParser:
         p.set_defaults(func=func)
     p = sub.add_parser("robustness", help="execute a result in perturbed worlds")
     p.add_argument("--result", required=True)
-    p.add_argument("--controller", nargs="+", choices=("open-loop", "mpc"),
-                   default=["open-loop"], help="one or more of open-loop, mpc")
+    p.add_argument("--controller", nargs="+", choices=("open-loop", "mpc", "push"),
+                   default=["open-loop"],
+                   help="one or more of open-loop, mpc, push (the sustained push of "
+                        "control/push.py, for goals within the arm's reach)")
     p.add_argument("--samples", type=int, default=32, help="perturbed worlds per engine")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbations' draws")
     p.add_argument("--perturbations", default=None, help="YAML file overriding the ranges")

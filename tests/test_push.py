@@ -10,48 +10,32 @@ import dataclasses
 import numpy as np
 import pytest
 
+from drake_cito.control import make_controller
 from drake_cito.control.push import (
     CONTACT_SPEED_M_S,
     GRAVITY_M_S2,
     PushController,
     PushPath,
-    contact_share,
     release_speed,
 )
+from drake_cito.control.world import contact_share, make_world, summarize
 from drake_cito.engines import make_engine
-from drake_cito.engines.base import quat_to_matrix, rpy_from_matrix
+from drake_cito.perturbation import Sample
 from drake_cito.task import Task
 
 SHORT = Task(beta=7.0, goal_offset_m=[0.08, 0.0])
 
 
 def _execute(task, settings, *, shift_m=(0.0, 0.0), yaw_rad=0.0, world="mujoco"):
-    """The controller in a world engine whose cube starts shifted (the goal kept in the
-    world) and turned; returns (final error m, orientation error rad, contact share)."""
-    goal = task.goal_position_W()
-    start = np.array(task.object_position_W) + [*shift_m, 0.0]
-    world_task = dataclasses.replace(task, object_position_W=list(start),
-                                     goal_offset_m=list(goal[:2] - start[:2]))
-    engine = make_engine(world, world_task, settings)
-    xc = engine.to_canonical(engine.initial_state())
-    w, v = np.cos(yaw_rad / 2), np.array([0.0, 0.0, np.sin(yaw_rad / 2)])
-    q = xc[7:11]
-    xc[7:11] = [w * q[0] - v @ q[1:], *(w * q[1:] + q[0] * v + np.cross(v, q[1:]))]
-    x = engine.from_canonical(xc)
-    controller = PushController()
-    controller.reset(task=task, settings=settings, plan_u=np.zeros((task.num_control_steps, 7)))
-    steps = int(round(task.horizon_s / settings.time_step_s))
-    p, touching = [xc[11:14]], []
-    for k in range(steps):
-        u = controller.control(t=k * settings.time_step_s, x_observed=engine.to_canonical(x))
-        assert np.all(np.abs(u) <= np.array([80, 80, 40, 40, 9, 9, 9]) + 1e-9)
-        x = engine.step(x, u, lambda _phi: 0.0).x_next
-        p.append(engine.to_canonical(x)[11:14])
-        touching.append(engine.robot_touches_cube(x))
-    xf = engine.to_canonical(x)
-    rpy = rpy_from_matrix(quat_to_matrix(xf[7:11]))
-    return (float(np.linalg.norm(xf[11:14] - goal)), float(np.linalg.norm(rpy)),
-            contact_share(p_WO=np.array(p), touching=np.array(touching)))
+    """The push, by name, in a world executor (``control/world.py``) whose cube starts
+    shifted (the goal kept in the world) and turned; returns (final error m, orientation
+    error rad, contact share)."""
+    sample = Sample(cube_shift_W=list(shift_m), cube_yaw_rad=yaw_rad)
+    w = make_world(world, task=task, settings=settings, sample=sample)
+    controller = make_controller("push", task=task, settings=settings)
+    run = w.execute(controller, np.zeros((task.num_control_steps, 7)))
+    s = summarize(run, task=task)
+    return s["final_error_m"], s["final_orientation_error_rad"], s["contact_share"]
 
 
 def test_release_speed_is_coulomb_slide():
@@ -107,8 +91,8 @@ def test_bad_input_is_a_value_error(settings):
 
 
 def test_push_keeps_contact_and_ends_at_the_goal_in_mujoco(settings):
-    # Measured: 7.6 mm, 0.0001 rad, contact share 0.38 (the physical method's strike for
-    # the 0.25 m goal: 0.10 in MuJoCo, 0.14 in Drake).
+    # Measured: 7.6 mm, 0.0001 rad, contact share 0.51 (touching counted at each step's
+    # start state; 0.38 counted at its end, as the README's table was).
     err, ori, share = _execute(SHORT, settings)
     assert err <= SHORT.success_tolerance_m / 2
     assert ori <= SHORT.orientation_tolerance_rad / 2
@@ -119,7 +103,7 @@ def test_push_keeps_contact_and_ends_at_the_goal_in_mujoco(settings):
 def test_push_absorbs_a_misplaced_cube(settings, shift_m, yaw_rad):
     # The cube 5 mm further or nearer along the push and turned by 0.05 rad, the
     # perturbation's bounds: the plate meets it where it is and turns it back.
-    # Measured: 9.7 / 6.4 mm, 0.006 / 0.014 rad, contact share 0.39 / 0.39.
+    # Measured: 9.7 / 6.4 mm, 0.006 / 0.014 rad, contact share 0.53 / 0.52.
     err, ori, share = _execute(SHORT, settings, shift_m=shift_m, yaw_rad=yaw_rad)
     assert err <= SHORT.success_tolerance_m / 2
     assert ori <= SHORT.orientation_tolerance_rad
@@ -127,7 +111,7 @@ def test_push_absorbs_a_misplaced_cube(settings, shift_m, yaw_rad):
 
 
 def test_the_same_controller_pushes_in_a_drake_world(settings):
-    # Measured: 6.3 mm, 0.008 rad, contact share 0.28 (MuJoCo: 7.6 mm, 0.0001 rad, 0.38).
+    # Measured: 6.3 mm, 0.008 rad, contact share 0.41 (MuJoCo: 7.6 mm, 0.0001 rad, 0.51).
     err, ori, share = _execute(SHORT, settings, world="drake")
     assert err <= SHORT.success_tolerance_m / 2
     assert ori <= SHORT.orientation_tolerance_rad / 2

@@ -85,8 +85,9 @@ def test_a_world_moves_the_cube_but_not_the_goal(case):
 def test_contact_share_is_the_touched_part_of_the_path():
     x = np.zeros((5, 27))
     x[:, 11] = [0.0, 0.01, 0.03, 0.03, 0.07]  # steps of 1, 2, 0, 4 cm
-    assert contact_share(x, np.array([True, True, False, False])) == pytest.approx(0.3 / 0.7)
-    assert contact_share(np.zeros((3, 27)), np.array([True, True])) == 0.0
+    touching = np.array([True, True, False, False])
+    assert contact_share(p_WO=x[:, 11:14], touching=touching) == pytest.approx(0.3 / 0.7)
+    assert contact_share(p_WO=np.zeros((3, 3)), touching=np.array([True, True])) == 0.0
 
 
 @pytest.mark.parametrize("engine", ["mujoco", "drake"])

@@ -1,11 +1,12 @@
-"""Controllers that execute a plan in a world: open loop, or closed loop (MPC).
+"""Controllers that execute a plan in a world: open loop, or closed loop (the MPC, or the
+sustained push of ``push.py``, which ignores the plan).
 
 Every controller implements ``base.Controller``; ``make_controller`` builds one by name.
 """
 
 from drake_cito.control.base import Controller
 
-CONTROLLERS = ("open-loop", "mpc")
+CONTROLLERS = ("open-loop", "mpc", "push")
 
 
 def make_controller(name: str, *, task, settings, planner_engine: str = "mujoco",
@@ -21,6 +22,10 @@ def make_controller(name: str, *, task, settings, planner_engine: str = "mujoco"
 
         return PredictiveSampling(task=task, settings=settings, planner_engine=planner_engine,
                                   seed=seed)
+    if name == "push":
+        from drake_cito.control.push import PushController
+
+        return PushController()
     raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
 
 

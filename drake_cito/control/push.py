@@ -303,20 +303,3 @@ class PushController(Controller):
         null = np.eye(7) - J.T @ Jbar.T
         u += null @ (KQ * (self.q0 - q) - DQ * v)
         return np.clip(u, -self.limits, self.limits)
-
-
-def contact_share(*, p_WO: np.ndarray, touching: np.ndarray) -> float:
-    """The fraction of the cube's travel during which the arm touches it.
-
-    p_WO: (K + 1, 3) m, the cube's centre at the start and after each of K steps;
-    touching: (K,) bool, whether a robot geometry touches the cube at the end of
-    step k. The travel is the path length sum_k |p_k+1 - p_k|; 0 if it never moved.
-    """
-    p = np.asarray(p_WO, dtype=float)
-    touching = np.asarray(touching, dtype=bool)
-    if p.ndim != 2 or p.shape[1] != 3 or touching.shape != (p.shape[0] - 1,):
-        raise ValueError(f"p_WO must be (K + 1, 3) and touching (K,), got {p.shape} and "
-                         f"{touching.shape}")
-    steps = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    total = steps.sum()
-    return float(steps[touching].sum() / total) if total > 0 else 0.0

@@ -199,12 +199,21 @@ def make_world(name: str, *, task, settings, sample: Sample):
     raise ValueError(f"engine must be one of {', '.join(WORLDS)}, got {name!r}")
 
 
-def contact_share(x: np.ndarray, touching: np.ndarray) -> float:
-    """The fraction of the cube's travel (path length of its centre, x (K+1, 27)) made in
-    the steps during which the arm touched it (touching (K,)); 0 if it never moved."""
-    steps = np.linalg.norm(np.diff(x[:, 11:14], axis=0), axis=1)
-    total = float(steps.sum())
-    return float(steps[touching].sum() / total) if total > 1e-9 else 0.0
+def contact_share(*, p_WO: np.ndarray, touching: np.ndarray) -> float:
+    """The fraction of the cube's travel during which the arm touches it.
+
+    p_WO: (K + 1, 3) m, the cube's centre at the start and after each of K steps;
+    touching: (K,) bool, whether a robot geometry touches the cube in the state step k
+    starts from (the world executors' and the replays' convention). The travel is the path length sum_k |p_k+1 - p_k|; 0 if it never moved.
+    """
+    p = np.asarray(p_WO, dtype=float)
+    touching = np.asarray(touching, dtype=bool)
+    if p.ndim != 2 or p.shape[1] != 3 or touching.shape != (p.shape[0] - 1,):
+        raise ValueError(f"p_WO must be (K + 1, 3) and touching (K,), got {p.shape} and "
+                         f"{touching.shape}")
+    steps = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    total = steps.sum()
+    return float(steps[touching].sum() / total) if total > 0 else 0.0
 
 
 def summarize(run: dict, *, task) -> dict:
@@ -228,7 +237,7 @@ def summarize(run: dict, *, task) -> dict:
                    success=bool(err <= task.success_tolerance_m
                                 and ori <= task.orientation_tolerance_rad),
                    final_object_position_W=[float(v) for v in p],
-                   contact_share=contact_share(x, run["touching"]))
+                   contact_share=contact_share(p_WO=x[:, 11:14], touching=run["touching"]))
     times = run.get("stats", {}).get("planning_time_s")
     if times:
         out["planning_time_median_s"] = float(np.median(times))
