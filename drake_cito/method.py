@@ -118,9 +118,9 @@ def _physical(ctx: StageContext, out: MethodOutcome, plan: Plan) -> None:
             if out.interrupted:
                 break
             continue
-        # The starts are compared on the robust yardstick: both engines, each by its
-        # tolerances (PhysicalSettings.robust_cost; one rollout each). An interrupted
-        # stage's plan is assessed too: it may be the best so far.
+        # The starts are compared on the robust yardstick: both engines, each cost
+        # weighed by its engine's tolerances (stages/objective.py; one rollout each). An
+        # interrupted stage's plan is assessed too: it may be the best so far.
         score = assess(start_plan, ctx)
         record.assessment = score
         ctx.say(f"[{name}] in both engines: " + ", ".join(
