@@ -22,8 +22,7 @@ from drake_cito.settings import (
 )
 from drake_cito.task import Task
 
-TINY_SEARCH = {"samples": 4, "elites": 2, "iterations": 12, "stall_iterations": 0,
-               "update": "elitist"}
+TINY_SEARCH = {"samples": 4, "iterations": 12, "stall_iterations": 0}
 _FLOW = "{" + ", ".join(f"{k}: {v}" for k, v in TINY_SEARCH.items()) + "}"
 TINY_YAML = f"""workers: 1
 solver:
