@@ -217,3 +217,78 @@ def _diverged(engine, N, K, derivatives, nz, xs, phi_sim, gamma_sim) -> Rollout:
         out.dphi, out.dgamma, out.dv_WE = nan(N, nz), nan(N, nz), nan(N, 3, nz)
         out.dp_WO, out.drpy_WO = nan(3, nz), nan(3, nz)
     return out
+
+
+@dataclass
+class ControlStepLinearization:
+    """The Jacobians of each control step's map x_l -> x_{l+1}, in the engine's tangent
+    coordinates (size ndx), and the costs' inputs at each control step's end.
+
+    A (N, ndx, ndx) = dx_{l+1}/dx_l; B (N, ndx, nw) = dx_{l+1}/d(u_l, p_l), nw = 7
+    (+1 if the model has a parameter; columns per N m, then per unit of p);
+    observations: N Observations of x_{l+1} with their Jacobians (ndx columns);
+    dgamma_dphi (N,) [N/m], dgamma_dp (N,): the contact model's partial derivatives of
+    gamma_l = Gamma(phi_l, p_l) at each control step's end.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    observations: list
+    dgamma_dphi: np.ndarray
+    dgamma_dp: np.ndarray
+
+
+def linearize_control_steps(engine: Engine, contact: ContactModel, states: np.ndarray,
+                            u: np.ndarray, p: np.ndarray | None = None, *,
+                            steps_per_control: int, pool=None) -> ControlStepLinearization:
+    """Chains the simulation steps' Jacobians into per-control-step ones.
+
+    states: (K+1, nx) the engine states of a forward pass (K = N steps_per_control)
+    under u (N, 7) [N m] and p (N,) (as for ``rollout``); each simulation step is
+    linearised at its state, M_k = A_k + G_k dGamma/dphi phi_x,k, and then
+    A_l = M_{k_l + m - 1} ... M_{k_l}, B_l the same chain of [B_k, G_k dGamma/dp].
+    pool: a RolloutPool that linearises the steps in parallel (as in ``rollout``).
+    """
+    u = np.asarray(u, dtype=float)
+    N, m = u.shape[0], int(steps_per_control)
+    K = N * m
+    states = np.asarray(states, dtype=float)
+    if states.shape[0] != K + 1:
+        raise ValueError(f"states must have {K + 1} rows (N steps_per_control + 1), "
+                         f"got {states.shape[0]}")
+    p = np.asarray(p, dtype=float) if contact.has_parameter else np.zeros(N)
+    nw = 7 + (1 if contact.has_parameter else 0)
+    ndx = engine.ndx
+    ends = [states[k + 1] if (k + 1) % m == 0 else None for k in range(K)]
+    u_rep, p_rep = np.repeat(u, m, axis=0), np.repeat(p, m)
+    if pool is not None:
+        lins = pool.linearize(engine.name, contact, states[:-1], u_rep, p_rep, ends=ends,
+                              local=engine)
+    else:
+        engine.reset()
+        lins = []
+        for k in range(K):
+            res = engine.step(states[k], u_rep[k], lambda ph, _p=p_rep[k]:
+                              contact.gamma(ph, _p)[0], derivatives=True)
+            res.observation = None if ends[k] is None else engine.observe(
+                ends[k], derivatives=True)
+            lins.append(res)
+    A = np.empty((N, ndx, ndx))
+    B = np.empty((N, ndx, nw))
+    observations, dg_dphi, dg_dp = [], np.empty(N), np.empty(N)
+    for l in range(N):
+        Al, Bl = np.eye(ndx), np.zeros((ndx, nw))
+        for k in range(l * m, (l + 1) * m):
+            res = lins[k]
+            _, gphi, gp = contact.gamma(res.phi, p[l])
+            M = res.A + np.outer(res.G, gphi * res.phi_x)
+            Al, Bl = M @ Al, M @ Bl
+            Bl[:, :7] += res.B
+            if contact.has_parameter:
+                Bl[:, 7] += res.G * gp
+        A[l], B[l] = Al, Bl
+        obs = lins[(l + 1) * m - 1].observation
+        observations.append(obs)
+        _, dg_dphi[l], dg_dp[l] = contact.gamma(obs.phi, p[l])
+    return ControlStepLinearization(A=A, B=B, observations=observations,
+                                    dgamma_dphi=dg_dphi, dgamma_dp=dg_dp)

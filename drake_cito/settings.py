@@ -13,16 +13,26 @@ from pathlib import Path
 from drake_cito.yaml_io import load_dataclass
 
 ENGINES = ("drake", "mujoco")
-SOLVERS = ("snopt", "ipopt")
+SOLVERS = ("snopt", "ipopt", "ddp")
+
+
+@dataclass
+class DdpSettings:
+    """Options of the DDP solver (``solvers/ddp.py``; SCM and VSCM only)."""
+
+    # Stop once an iteration lowers the cost by less than this fraction of it
+    # (dimensionless).
+    cost_tolerance: float = 1e-3
 
 
 @dataclass
 class SolverSettings:
     """Options of the nonlinear program solver."""
 
-    # "snopt" (the paper's) or "ipopt".
+    # "snopt" (the paper's), "ipopt" or "ddp" (box-constrained DDP; not for CCCM).
     solver: str = "snopt"
-    # Major (SQP) iteration limit for SNOPT; iteration limit for Ipopt.
+    # Major (SQP) iteration limit for SNOPT; iteration limit for Ipopt; backward passes
+    # for DDP.
     max_iterations: int = 150
     # SNOPT major optimality tolerance / Ipopt tol (dimensionless).
     optimality_tolerance: float = 1e-4
@@ -51,6 +61,8 @@ class SolverSettings:
     # cost non-smooth; SNOPT otherwise grinds on long after the push is found.
     stall_evaluations: int = 40
     stall_tolerance: float = 1e-2
+    # Options of solver "ddp".
+    ddp: DdpSettings = field(default_factory=DdpSettings)
 
 
 @dataclass
@@ -277,6 +289,8 @@ def validate_settings(settings: Settings) -> Settings:
     check_number("solver.feasibility_tolerance", cfg.feasibility_tolerance, lo=0, lo_open=True)
     check_number("solver.time_limit_s", cfg.time_limit_s, lo=0)
     check_number("solver.stall_tolerance", cfg.stall_tolerance, lo=0)
+    check_number("solver.ddp.cost_tolerance", cfg.ddp.cost_tolerance, lo=0, hi=1,
+                 lo_open=True, hi_open=True)
     check_number("solver.snopt_linesearch_tolerance", cfg.snopt_linesearch_tolerance, lo=0,
                  hi=1, lo_open=True, hi_open=True)
     ph = settings.physical

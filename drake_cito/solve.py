@@ -50,6 +50,10 @@ class Solution:
     solve_time_s: float  # wall-clock of the solve [s]
     iterations: int      # major iterations (SNOPT) or iterations (Ipopt); -1 if unknown
     evaluation: Evaluation
+    # Rollouts with derivatives, and plain ones: SNOPT's and Ipopt's evaluations are all
+    # derivative passes (None: as many as the evaluations); DDP's line searches are plain.
+    derivative_passes: int | None = None
+    plain_rollouts: int = 0
 
     @property
     def cost(self) -> float:
@@ -57,9 +61,12 @@ class Solution:
 
 
 def make_solver(name: str):
-    """The solver called name; ValueError naming the other one if it is unavailable."""
+    """The solver called name; ValueError naming the other one if it is unavailable.
+    None for ddp (ours, ``solvers/``)."""
+    if name == "ddp":
+        return None
     if name not in ("snopt", "ipopt"):
-        raise ValueError(f"solver must be snopt or ipopt, got {name!r}")
+        raise ValueError(f"solver must be snopt, ipopt or ddp, got {name!r}")
     solver = SnoptSolver() if name == "snopt" else IpoptSolver()
     if not (solver.available() and solver.enabled()):
         other = "ipopt" if name == "snopt" else "snopt"
@@ -140,6 +147,9 @@ def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
     (SolverSettings.stall_*) or on Ctrl-C (status "interrupted").
     """
     cfg = problem.settings.solver
+    if cfg.solver == "ddp":
+        from drake_cito.solvers.program_ddp import solve_ddp
+        return solve_ddp(problem, log_file=log_file)
     solver = make_solver(cfg.solver)
     # The solver writes its print file as it goes: into a temporary name beside the
     # log, renamed into place at the end, so log_file is never half-written.

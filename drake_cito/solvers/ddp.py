@@ -1,0 +1,293 @@
+"""Box-constrained differential dynamic programming (iLQR with Gauss-Newton costs).
+
+The algorithm of Tassa, Mansard and Todorov, "Control-limited differential dynamic
+programming" (ICRA 2014), for a problem of N control steps
+
+    x_{l+1} = f(x_l, w_l),   J = sum_l c_l(x_{l+1}, w_l) + c_f(x_N),   lo <= w_l <= hi,
+
+where the running cost of step l reads the state that step ends in. The caller gives
+the problem through two functions (``DdpProblem``): a forward pass under a policy
+(a plain rollout) and a linearisation of a trajectory (the control-step Jacobians
+A_l, B_l and the cost's derivatives). Nothing here knows about engines or contact.
+
+Each iteration: one linearisation; a backward pass whose Q_ww solve is the box-QP of
+the paper (projected Newton: the clamped controls get no feedback); a line search on
+plain rollouts over step sizes 1, 1/2, ..., accepting the first whose actual decrease
+is at least ARMIJO times the predicted one; the regularization mu (added to Q_ww)
+follows the paper's schedule. Controls are used as the caller scales them: give
+bounds of order one so that mu means the same for every control.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+#: Step sizes of the line search, tried in order.
+STEP_SIZES = tuple(0.5 ** i for i in range(10))
+#: Accept a step when (actual decrease) / (predicted decrease) exceeds this.
+ARMIJO = 1e-4
+#: The regularization schedule (Tassa 2014, section II-F): factor, smallest, largest, start.
+MU_FACTOR, MU_MIN, MU_MAX, MU_START = 2.0, 1e-6, 1e10, 1e-3
+
+
+@dataclass
+class Trajectory:
+    """A forward pass: states xs (N+1, nx) in the caller's coordinates, controls
+    w (N, nw), its cost (inf or NaN if it diverged) and whatever the caller needs
+    again to linearise it (data)."""
+
+    xs: np.ndarray
+    w: np.ndarray
+    cost: float
+    data: object = None
+
+
+@dataclass
+class Linearization:
+    """Derivatives along a trajectory, in tangent coordinates of size ndx.
+
+    A (N, ndx, ndx) = dx_{l+1}/dx_l; B (N, ndx, nw) = dx_{l+1}/dw_l; the running cost
+    c_l(y = x_{l+1}, w_l): cy (N, ndx), cw (N, nw), cyy (N, ndx, ndx), cyw (N, ndx, nw),
+    cww (N, nw, nw); the final cost: cx (ndx,), cxx (ndx, ndx).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    cy: np.ndarray
+    cw: np.ndarray
+    cyy: np.ndarray
+    cyw: np.ndarray
+    cww: np.ndarray
+    cx: np.ndarray
+    cxx: np.ndarray
+
+
+@dataclass
+class DdpProblem:
+    """What the solver calls.
+
+    forward(policy) -> Trajectory: simulates from the fixed start with
+      w_l = policy(l, x_l) (a plain rollout, no derivatives);
+    linearize(trajectory) -> Linearization: one derivative pass;
+    difference(x, x_ref) -> (ndx,): x - x_ref in tangent coordinates;
+    lo, hi (nw,): the control bounds.
+    """
+
+    forward: Callable
+    linearize: Callable
+    difference: Callable
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+@dataclass
+class DdpResult:
+    """The outcome: the last accepted trajectory and how the iterations ended.
+
+    status: "converged" (the relative decrease of an iteration fell below the
+    tolerance), "stalled" (no step decreased the cost at the largest regularization),
+    "iteration_limit", "time_limit", "interrupted" or "numerical_error" (the start
+    diverged). history: (rollouts so far, elapsed s, cost) per accepted iterate.
+    """
+
+    trajectory: Trajectory
+    status: str
+    iterations: int = 0
+    derivative_passes: int = 0
+    rollouts: int = 0
+    time_s: float = 0.0
+    history: list = field(default_factory=list)
+    # (iteration, mu, accepted step size or 0, cost after, predicted decrease at step 1)
+    log: list = field(default_factory=list)
+
+
+def box_qp(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+           x0: np.ndarray | None = None, *, iterations: int = 50, tol: float = 1e-9):
+    """min 0.5 x'Hx + g'x subject to lo <= x <= hi, by projected Newton (Tassa 2014,
+    Algorithm 3). H (n, n) symmetric positive definite.
+
+    Returns (x (n,), free (n,) bool: the controls not clamped at the solution,
+    L: the Cholesky factor of H on the free set, or None if H is not positive definite
+    there).
+    """
+    n = len(g)
+    x = np.clip(np.zeros(n) if x0 is None else np.asarray(x0, dtype=float), lo, hi)
+    free = np.ones(n, dtype=bool)
+    L = None
+    value = 0.5 * x @ H @ x + g @ x
+    for _ in range(iterations):
+        grad = g + H @ x
+        clamped = ((x <= lo) & (grad > 0)) | ((x >= hi) & (grad < 0))
+        free = ~clamped
+        if not free.any():
+            return x, free, np.zeros((0, 0))
+        try:
+            L = np.linalg.cholesky(H[np.ix_(free, free)])
+        except np.linalg.LinAlgError:
+            return x, free, None
+        # Newton step on the free set, the clamped ones held.
+        step = np.zeros(n)
+        rhs = grad[free]
+        step[free] = -np.linalg.solve(L.T, np.linalg.solve(L, rhs))
+        if np.linalg.norm(step[free]) < tol * max(1.0, np.linalg.norm(x)):
+            break
+        # Armijo search along the projected step.
+        expected = grad @ step
+        t = 1.0
+        while t > 1e-10:
+            xn = np.clip(x + t * step, lo, hi)
+            vn = 0.5 * xn @ H @ xn + g @ xn
+            if vn - value <= 0.1 * expected * t or vn < value - 1e-300:
+                break
+            t *= 0.5
+        else:
+            break
+        if value - vn < tol * max(1.0, abs(value)):
+            x, value = xn, vn
+            break
+        x, value = xn, vn
+    grad = g + H @ x
+    free = ~(((x <= lo) & (grad > 0)) | ((x >= hi) & (grad < 0)))
+    try:
+        L = np.linalg.cholesky(H[np.ix_(free, free)]) if free.any() else np.zeros((0, 0))
+    except np.linalg.LinAlgError:
+        L = None
+    return x, free, L
+
+
+def backward_pass(lin: Linearization, w: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  mu: float, k_prev: np.ndarray | None = None):
+    """Feedforward k (N, nw), gains K (N, nw, ndx) and the predicted decrease terms
+    (dV1, dV2) with J(alpha) - J ~ alpha dV1 + alpha^2 dV2; None if Q_ww + mu I is
+    not positive definite on a free set (the caller raises mu)."""
+    N, ndx, nw = lin.B.shape
+    k = np.zeros((N, nw))
+    K = np.zeros((N, nw, ndx))
+    Vx, Vxx = lin.cx.copy(), lin.cxx.copy()
+    dV1 = dV2 = 0.0
+    for l in range(N - 1, -1, -1):
+        A, B = lin.A[l], lin.B[l]
+        Vy = Vx + lin.cy[l]
+        Vyy = Vxx + lin.cyy[l]
+        Qx = A.T @ Vy
+        Qw = B.T @ Vy + lin.cw[l]
+        VB = Vyy @ B
+        Qxx = A.T @ Vyy @ A
+        Qww = B.T @ VB + B.T @ lin.cyw[l] + lin.cyw[l].T @ B + lin.cww[l]
+        Qwx = VB.T @ A + lin.cyw[l].T @ A
+        Qww = 0.5 * (Qww + Qww.T)
+        H = Qww + mu * np.eye(nw)
+        kl, free, L = box_qp(H, Qw, lo - w[l], hi - w[l],
+                             None if k_prev is None else k_prev[l])
+        if L is None:
+            return None
+        if free.any():
+            Kf = -np.linalg.solve(L.T, np.linalg.solve(L, Qwx[free]))
+            K[l][free] = Kf
+        k[l] = kl
+        Kl = K[l]
+        dV1 += kl @ Qw
+        dV2 += 0.5 * kl @ Qww @ kl
+        Vx = Qx + Kl.T @ Qww @ kl + Kl.T @ Qw + Qwx.T @ kl
+        Vxx = Qxx + Kl.T @ Qww @ Kl + Kl.T @ Qwx + Qwx.T @ Kl
+        Vxx = 0.5 * (Vxx + Vxx.T)
+    return k, K, dV1, dV2
+
+
+def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
+          cost_tolerance: float, time_limit_s: float = 0.0, progress=None) -> DdpResult:
+    """Runs DDP from the controls w0 (N, nw) (clipped into the bounds).
+
+    max_iterations: backward passes at most; cost_tolerance: stop ("converged") once an
+    accepted step lowers the cost by less than this fraction of it; time_limit_s: stop
+    after this wall-clock [s] (0: none); progress(rollouts, elapsed_s, cost, best_cost)
+    is called after every rollout. Ctrl-C ends it with status "interrupted" and the
+    last accepted trajectory.
+    """
+    t0 = time.perf_counter()
+    lo, hi = np.asarray(problem.lo, float), np.asarray(problem.hi, float)
+    out = DdpResult(trajectory=None, status="numerical_error")
+
+    def forward(policy):
+        traj = problem.forward(policy)
+        out.rollouts += 1
+        best = out.trajectory.cost if out.trajectory is not None else traj.cost
+        if progress is not None:
+            progress(out.rollouts, time.perf_counter() - t0, traj.cost, min(best, traj.cost))
+        return traj
+
+    w0 = np.clip(np.asarray(w0, dtype=float), lo, hi)
+    traj = forward(lambda l, x: w0[l])
+    if not np.isfinite(traj.cost):
+        out.time_s = time.perf_counter() - t0
+        return out
+    out.trajectory = traj
+    out.history.append((out.rollouts, time.perf_counter() - t0, traj.cost))
+    mu, factor = MU_START, 1.0
+    k = None
+    lin = None
+    out.status = "iteration_limit"
+    try:
+        while out.iterations < max_iterations:
+            if time_limit_s > 0 and time.perf_counter() - t0 > time_limit_s:
+                out.status = "time_limit"
+                break
+            if lin is None:
+                lin = problem.linearize(traj)
+                out.derivative_passes += 1
+            out.iterations += 1
+            bp = backward_pass(lin, traj.w, lo, hi, mu, k)
+            if bp is None:  # not positive definite: more regularization, same point
+                out.log.append((out.iterations, mu, 0.0, traj.cost, float("nan")))
+                mu, factor = _increase(mu, factor)
+                if mu > MU_MAX:
+                    out.status = "stalled"
+                    break
+                continue
+            k, K, dV1, dV2 = bp
+            import os
+            K = K * float(os.environ.get("DDP_KFAC", "1"))
+            accepted = None
+            for alpha in STEP_SIZES:
+                w_ref, xs_ref = traj.w, traj.xs
+
+                def policy(l, x, _a=alpha):
+                    return np.clip(w_ref[l] + _a * k[l] + K[l] @ problem.difference(
+                        x, xs_ref[l]), lo, hi)
+
+                cand = forward(policy)
+                predicted = -(alpha * dV1 + alpha ** 2 * dV2)
+                if np.isfinite(cand.cost) and cand.cost < traj.cost and (
+                        predicted <= 0 or (traj.cost - cand.cost) > ARMIJO * predicted):
+                    accepted = cand
+                    break
+            out.log.append((out.iterations, mu, alpha if accepted is not None else 0.0,
+                            (accepted or traj).cost, -(dV1 + dV2)))
+            if accepted is None:
+                mu, factor = _increase(mu, factor)
+                if mu > MU_MAX:
+                    out.status = "stalled"
+                    break
+                continue
+            decrease = traj.cost - accepted.cost
+            traj, lin = accepted, None
+            out.trajectory = traj
+            out.history.append((out.rollouts, time.perf_counter() - t0, traj.cost))
+            factor = min(factor / MU_FACTOR, 1.0 / MU_FACTOR)
+            mu = mu * factor if mu * factor > MU_MIN else MU_MIN
+            if decrease < cost_tolerance * abs(traj.cost):
+                out.status = "converged"
+                break
+    except KeyboardInterrupt:
+        out.status = "interrupted"
+    out.time_s = time.perf_counter() - t0
+    return out
+
+
+def _increase(mu: float, factor: float) -> tuple[float, float]:
+    factor = max(MU_FACTOR, factor * MU_FACTOR)
+    return max(MU_MIN, mu * factor), factor
