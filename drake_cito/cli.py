@@ -110,7 +110,7 @@ def cmd_zero_torque(args) -> int:
     return 0
 
 
-def _solver_overrides(args, settings):
+def _solver_overrides(args, settings, contact_models=()):
     import dataclasses
 
     solver = settings.solver
@@ -129,6 +129,10 @@ def _solver_overrides(args, settings):
             settings.physical, robust=args.robust))
     settings = validate_settings(settings)
     make_solver(settings.solver.solver)  # fails early, naming the other solver
+    from drake_cito.solve import check_solver_takes
+
+    for model in contact_models:  # and a solver that cannot take a model's program
+        check_solver_takes(settings.solver.solver, model)
     return settings
 
 
@@ -136,7 +140,7 @@ def cmd_solve(args) -> int:
     from drake_cito.run import run
 
     task, settings = _load_checked(args)  # rejects a q0 in collision before the solve
-    settings = _solver_overrides(args, settings)
+    settings = _solver_overrides(args, settings, (task.contact_model,))
     res = run(task=task, settings=settings, engine=args.engine, output=args.output,
               method=args.method)
     print(f"{task.contact_model} beta={task.beta:g} on {args.engine}, {args.method} method: "
@@ -191,7 +195,7 @@ def cmd_sweep(args) -> int:
     from drake_cito.sweep import grid, sweep
 
     task, settings = _load_checked(args)
-    settings = _solver_overrides(args, settings)
+    settings = _solver_overrides(args, settings, (task.contact_model,))
     tasks = grid(task, betas=args.betas or [task.beta],
                  goal_offsets=args.goal_offsets or [tuple(task.goal_offset_m)])
     from drake_cito.describe import describe
@@ -209,7 +213,7 @@ def cmd_reproduce(args) -> int:
     from drake_cito.reproduce import reproduce
 
     task, settings = _load_checked(args)
-    settings = _solver_overrides(args, settings)
+    settings = _solver_overrides(args, settings, ("cccm",))  # reproduce solves all three
     reproduce(engine=args.engine, output=args.output, settings=settings, task=task,
               workers=args.workers, scheduler=args.scheduler)
     print((Path(args.output) / "table.md").read_text())
@@ -263,6 +267,8 @@ def cmd_report(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from drake_cito.settings import SOLVERS
+
     parser = _Parser(prog="drake-cito", description=__doc__,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -278,7 +284,7 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=helptext)
         _common(p)
         p.add_argument("--engine", choices=("drake", "mujoco"), default="drake")
-        p.add_argument("--solver", choices=("snopt", "ipopt"), default=None)
+        p.add_argument("--solver", choices=SOLVERS, default=None)
         p.add_argument("--max-iterations", type=int, default=None)
         p.add_argument("--output", required=True, help="result directory")
         if name == "reproduce":
@@ -300,7 +306,7 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="X,Y", help="goal offsets of the cube in the table plane [m]")
     p.add_argument("--engine", choices=("drake", "mujoco"), default="mujoco")
     p.add_argument("--method", choices=("physical", "paper"), default="physical")
-    p.add_argument("--solver", choices=("snopt", "ipopt"), default=None)
+    p.add_argument("--solver", choices=SOLVERS, default=None)
     p.add_argument("--max-iterations", type=int, default=None)
     p.add_argument("--scheduler", default="local",
                    help="local (a LocalCluster on this machine) or a Dask scheduler address")

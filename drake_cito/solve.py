@@ -75,6 +75,14 @@ def make_solver(name: str):
     return solver
 
 
+def check_solver_takes(solver: str, contact_model: str) -> None:
+    """ValueError if the solver cannot take the contact model's program: DDP has box
+    constraints only, CCCM's complementarity constraints need SNOPT or Ipopt."""
+    if solver == "ddp" and contact_model == "cccm":
+        raise ValueError("solver ddp does not take contact model cccm (its complementarity "
+                         "constraints); use --solver snopt or ipopt")
+
+
 def _options(problem: Problem, solver, log_file: Path | None) -> SolverOptions:
     cfg = problem.settings.solver
     options = SolverOptions()

@@ -6,11 +6,13 @@ derivatives / solver, the optimizer's position error and the execution error.
 --method physical: VSCM at beta = 5, 6, 7 per engine with the physical method: the
 total time and each stage's, and the execution errors in both engines.
 --settings FILE compares an option (default: the defaults).
-Prints the median total and solve times per engine (the solve: the discovery
-program's SNOPT or Ipopt solve, without building the engines, the later stages, the
-replays and writing the results) and the Drake / MuJoCo ratio of the totals; --json
-FILE writes {method: {engine: {"median_s": ..., "median_solve_s": ..., "cases":
-[...]}}} (merged into FILE if it holds the other method already).
+--solvers snopt ddp solves each case with each solver in turn (DDP takes no CCCM:
+with it, SCM and VSCM only). Prints the median total and solve times per engine and
+solver (the solve: the discovery program's solve, without building the engines, the
+later stages, the replays and writing the results), the Drake / MuJoCo ratio of the
+totals and each solver's median solve time over the first's; --json FILE writes
+{method: {engine: {solver: {"median_s": ..., "median_solve_s": ..., "cases": [...]}}}}
+(merged into FILE if it holds the other method already).
 """
 
 import drake_cito  # noqa: F401, I001  (first: it limits BLAS threads before numpy loads)
@@ -25,7 +27,7 @@ from pathlib import Path
 from drake_cito.reproduce import BETAS, MODELS, tables
 from drake_cito.result import write_text
 from drake_cito.run import run
-from drake_cito.settings import load_settings
+from drake_cito.settings import SOLVERS, load_settings
 from drake_cito.task import Task
 
 
@@ -44,6 +46,9 @@ def _case_row(r: dict) -> dict:
         "total_time_s": r["total_time_s"], "solve_time_s": r["solve_time_s"],
         "stage_time_s": _stage_times(r["stages"]),
         "evaluations": r["evaluations"], "ms_per_evaluation": r["ms_per_evaluation"],
+        "iterations": r["iterations"], "derivative_passes": r["derivative_passes"],
+        "plain_rollouts": r["plain_rollouts"], "cost": r["cost"],
+        "solver_status": r["solver_status"], "paper_success": r["paper_success"],
         "time_share": r["time_share"], "position_error_m": r["position_error_m"],
         "task_success": r["task_success"],
         "execution_error_m": {e: v["execution_error_m"] for e, v in ex.items()},
@@ -59,55 +64,82 @@ def main():
     parser.add_argument("--method", choices=("paper", "physical"), default="paper")
     parser.add_argument("--engines", nargs="+", default=["mujoco", "drake"])
     parser.add_argument("--betas", nargs="+", type=float, default=list(BETAS))
+    parser.add_argument("--solver", choices=SOLVERS, default=None,
+                        help="the solver (default: the settings')")
+    parser.add_argument("--solvers", nargs="+", choices=SOLVERS, default=None,
+                        help="several solvers side by side, each case solved by each in turn")
     parser.add_argument("--output", default=None, help="keep the results here")
     parser.add_argument("--json", default=None, help="write the figures to this JSON file")
     parser.add_argument("--settings", default=None,
                         help="a settings YAML file (as for drake-cito --settings)")
     args = parser.parse_args()
     settings = load_settings(args.settings)
+    solvers = args.solvers or [args.solver or settings.solver.solver]
     out = Path(args.output or tempfile.mkdtemp(prefix="bench_solve_"))
     models = MODELS if args.method == "paper" else ("vscm",)
+    if "ddp" in solvers:  # DDP takes no CCCM: the same cases for every solver
+        models = tuple(m for m in models if m != "cccm")
     report = {}
     for engine in args.engines:
-        res = {}
+        res = {s: {} for s in solvers}
         for beta in args.betas:
             for model in models:
                 task = dataclasses.replace(Task(), beta=beta, contact_model=model)
-                res[(model, beta)] = run(task=task, settings=settings, engine=engine,
-                                         output=out / engine / f"{model}_beta{beta:g}",
-                                         method=args.method, progress=False)
-        print(f"\n{engine}, {args.method} method: case, total s, stages s, evaluations, "
-              "ms/eval, sim/deriv/solver %, optimizer error m, execution error m "
-              "(drake, mujoco), orientation rad (drake, mujoco), first contact s")
-        for (model, beta), r in res.items():
-            row = _case_row(r)
-            sh = r["time_share"]
-            ex, ori = row["execution_error_m"], row["execution_orientation_error_rad"]
-            stages = " ".join(f"{n}={t:.1f}" for n, t in row["stage_time_s"].items())
-            print(f"  {model} beta={beta:g}: {r['total_time_s']:6.1f} [{stages}] "
-                  f"{r['evaluations']:4d} {r['ms_per_evaluation']:6.1f} "
-                  f"{100 * sh['simulation']:4.0f}/{100 * sh['derivatives']:3.0f}/"
-                  f"{100 * sh['solver_and_python']:3.0f}  {r['position_error_m']:.4f}  "
-                  f"{ex['drake']:.4f} {ex['mujoco']:.4f}  {ori['drake']:.3f} {ori['mujoco']:.3f}"
-                  f"  {row['first_contact_time_s']}")
-        if args.method == "paper" and set(args.betas) == set(BETAS):
-            md, table_csv = tables(res, engine)
-            write_text(out / engine / "table.md", md)
-            write_text(out / engine / "table.csv", table_csv)
-        median = statistics.median(r["total_time_s"] for r in res.values())
-        median_solve = statistics.median(r["solve_time_s"] for r in res.values())
-        report[engine] = {"median_s": median, "median_solve_s": median_solve,
-                          "cases": [_case_row(r) for r in res.values()]}
-        print(f"  median total time: {median:.1f} s; median solve time: {median_solve:.1f} s")
-    if {"drake", "mujoco"} <= set(report):
-        print(f"\nmedian time Drake / MuJoCo: "
-              f"{report['drake']['median_s'] / report['mujoco']['median_s']:.2f}")
+                for solver in solvers:  # interleaved: a change of load hits each alike
+                    cfg = dataclasses.replace(settings, solver=dataclasses.replace(
+                        settings.solver, solver=solver))
+                    res[solver][(model, beta)] = run(
+                        task=task, settings=cfg, engine=engine, method=args.method,
+                        output=out / engine / solver / f"{model}_beta{beta:g}",
+                        progress=False)
+        report[engine] = {}
+        for solver in solvers:
+            report[engine][solver] = _summary(res[solver], engine, solver, args, out)
+    for solver in solvers:
+        if {"drake", "mujoco"} <= set(report):
+            d, m = report["drake"][solver], report["mujoco"][solver]
+            print(f"\n{solver}: median time Drake / MuJoCo: {d['median_s'] / m['median_s']:.2f}")
+    for engine, by_solver in report.items():
+        first = by_solver[solvers[0]]["median_solve_s"]
+        for solver in solvers[1:]:
+            print(f"{engine}: median solve time {solver} / {solvers[0]}: "
+                  f"{by_solver[solver]['median_solve_s'] / first:.2f}")
     if args.json:
         path = Path(args.json)
         data = json.loads(path.read_text()) if path.is_file() else {}
         data[args.method] = report
         write_text(path, json.dumps(data, indent=2) + "\n")
     print(f"results in {out}")
+
+
+def _summary(res: dict, engine: str, solver: str, args, out: Path) -> dict:
+    """Prints one engine's and solver's cases; their medians and rows."""
+    print(f"\n{engine}, {solver}, {args.method} method: case, total s, stages s, evaluations, "
+          "derivative passes, plain rollouts, ms/eval, sim/deriv/solver %, cost, optimizer "
+          "error m, execution error m (drake, mujoco), orientation rad (drake, mujoco), "
+          "first contact s")
+    for (model, beta), r in res.items():
+        row = _case_row(r)
+        sh = r["time_share"]
+        ex, ori = row["execution_error_m"], row["execution_orientation_error_rad"]
+        stages = " ".join(f"{n}={t:.1f}" for n, t in row["stage_time_s"].items())
+        print(f"  {model} beta={beta:g}: {r['total_time_s']:6.1f} [{stages}] "
+              f"{r['evaluations']:4d} {r['derivative_passes']:4d} {r['plain_rollouts']:4d} "
+              f"{r['ms_per_evaluation']:6.1f} "
+              f"{100 * sh['simulation']:4.0f}/{100 * sh['derivatives']:3.0f}/"
+              f"{100 * sh['solver_and_python']:3.0f}  {r['cost']:.5g}  "
+              f"{r['position_error_m']:.4f}  "
+              f"{ex['drake']:.4f} {ex['mujoco']:.4f}  {ori['drake']:.3f} {ori['mujoco']:.3f}"
+              f"  {row['first_contact_time_s']}")
+    if args.method == "paper" and set(args.betas) == set(BETAS) and len(res) == 9:
+        md, table_csv = tables(res, engine)
+        write_text(out / engine / solver / "table.md", md)
+        write_text(out / engine / solver / "table.csv", table_csv)
+    median = statistics.median(r["total_time_s"] for r in res.values())
+    median_solve = statistics.median(r["solve_time_s"] for r in res.values())
+    print(f"  median total time: {median:.1f} s; median solve time: {median_solve:.1f} s")
+    return {"median_s": median, "median_solve_s": median_solve,
+            "cases": [_case_row(r) for r in res.values()]}
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from drake_cito.solvers import ddp
+from drake_cito.task import TORQUE_LIMITS_NM
 
 
 def _lq_problem(seed=0, N=12, n=4, nw=2, bound=0.6):
@@ -97,3 +98,99 @@ def test_ddp_reaches_the_exact_optimum_of_a_box_constrained_lq_problem():
     np.testing.assert_allclose(res.trajectory.w, w_star, atol=1e-5)
     # One derivative pass per accepted iterate; a linear model needs few.
     assert res.derivative_passes <= 10
+
+
+def _program(model, beta=7.0, engine="mujoco", **solver):
+    from drake_cito.engines import make_engine
+    from drake_cito.program import Problem
+    from drake_cito.settings import Settings, SolverSettings
+    from drake_cito.task import Task
+
+    task = Task(beta=beta, contact_model=model)
+    settings = Settings(workers=1, solver=SolverSettings(solver="ddp", **solver))
+    return Problem(task, settings, make_engine(engine, task, settings))
+
+
+@pytest.mark.parametrize("model", ["scm", "vscm"])
+def test_ddp_cost_and_derivatives_are_the_programs(model):
+    """The forward pass' cost is Problem.evaluate's to rounding, and the control-step
+    Jacobians and cost derivatives, chained backwards (the costates), give the program's
+    own gradient (rollout.py's forward sensitivities) to rounding."""
+    from drake_cito.solvers.program_ddp import ProgramDdp
+
+    problem = _program(model)
+    adapter = ProgramDdp(problem)
+    rng = np.random.default_rng(1)
+    u = rng.uniform(-0.3, 0.3, (problem.N, 7)) * adapter.scale[:7]
+    p = rng.uniform(20.0, 90.0, problem.N) if model == "vscm" else None
+    w = adapter.scaled(u, p)
+    traj = adapter.forward(lambda l, x: w[l])
+    ev = problem.evaluate(np.concatenate([u.ravel()] + ([p] if p is not None else [])))
+    assert traj.cost == pytest.approx(ev.cost, rel=1e-12)
+    lin = adapter.linearize(traj)
+    lam, grad = lin.cx, np.zeros_like(w)
+    for l in range(problem.N - 1, -1, -1):
+        vy = lam + lin.cy[l]
+        grad[l] = lin.B[l].T @ vy + lin.cw[l]
+        lam = lin.A[l].T @ vy
+    g = ev.grad[:7 * problem.N].reshape(problem.N, 7)
+    if p is not None:
+        g = np.column_stack([g, ev.grad[7 * problem.N:]])
+    np.testing.assert_allclose(grad, g * adapter.scale, rtol=0,
+                               atol=1e-9 * np.abs(g * adapter.scale).max())
+
+
+def test_ddp_solves_vscm_on_mujoco_to_the_papers_criterion():
+    """VSCM, beta = 7, MuJoCo, from zero torques. SNOPT's plan on this case costs 0.0176
+    (this session, one run, workers = 1: 55 evaluations); DDP's 0.0014 in 10 iterations.
+    The bound below is SNOPT's cost: DDP must not end above it."""
+    from drake_cito.run import PAPER_SUCCESS_POSITION_ERROR_M
+    from drake_cito.solve import SUCCESS_STATUSES, metrics, solve
+
+    problem = _program("vscm")
+    sol = solve(problem)
+    assert sol.solver == "ddp" and sol.status in SUCCESS_STATUSES and sol.success
+    m = metrics(problem, sol.evaluation.rollout)
+    assert m["position_error_m"] < PAPER_SUCCESS_POSITION_ERROR_M
+    assert sol.cost < 0.0176
+    # What it cost: one derivative pass per accepted iterate and the final evaluation;
+    # every plain rollout and the final one in the history.
+    assert 2 <= sol.derivative_passes <= sol.iterations + 1
+    assert problem.stats.evaluations == sol.plain_rollouts + 1 == len(problem.stats.history)
+    costs = [c for (_, _, c, _) in problem.stats.history]
+    assert costs[-1] == pytest.approx(sol.cost, rel=1e-12) and costs[0] > 100 * sol.cost
+    u, k, _ = problem.split(sol.evaluation.x)
+    assert np.all(np.abs(u) <= TORQUE_LIMITS_NM + 1e-12)
+    assert np.all((k >= 0) & (k <= problem.contact.parameter_bounds()[1]))
+
+
+def test_ddp_settings_are_validated(tmp_path):
+    from drake_cito.settings import Settings, SolverSettings, load_settings, validate_settings
+
+    f = tmp_path / "s.yaml"
+    f.write_text("solver:\n  solver: ddp\n  ddp:\n    cost_tolerance: 0.01\n")
+    assert load_settings(f).solver.ddp.cost_tolerance == 0.01
+    for bad in (0.0, 1.0, float("nan")):
+        with pytest.raises(ValueError, match="solver.ddp.cost_tolerance"):
+            validate_settings(Settings(solver=SolverSettings(
+                ddp=dataclasses.replace(SolverSettings().ddp, cost_tolerance=bad))))
+    f.write_text("solver:\n  ddp:\n    tolerance: 0.01\n")
+    with pytest.raises(ValueError, match="tolerance"):
+        load_settings(f)
+
+
+def test_ddp_refuses_cccm(tmp_path):
+    """In one line, exit 2, naming the solvers that take it; and from the library."""
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-m", "drake_cito.cli", "solve", "--contact-model",
+                        "cccm", "--solver", "ddp", "--output", str(tmp_path / "r")],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
+    assert "snopt" in p.stderr and "ipopt" in p.stderr and "Traceback" not in p.stderr
+    assert not (tmp_path / "r").exists()
+    from drake_cito.solve import solve
+
+    with pytest.raises(ValueError, match="cccm"):
+        solve(_program("cccm"))

@@ -12,7 +12,7 @@ A_l, B_l and the cost's derivatives). Nothing here knows about engines or contac
 
 Each iteration: one linearisation; a backward pass whose Q_ww solve is the box-QP of
 the paper (projected Newton: the clamped controls get no feedback); a line search on
-plain rollouts over step sizes 1, 1/2, ..., accepting the first whose actual decrease
+plain rollouts over step sizes 1, 10^-1/2, ..., 10^-3, accepting the first whose decrease
 is at least ARMIJO times the predicted one; the regularization mu (added to Q_ww)
 follows the paper's schedule. Controls are used as the caller scales them: give
 bounds of order one so that mu means the same for every control.
@@ -27,11 +27,19 @@ from typing import Callable
 import numpy as np
 
 #: Step sizes of the line search, tried in order.
-STEP_SIZES = tuple(0.5 ** i for i in range(10))
+#: Step sizes of the line search, tried in order: 1 down to 1e-3 in seven.
+STEP_SIZES = tuple(10 ** (-i / 2) for i in range(7))
 #: Accept a step when (actual decrease) / (predicted decrease) exceeds this.
 ARMIJO = 1e-4
-#: The regularization schedule (Tassa 2014, section II-F): factor, smallest, largest, start.
-MU_FACTOR, MU_MIN, MU_MAX, MU_START = 2.0, 1e-6, 1e10, 1e-3
+#: An accepted step this short (or shorter) raises the regularization as a failed one
+#: does; a full step lowers it. The convergence test spans WINDOW accepted iterations.
+SHORT_STEP, WINDOW = 0.1, 5
+#: The regularization mu added to Q_ww (in the caller's scaled controls): factor,
+#: smallest, largest, start. The start matters on the paper's program: from mu = 1e-3 or
+#: 1 the first full steps fling the arm to its torque limits and DDP ends in a local
+#: minimum 8-10 times SNOPT's cost (MuJoCo, beta = 7); from 100 it ended below SNOPT's
+#: cost in all six SCM and VSCM cases (README, "DDP").
+MU_FACTOR, MU_MIN, MU_MAX, MU_START = 10.0, 1e-6, 1e10, 100.0
 
 
 @dataclass
@@ -249,8 +257,11 @@ def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
                     break
                 continue
             k, K, dV1, dV2 = bp
-            import os
-            K = K * float(os.environ.get("DDP_KFAC", "1"))
+            scale = cost_tolerance * max(abs(traj.cost), 1.0)
+            if mu <= MU_MIN and -(dV1 + dV2) < scale:  # the unregularized model: no gain
+                out.log.append((out.iterations, mu, 0.0, traj.cost, -(dV1 + dV2)))
+                out.status = "converged"
+                break
             accepted = None
             for alpha in STEP_SIZES:
                 w_ref, xs_ref = traj.w, traj.xs
@@ -273,13 +284,19 @@ def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
                     out.status = "stalled"
                     break
                 continue
-            decrease = traj.cost - accepted.cost
             traj, lin = accepted, None
             out.trajectory = traj
             out.history.append((out.rollouts, time.perf_counter() - t0, traj.cost))
-            factor = min(factor / MU_FACTOR, 1.0 / MU_FACTOR)
-            mu = mu * factor if mu * factor > MU_MIN else MU_MIN
-            if decrease < cost_tolerance * abs(traj.cost):
+            # A full step: the model held, trust it more; a short one: less.
+            if alpha == STEP_SIZES[0]:
+                factor = min(factor / MU_FACTOR, 1.0 / MU_FACTOR)
+                mu = mu * factor if mu * factor > MU_MIN else MU_MIN
+            elif alpha <= SHORT_STEP:
+                mu, factor = _increase(mu, factor)
+            # Converged: the last WINDOW accepted iterations together gained less than
+            # the tolerance.
+            past = [c for (_, _, c) in out.history[-WINDOW - 1:]]
+            if len(out.history) > WINDOW and past[0] - past[-1] < scale:
                 out.status = "converged"
                 break
     except KeyboardInterrupt:

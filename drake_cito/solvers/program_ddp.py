@@ -160,11 +160,9 @@ def solve_ddp(problem, *, log_file=None):
     rollouts are problem.stats' evaluations, their costs its history.
     """
     from drake_cito.result import write_text
-    from drake_cito.solve import SUCCESS_STATUSES, Solution
+    from drake_cito.solve import SUCCESS_STATUSES, Solution, check_solver_takes
 
-    if problem.contact.complementarity:
-        raise ValueError(f"solver ddp does not take contact model {problem.contact.name} "
-                         "(complementarity constraints); use --solver snopt or ipopt")
+    check_solver_takes("ddp", problem.contact.name)
     cfg = problem.settings.solver
     t0 = time.perf_counter()
     adapter = ProgramDdp(problem)
