@@ -189,7 +189,7 @@ def solve_ddp(problem, *, log_file=None):
     if log_file is not None:
         write_text(log_file, "\n".join([message, *_log_lines(res)]) + "\n")
     return Solution(solver="ddp", status=status, solver_code=None, solver_message=message,
-                    success=status in SUCCESS_STATUSES and np.isfinite(ev.cost),
+                    success=bool(status in SUCCESS_STATUSES and np.isfinite(ev.cost)),
                     solve_time_s=elapsed, iterations=res.iterations, evaluation=ev,
                     derivative_passes=res.derivative_passes + 1, plain_rollouts=res.rollouts)
 
