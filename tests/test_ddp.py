@@ -140,28 +140,35 @@ def test_ddp_cost_and_derivatives_are_the_programs(model):
                                atol=1e-9 * np.abs(g * adapter.scale).max())
 
 
-def test_ddp_solves_vscm_on_mujoco_to_the_papers_criterion():
-    """VSCM, beta = 7, MuJoCo, from zero torques. SNOPT's plan on this case costs 0.0176
-    (this session, one run, workers = 1: 55 evaluations); DDP's 0.0014 in 10 iterations.
-    The bound below is SNOPT's cost: DDP must not end above it."""
-    from drake_cito.run import PAPER_SUCCESS_POSITION_ERROR_M
-    from drake_cito.solve import SUCCESS_STATUSES, metrics, solve
+def test_ddp_solves_vscm_on_mujoco_to_the_papers_criterion(tmp_path):
+    """VSCM, beta = 7, MuJoCo, from zero torques, through run() as `solve --solver ddp
+    --method paper` does. SNOPT's plan on this case costs 0.0175 (bench_solve, this
+    session: 55 evaluations); DDP's 0.0014 in 10 iterations. The bound below is SNOPT's
+    cost: DDP must not end above it."""
+    from drake_cito.result import load_result
+    from drake_cito.run import PAPER_SUCCESS_POSITION_ERROR_M, run
+    from drake_cito.settings import Settings, SolverSettings
+    from drake_cito.solve import SUCCESS_STATUSES
+    from drake_cito.task import Task
 
-    problem = _program("vscm")
-    sol = solve(problem)
-    assert sol.solver == "ddp" and sol.status in SUCCESS_STATUSES and sol.success
-    m = metrics(problem, sol.evaluation.rollout)
-    assert m["position_error_m"] < PAPER_SUCCESS_POSITION_ERROR_M
-    assert sol.cost < 0.0176
+    settings = Settings(workers=1, solver=SolverSettings(solver="ddp"))
+    res = run(task=Task(beta=7.0, contact_model="vscm"), settings=settings, engine="mujoco",
+              output=tmp_path, method="paper", progress=False)
+    assert res["solver"] == "ddp" and res["solver_status"] in SUCCESS_STATUSES
+    assert res["success"] and res["paper_success"]
+    assert res["position_error_m"] < PAPER_SUCCESS_POSITION_ERROR_M
+    assert res["cost"] < 0.0175
     # What it cost: one derivative pass per accepted iterate and the final evaluation;
-    # every plain rollout and the final one in the history.
-    assert 2 <= sol.derivative_passes <= sol.iterations + 1
-    assert problem.stats.evaluations == sol.plain_rollouts + 1 == len(problem.stats.history)
-    costs = [c for (_, _, c, _) in problem.stats.history]
-    assert costs[-1] == pytest.approx(sol.cost, rel=1e-12) and costs[0] > 100 * sol.cost
-    u, k, _ = problem.split(sol.evaluation.x)
-    assert np.all(np.abs(u) <= TORQUE_LIMITS_NM + 1e-12)
-    assert np.all((k >= 0) & (k <= problem.contact.parameter_bounds()[1]))
+    # every plain rollout and the final evaluation in the history.
+    assert 2 <= res["derivative_passes"] <= res["iterations"] + 1
+    assert res["evaluations"] == res["plain_rollouts"] + 1
+    info, arrays, _, _ = load_result(tmp_path)
+    assert info["cost"] == res["cost"]
+    hist = arrays["cost_history"]
+    assert hist.shape == (res["evaluations"], 4)
+    assert hist[-1, 2] == pytest.approx(res["cost"], rel=1e-12) and hist[0, 2] > 100 * res["cost"]
+    assert np.all(np.abs(arrays["u"]) <= TORQUE_LIMITS_NM + 1e-12)
+    assert np.all((arrays["k"] >= 0) & (arrays["k"] <= Task().stiffness_N))
 
 
 def test_ddp_settings_are_validated(tmp_path):

@@ -13,9 +13,11 @@ A_l, B_l and the cost's derivatives). Nothing here knows about engines or contac
 Each iteration: one linearisation; a backward pass whose Q_ww solve is the box-QP of
 the paper (projected Newton: the clamped controls get no feedback); a line search on
 plain rollouts over step sizes 1, 10^-1/2, ..., 10^-3, accepting the first whose decrease
-is at least ARMIJO times the predicted one; the regularization mu (added to Q_ww)
-follows the paper's schedule. Controls are used as the caller scales them: give
-bounds of order one so that mu means the same for every control.
+is at least ARMIJO times the predicted one. The regularization mu (added to Q_ww)
+follows the paper's schedule (section II-F: a growing factor on failure, a shrinking
+one on success), except that an accepted step of SHORT_STEP or less raises it too:
+the model was not trusted to its full step. Controls are used as the caller scales
+them: give bounds of order one so that mu means the same for every control.
 """
 
 from __future__ import annotations
@@ -96,8 +98,9 @@ class DdpProblem:
 class DdpResult:
     """The outcome: the last accepted trajectory and how the iterations ended.
 
-    status: "converged" (the relative decrease of an iteration fell below the
-    tolerance), "stalled" (no step decreased the cost at the largest regularization),
+    status: "converged" (WINDOW accepted iterations together gained less than the
+    tolerance, or the unregularized model predicts less), "stalled" (no step decreased
+    the cost at the largest regularization),
     "iteration_limit", "time_limit", "interrupted" or "numerical_error" (the start
     diverged). history: (rollouts so far, elapsed s, cost) per accepted iterate.
     """
@@ -115,8 +118,8 @@ class DdpResult:
 
 def box_qp(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray,
            x0: np.ndarray | None = None, *, iterations: int = 50, tol: float = 1e-9):
-    """min 0.5 x'Hx + g'x subject to lo <= x <= hi, by projected Newton (Tassa 2014,
-    Algorithm 3). H (n, n) symmetric positive definite.
+    """min 0.5 x'Hx + g'x subject to lo <= x <= hi, by projected Newton (Tassa 2014's
+    box-QP: Newton steps on the free set, the clamped ones held). H (n, n) symmetric.
 
     Returns (x (n,), free (n,) bool: the controls not clamped at the solution,
     L: the Cholesky factor of H on the free set, or None if H is not positive definite
@@ -143,13 +146,12 @@ def box_qp(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray,
         step[free] = -np.linalg.solve(L.T, np.linalg.solve(L, rhs))
         if np.linalg.norm(step[free]) < tol * max(1.0, np.linalg.norm(x)):
             break
-        # Armijo search along the projected step.
-        expected = grad @ step
+        # Backtracking along the projected step.
         t = 1.0
         while t > 1e-10:
             xn = np.clip(x + t * step, lo, hi)
             vn = 0.5 * xn @ H @ xn + g @ xn
-            if vn - value <= 0.1 * expected * t or vn < value - 1e-300:
+            if vn < value:  # any decrease (the QP is convex; the step descends)
                 break
             t *= 0.5
         else:
@@ -210,11 +212,11 @@ def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
           cost_tolerance: float, time_limit_s: float = 0.0, progress=None) -> DdpResult:
     """Runs DDP from the controls w0 (N, nw) (clipped into the bounds).
 
-    max_iterations: backward passes at most; cost_tolerance: stop ("converged") once an
-    accepted step lowers the cost by less than this fraction of it; time_limit_s: stop
-    after this wall-clock [s] (0: none); progress(rollouts, elapsed_s, cost, best_cost)
-    is called after every rollout. Ctrl-C ends it with status "interrupted" and the
-    last accepted trajectory.
+    max_iterations: backward passes at most; cost_tolerance: stop ("converged") once
+    WINDOW accepted steps lower the cost by less than this fraction of max(cost, 1);
+    time_limit_s: stop after this wall-clock [s] (0: none); progress(rollouts,
+    elapsed_s, cost, best_cost) is called after every rollout. Ctrl-C ends it with
+    status "interrupted" and the last accepted trajectory.
     """
     t0 = time.perf_counter()
     lo, hi = np.asarray(problem.lo, float), np.asarray(problem.hi, float)

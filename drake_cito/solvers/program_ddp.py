@@ -14,8 +14,8 @@ derivative pass is ``rollout.linearize_control_steps`` (the pool's workers on it
 
 from __future__ import annotations
 
-import os
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -159,7 +159,6 @@ def solve_ddp(problem, *, log_file=None):
     metrics and the files downstream are computed as for SNOPT); the iterations'
     rollouts are problem.stats' evaluations, their costs its history.
     """
-    from drake_cito.result import write_text
     from drake_cito.solve import SUCCESS_STATUSES, Solution, check_solver_takes
 
     check_solver_takes("ddp", problem.contact.name)
@@ -182,12 +181,14 @@ def solve_ddp(problem, *, log_file=None):
         ev = problem.evaluate(np.concatenate([u.ravel()] + ([p] if p is not None else [])))
     elapsed = time.perf_counter() - t0
     status = res.status if np.isfinite(ev.cost) else "numerical_error"
-    if os.environ.get("DDP_DEBUG"):
-        print("\n".join(_log_lines(res)))
     message = (f"DDP {status}: {res.iterations} iterations, {res.derivative_passes} "
                f"derivative passes, {res.rollouts} plain rollouts")
     if log_file is not None:
-        write_text(log_file, "\n".join([message, *_log_lines(res)]) + "\n")
+        # Written beside the log and renamed into place, as solve.py does SNOPT's.
+        log_file = Path(log_file)
+        tmp = log_file.with_name(f".{log_file.name}.tmp")
+        tmp.write_text("\n".join([message, *_log_lines(res)]) + "\n")
+        tmp.replace(log_file)
     return Solution(solver="ddp", status=status, solver_code=None, solver_message=message,
                     success=bool(status in SUCCESS_STATUSES and np.isfinite(ev.cost)),
                     solve_time_s=elapsed, iterations=res.iterations, evaluation=ev,
