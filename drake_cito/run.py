@@ -102,6 +102,10 @@ def _discovery_block(out, plain_rollout_s: float) -> dict:
             "derivatives": (problem.stats.rollout_time_s - sim_s) / sol.solve_time_s,
             "solver_and_python": 1 - problem.stats.rollout_time_s / sol.solve_time_s},
         "ms_per_evaluation": 1e3 * problem.stats.rollout_time_s / max(evals, 1),
+        # Rollouts with sensitivities, and plain ones (DDP's line searches; 0 for SNOPT
+        # and Ipopt, whose every evaluation has its derivatives).
+        "derivative_passes": evals if sol.derivative_passes is None else sol.derivative_passes,
+        "plain_rollouts": sol.plain_rollouts,
         "unstable_rollouts": problem.stats.unstable_rollouts,
     }
 
@@ -116,7 +120,8 @@ def _plan_block(out, discovery: dict) -> dict:
             "solver_message": rec.note, "iterations": rec.iterations,
             "evaluations": rec.rollouts, "solve_time_s": rec.time_s, "cost": rec.cost_after,
             "max_constraint_violation": None, "time_share": None,
-            "ms_per_evaluation": 1e3 * rec.time_s / max(rec.rollouts, 1)}
+            "ms_per_evaluation": 1e3 * rec.time_s / max(rec.rollouts, 1),
+            "derivative_passes": 0, "plain_rollouts": rec.rollouts}
 
 
 def method_status(*, interrupted: bool, failed: list, success: bool) -> str:

@@ -1,0 +1,203 @@
+"""The DDP solver (drake_cito/solvers): its core on a problem with a known optimum, its
+derivatives against the program's gradient, and solves of the paper's programs."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from drake_cito.solvers import ddp
+from drake_cito.task import TORQUE_LIMITS_NM
+
+
+def _lq_problem(seed=0, N=12, n=4, nw=2, bound=0.6):
+    """x_{l+1} = A x_l + B w_l, sum_l (x_{l+1}' Q x_{l+1} + w_l' R w_l) + x_N' Qf x_N,
+    |w| <= bound, from x0 = (1, 0, ...): the bound is active at the optimum."""
+    rng = np.random.default_rng(seed)
+    h = 0.1
+    A = np.eye(n) + h * rng.normal(size=(n, n)) * 0.5
+    B = h * rng.normal(size=(n, nw))
+    Q, R, Qf = np.eye(n), 0.01 * np.eye(nw), 50 * np.eye(n)
+    x0 = np.zeros(n)
+    x0[0] = 3.0
+    lo, hi = -bound * np.ones(nw), bound * np.ones(nw)
+
+    def cost(xs, W):
+        return float(sum(xs[l + 1] @ Q @ xs[l + 1] + W[l] @ R @ W[l] for l in range(N))
+                     + xs[N] @ Qf @ xs[N])
+
+    def forward(policy):
+        xs, W = np.zeros((N + 1, n)), np.zeros((N, nw))
+        xs[0] = x0
+        for l in range(N):
+            W[l] = policy(l, xs[l])
+            xs[l + 1] = A @ xs[l] + B @ W[l]
+        return ddp.Trajectory(xs=xs, w=W, cost=cost(xs, W))
+
+    def linearize(traj):
+        xs, W = traj.xs, traj.w
+        return ddp.Linearization(
+            A=np.repeat(A[None], N, 0), B=np.repeat(B[None], N, 0),
+            cy=np.array([2 * Q @ xs[l + 1] for l in range(N)]),
+            cw=np.array([2 * R @ W[l] for l in range(N)]),
+            cyy=np.repeat(2 * Q[None], N, 0), cyw=np.zeros((N, n, nw)),
+            cww=np.repeat(2 * R[None], N, 0), cx=2 * Qf @ xs[N], cxx=2 * Qf)
+
+    prob = ddp.DdpProblem(forward=forward, linearize=linearize,
+                          difference=lambda x, r: x - r, lo=lo, hi=hi)
+    return prob, (A, B, Q, R, Qf, x0, lo, hi, N)
+
+
+def _exact(data):
+    """The same problem as one QP over all controls (the states eliminated), solved by
+    Drake's Clarabel."""
+    from pydrake.solvers import ClarabelSolver, MathematicalProgram
+
+    A, B, Q, R, Qf, x0, lo, hi, N = data
+    n, nw = B.shape
+    # x_{l+1} = F[l] x0 + G[l] w (w stacked), then cost = w'Hw + 2 f'w + const.
+    F, G = np.eye(n), np.zeros((n, N * nw))
+    H, f = np.zeros((N * nw, N * nw)), np.zeros(N * nw)
+    for l in range(N):
+        F, G = A @ F, A @ G
+        G[:, l * nw:(l + 1) * nw] += B
+        Ql = Qf + Q if l == N - 1 else Q
+        H += G.T @ Ql @ G
+        f += G.T @ Ql @ F @ x0
+        H[l * nw:(l + 1) * nw, l * nw:(l + 1) * nw] += R
+    prog = MathematicalProgram()
+    w = prog.NewContinuousVariables(N * nw, "w")
+    prog.AddQuadraticCost(2 * H, 2 * f, w, is_convex=True)
+    prog.AddBoundingBoxConstraint(np.tile(lo, N), np.tile(hi, N), w)
+    res = ClarabelSolver().Solve(prog)
+    assert res.is_success()
+    w_star = res.GetSolution(w).reshape(N, nw)
+    x, cost = x0.copy(), 0.0
+    for l in range(N):
+        x = A @ x + B @ w_star[l]
+        cost += x @ Q @ x + w_star[l] @ R @ w_star[l]
+    return w_star, cost + x @ Qf @ x
+
+
+def test_box_qp_matches_the_clamped_optimum():
+    # min 0.5 x'Hx + g'x on [-1, 1]^2 with H = diag(1, 4), g = (-3, 2): the first
+    # coordinate clamps at 1 (unconstrained 3), the second is free at -0.5.
+    x, free, _ = ddp.box_qp(np.diag([1.0, 4.0]), np.array([-3.0, 2.0]), -np.ones(2),
+                            np.ones(2))
+    np.testing.assert_allclose(x, [1.0, -0.5], atol=1e-12)
+    assert free.tolist() == [False, True]
+
+
+def test_ddp_reaches_the_exact_optimum_of_a_box_constrained_lq_problem():
+    prob, data = _lq_problem()
+    w_star, c_star = _exact(data)
+    assert np.any(np.isclose(np.abs(w_star), 0.6, atol=1e-6)), "no bound active"
+    res = ddp.solve(prob, np.zeros_like(w_star), max_iterations=50, cost_tolerance=1e-12)
+    assert res.status == "converged"
+    assert res.trajectory.cost == pytest.approx(c_star, rel=1e-7)
+    np.testing.assert_allclose(res.trajectory.w, w_star, atol=1e-5)
+    # One derivative pass per accepted iterate; a linear model needs few.
+    assert res.derivative_passes <= 10
+
+
+def _program(model, beta=7.0, engine="mujoco", **solver):
+    from drake_cito.engines import make_engine
+    from drake_cito.program import Problem
+    from drake_cito.settings import Settings, SolverSettings
+    from drake_cito.task import Task
+
+    task = Task(beta=beta, contact_model=model)
+    settings = Settings(workers=1, solver=SolverSettings(solver="ddp", **solver))
+    return Problem(task, settings, make_engine(engine, task, settings))
+
+
+@pytest.mark.parametrize("model", ["scm", "vscm"])
+def test_ddp_cost_and_derivatives_are_the_programs(model):
+    """The forward pass' cost is Problem.evaluate's to rounding, and the control-step
+    Jacobians and cost derivatives, chained backwards (the costates), give the program's
+    own gradient (rollout.py's forward sensitivities) to rounding."""
+    from drake_cito.solvers.program_ddp import ProgramDdp
+
+    problem = _program(model)
+    adapter = ProgramDdp(problem)
+    rng = np.random.default_rng(1)
+    u = rng.uniform(-0.3, 0.3, (problem.N, 7)) * adapter.scale[:7]
+    p = rng.uniform(20.0, 90.0, problem.N) if model == "vscm" else None
+    w = adapter.scaled(u, p)
+    traj = adapter.forward(lambda l, x: w[l])
+    ev = problem.evaluate(np.concatenate([u.ravel()] + ([p] if p is not None else [])))
+    assert traj.cost == pytest.approx(ev.cost, rel=1e-12)
+    lin = adapter.linearize(traj)
+    lam, grad = lin.cx, np.zeros_like(w)
+    for l in range(problem.N - 1, -1, -1):
+        vy = lam + lin.cy[l]
+        grad[l] = lin.B[l].T @ vy + lin.cw[l]
+        lam = lin.A[l].T @ vy
+    g = ev.grad[:7 * problem.N].reshape(problem.N, 7)
+    if p is not None:
+        g = np.column_stack([g, ev.grad[7 * problem.N:]])
+    np.testing.assert_allclose(grad, g * adapter.scale, rtol=0,
+                               atol=1e-9 * np.abs(g * adapter.scale).max())
+
+
+def test_ddp_solves_vscm_on_mujoco_to_the_papers_criterion(tmp_path):
+    """VSCM, beta = 7, MuJoCo, from zero torques, through run() as `solve --solver ddp
+    --method paper` does. SNOPT's plan on this case costs 0.0175 (bench_solve, this
+    session: 55 evaluations); DDP's 0.0014 in 10 iterations. The bound below is SNOPT's
+    cost: DDP must not end above it."""
+    from drake_cito.result import load_result
+    from drake_cito.run import PAPER_SUCCESS_POSITION_ERROR_M, run
+    from drake_cito.settings import Settings, SolverSettings
+    from drake_cito.solve import SUCCESS_STATUSES
+    from drake_cito.task import Task
+
+    settings = Settings(workers=1, solver=SolverSettings(solver="ddp"))
+    res = run(task=Task(beta=7.0, contact_model="vscm"), settings=settings, engine="mujoco",
+              output=tmp_path, method="paper", progress=False)
+    assert res["solver"] == "ddp" and res["solver_status"] in SUCCESS_STATUSES
+    assert res["success"] and res["paper_success"]
+    assert res["position_error_m"] < PAPER_SUCCESS_POSITION_ERROR_M
+    assert res["cost"] < 0.0175
+    # What it cost: one derivative pass per accepted iterate and the final evaluation;
+    # every plain rollout and the final evaluation in the history.
+    assert 2 <= res["derivative_passes"] <= res["iterations"] + 1
+    assert res["evaluations"] == res["plain_rollouts"] + 1
+    info, arrays, _, _ = load_result(tmp_path)
+    assert info["cost"] == res["cost"]
+    hist = arrays["cost_history"]
+    assert hist.shape == (res["evaluations"], 4)
+    assert hist[-1, 2] == pytest.approx(res["cost"], rel=1e-12) and hist[0, 2] > 100 * res["cost"]
+    assert np.all(np.abs(arrays["u"]) <= TORQUE_LIMITS_NM + 1e-12)
+    assert np.all((arrays["k"] >= 0) & (arrays["k"] <= Task().stiffness_N))
+
+
+def test_ddp_settings_are_validated(tmp_path):
+    from drake_cito.settings import Settings, SolverSettings, load_settings, validate_settings
+
+    f = tmp_path / "s.yaml"
+    f.write_text("solver:\n  solver: ddp\n  ddp:\n    cost_tolerance: 0.01\n")
+    assert load_settings(f).solver.ddp.cost_tolerance == 0.01
+    for bad in (0.0, 1.0, float("nan")):
+        with pytest.raises(ValueError, match="solver.ddp.cost_tolerance"):
+            validate_settings(Settings(solver=SolverSettings(
+                ddp=dataclasses.replace(SolverSettings().ddp, cost_tolerance=bad))))
+    f.write_text("solver:\n  ddp:\n    tolerance: 0.01\n")
+    with pytest.raises(ValueError, match="tolerance"):
+        load_settings(f)
+
+
+def test_ddp_refuses_cccm(tmp_path):
+    """In one line, exit 2, naming the solvers that take it; and from the library."""
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-m", "drake_cito.cli", "solve", "--contact-model",
+                        "cccm", "--solver", "ddp", "--output", str(tmp_path / "r")],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1
+    assert "snopt" in p.stderr and "ipopt" in p.stderr and "Traceback" not in p.stderr
+    assert not (tmp_path / "r").exists()
+    from drake_cito.solve import solve
+
+    with pytest.raises(ValueError, match="cccm"):
+        solve(_program("cccm"))
