@@ -204,7 +204,8 @@ def contact_share(*, p_WO: np.ndarray, touching: np.ndarray) -> float:
 
     p_WO: (K + 1, 3) m, the cube's centre at the start and after each of K steps;
     touching: (K,) bool, whether a robot geometry touches the cube in the state step k
-    starts from (the world executors' and the replays' convention). The travel is the path length sum_k |p_k+1 - p_k|; 0 if it never moved.
+    starts from (the world executors' and the replays' convention). The travel is the
+    path length sum_k |p_k+1 - p_k|; 0 if it never moved.
     """
     p = np.asarray(p_WO, dtype=float)
     touching = np.asarray(touching, dtype=bool)
