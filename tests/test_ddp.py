@@ -164,7 +164,7 @@ def test_ddp_solves_vscm_on_mujoco_to_the_papers_criterion(tmp_path):
     assert res["evaluations"] == res["plain_rollouts"] + 1
     info, arrays, _, _ = load_result(tmp_path)
     assert info["cost"] == res["cost"]
-    hist = arrays["cost_history"]
+    hist = arrays["discovery_cost_history"]
     assert hist.shape == (res["evaluations"], 4)
     assert hist[-1, 2] == pytest.approx(res["cost"], rel=1e-12) and hist[0, 2] > 100 * res["cost"]
     assert np.all(np.abs(arrays["u"]) <= TORQUE_LIMITS_NM + 1e-12)

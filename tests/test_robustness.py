@@ -98,7 +98,8 @@ def test_open_loop_world_is_the_execution_of_execute_py(case, engine):
     u = _plan()
     world = make_world(engine, task=task, settings=settings, sample=NOMINAL)
     run = world.execute(OpenLoop(), u)
-    ref = execute(task=task, settings=settings, u=u, x0=world.x0, engines=(engine,))[engine]
+    ref = execute(task=task, settings=settings, u=u, x0={engine: world.x0},
+                  engines=(engine,))[engine]
     s = summarize(run, task=task)
     assert abs(s["final_error_m"] - ref["execution_error_m"]) < 1e-9
     assert s["first_contact_time_s"] == pytest.approx(ref["first_contact_time_s"], abs=0.011)
@@ -209,7 +210,9 @@ def test_solve_runs_a_small_robustness_set_unless_told_not_to(tmp_path, monkeypa
 
     def fake_run(*, task, settings, engine, output, method):
         _result_dir(tmp_path, _plan())
-        return {"solver_status": "converged", "produced_by": "polish",
+        return {"status": "met", "success": True, "solver_status": "target_met",
+                "produced_by": "polish[0]", "cost": 0.0,
+                "discovery": {"solver_status": "converged"}, "failed_stages": [],
                 "total_time_s": 0.0, "position_error_m": 0.0, "physical_inaccuracy_Ns": 0.0,
                 "execution": {}, "interrupted": False}
 
