@@ -25,10 +25,32 @@ _SNOPT_CODES = {1: "converged", 2: "converged", 31: "iteration_limit", 32: "iter
                 3: "numerical_error", 61: "numerical_error", 62: "numerical_error",
                 63: "numerical_error", 71: "interrupted", 72: "interrupted",
                 73: "interrupted", 74: "interrupted"}
-# Ipopt's SolverReturn codes as Drake reports them (IpoptSolverDetails.status).
-_IPOPT_CODES = {0: "converged", 4: "converged", 1: "iteration_limit", 2: "time_limit",
-                17: "time_limit", 3: "numerical_error", 9: "numerical_error",
-                10: "numerical_error", 11: "numerical_error", 6: "interrupted"}
+# Ipopt's SolverReturn (IpAlgTypes.hpp, Ipopt 3.14), numbered as Drake's IpoptSolverReturn
+# and reported in IpoptSolverDetails.status: (the solver's own wording, as
+# IpoptSolverDetails.ConvertStatusToString gives it, our outcome), indexed by the code.
+# An acceptable point counts as converged, as Drake's kSolutionFound does; a tiny step
+# is SNOPT's info 3 ("accuracy could not be achieved"), a numerical error.
+_IPOPT_RETURNS = (
+    ("Success", "converged"),                       # 0 SUCCESS
+    ("Max iteration exceeded", "iteration_limit"),  # 1 MAXITER_EXCEEDED
+    ("CPU time exceeded", "time_limit"),            # 2 CPUTIME_EXCEEDED
+    ("Wall time exceeded", "time_limit"),           # 3 WALLTIME_EXCEEDED
+    ("Stop at tiny step", "numerical_error"),       # 4 STOP_AT_TINY_STEP
+    ("Stop at acceptable point", "converged"),      # 5 STOP_AT_ACCEPTABLE_POINT
+    ("Local infeasibility", "failed"),              # 6 LOCAL_INFEASIBILITY
+    ("User requested stop", "interrupted"),         # 7 USER_REQUESTED_STOP
+    ("Feasible point found", "failed"),             # 8 FEASIBLE_POINT_FOUND (square problems)
+    ("Divergent iterates", "numerical_error"),      # 9 DIVERGING_ITERATES
+    ("Restoration failure", "numerical_error"),     # 10 RESTORATION_FAILURE
+    ("Error in step computation", "numerical_error"),  # 11 ERROR_IN_STEP_COMPUTATION
+    ("Invalid number detected", "numerical_error"),    # 12 INVALID_NUMBER_DETECTED
+    ("Too few degrees of freedom", "failed"),       # 13 TOO_FEW_DEGREES_OF_FREEDOM
+    ("Invalid option", "failed"),                   # 14 INVALID_OPTION
+    ("Out of memory", "failed"),                    # 15 OUT_OF_MEMORY
+    ("Internal error", "failed"),                   # 16 INTERNAL_ERROR
+    ("Unassigned", "failed"),                       # 17 UNASSIGNED
+)
+_IPOPT_CODES = {code: outcome for code, (_, outcome) in enumerate(_IPOPT_RETURNS)}
 
 
 def classify(solver: str, code: int) -> str:

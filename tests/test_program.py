@@ -238,10 +238,13 @@ def test_solver_codes_map_to_outcomes():
     assert classify("snopt", 34) == "time_limit"
     assert classify("snopt", 41) == "numerical_error"
     assert classify("snopt", 13) == "failed"  # infeasible
-    assert classify("ipopt", 0) == "converged"
-    assert classify("ipopt", 1) == "iteration_limit"
-    assert classify("ipopt", 5) == "failed"  # local infeasibility
-    assert {classify(s, c) for s in ("snopt", "ipopt") for c in range(100)} <= set(STATUSES)
+    assert classify("snopt", 999) == "failed"  # a code SNOPT does not document
+    # Every code maps into STATUSES, and the two tables reach every outcome but our own
+    # stall rule (a misspelt outcome or a dropped row would show here); Ipopt's codes
+    # are checked against its own wording in test_ipopt_status.py.
+    seen = {classify(s, c) for s in ("snopt", "ipopt") for c in range(-5, 100)}
+    assert seen <= set(STATUSES)
+    assert seen == set(STATUSES) - {"stalled"}
 
 
 def test_a_warm_start_never_comes_back_worse(mujoco7):
