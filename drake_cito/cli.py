@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_cito.errors import InputError, RunError, checking_input
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit code 2
@@ -56,14 +58,24 @@ def _load(args):
         overrides["beta"] = args.beta
     if getattr(args, "contact_model", None) is not None:
         overrides["contact_model"] = args.contact_model
-    return load_task(args.task, **overrides), load_settings(args.settings)
+    with checking_input():
+        return load_task(args.task, **overrides), load_settings(args.settings)
+
+
+def _load_result(path):
+    """load_result(path), its errors (no result, corrupt, another task version) bad input."""
+    from drake_cito.result import load_result
+
+    with checking_input():
+        return load_result(Path(path))
 
 
 def cmd_task(args) -> int:
     from drake_cito.describe import describe
 
     task, settings = _load(args)
-    info = describe(task, settings)
+    with checking_input():  # a scene that cannot be built, a start in collision
+        info = describe(task, settings)
     if args.json:
         print(json.dumps(info, indent=2))
         return 0
@@ -85,7 +97,8 @@ def _load_checked(args):
     from drake_cito.describe import describe
 
     task, settings = _load(args)
-    describe(task, settings)
+    with checking_input():  # a scene that cannot be built, a start in collision
+        describe(task, settings)
     return task, settings
 
 
@@ -118,7 +131,7 @@ def _solver_overrides(args, settings):
         solver = dataclasses.replace(solver, solver=args.solver)
     if getattr(args, "max_iterations", None) is not None:
         if args.max_iterations < 0:
-            raise ValueError("--max-iterations must be >= 0")
+            raise InputError("--max-iterations must be >= 0")
         solver = dataclasses.replace(solver, max_iterations=args.max_iterations)
     from drake_cito.settings import validate_settings
     from drake_cito.solve import make_solver
@@ -127,8 +140,9 @@ def _solver_overrides(args, settings):
     if getattr(args, "robust", None) is not None:
         settings = dataclasses.replace(settings, physical=dataclasses.replace(
             settings.physical, robust=args.robust))
-    settings = validate_settings(settings)
-    make_solver(settings.solver.solver)  # fails early, naming the other solver
+    with checking_input():
+        settings = validate_settings(settings)
+        make_solver(settings.solver.solver)  # fails early, naming the other solver
     return settings
 
 
@@ -162,9 +176,8 @@ def _print_execution(ex: dict) -> None:
 
 def cmd_execute(args) -> int:
     from drake_cito.execute import ENGINES, execute
-    from drake_cito.result import load_result
 
-    info, arrays, task, settings = load_result(Path(args.result))
+    info, arrays, task, settings = _load_result(args.result)
     engines = ENGINES if args.engine == "both" else (args.engine,)
     h = settings.time_step_s
     ex = execute(task=task, settings=settings, u=arrays["u"], x0=arrays["x"][0],
@@ -192,12 +205,13 @@ def cmd_sweep(args) -> int:
 
     task, settings = _load_checked(args)
     settings = _solver_overrides(args, settings)
-    tasks = grid(task, betas=args.betas or [task.beta],
-                 goal_offsets=args.goal_offsets or [tuple(task.goal_offset_m)])
     from drake_cito.describe import describe
 
-    for t in {t.beta: t for t in tasks}.values():
-        describe(t, settings)  # every start checked before anything runs
+    with checking_input():  # every task and start checked before anything runs
+        tasks = grid(task, betas=args.betas or [task.beta],
+                     goal_offsets=args.goal_offsets or [tuple(task.goal_offset_m)])
+        for t in {t.beta: t for t in tasks}.values():
+            describe(t, settings)
     rows = sweep(tasks=tasks, settings=settings, engine=args.engine, method=args.method,
                  output=Path(args.output), scheduler=args.scheduler, workers=args.workers)
     failed = sum(r["status"] == "failed" for r in rows)
@@ -219,6 +233,7 @@ def cmd_reproduce(args) -> int:
 def cmd_compare(args) -> int:
     from drake_cito.compare import compare
 
+    _load_result(args.result)  # bad input before any replay
     c = compare(Path(args.result), Path(args.output) if args.output else None)
     d, m = c["engines"]["drake"], c["engines"]["mujoco"]
     print(f"replay gap (Simulator vs optimizer rollout, whole trajectory): cube "
@@ -235,6 +250,7 @@ def cmd_compare(args) -> int:
 def cmd_record(args) -> int:
     from drake_cito.recording import record
 
+    _load_result(args.result)
     out = record(Path(args.result), Path(args.output), engine=args.engine)
     print(f"recording written to {out}")
     return 0
@@ -243,9 +259,9 @@ def cmd_record(args) -> int:
 def cmd_plot(args) -> int:
     from drake_cito.plots import plot_gamma_vs_phi, plot_result
     from drake_cito.replay import drake_replay
-    from drake_cito.result import decision_parameter, load_result, plan_contact_model
+    from drake_cito.result import decision_parameter, plan_contact_model
 
-    info, arrays, task, settings = load_result(Path(args.result))
+    info, arrays, task, settings = _load_result(args.result)
     out = Path(args.output or args.result)
     rep = drake_replay(task, settings, arrays["u"], decision_parameter(task, arrays, info),
                        arrays["x"][0], contact=plan_contact_model(task, info))
@@ -340,19 +356,59 @@ def model_script(contact_model: str, argv=None) -> int:
     return main(["solve", "--contact-model", contact_model, *argv])
 
 
+def log_path() -> Path:
+    """Where an internal error's traceback goes: $XDG_STATE_HOME/drake-cito/error.log
+    (~/.local/state/drake-cito/error.log when XDG_STATE_HOME is unset)."""
+    import os
+
+    state = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(state) / "drake-cito" / "error.log"
+
+
+def _log_internal_error(argv, error: BaseException) -> str:
+    """Appends the command and its traceback to log_path(); where it went, for the user."""
+    import time
+    import traceback
+
+    path = log_path()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "a") as f:
+            f.write(f"--- {time.strftime('%Y-%m-%dT%H:%M:%S%z')} drake-cito "
+                    f"{' '.join(argv)}\n")
+            f.write("".join(traceback.format_exception(error)))
+        return str(path)
+    except OSError:
+        return "stderr (the log could not be written)"
+
+
 def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except ValueError as e:
+    except InputError as e:  # found by validation: the user can fix it
         print(f"drake-cito: error: {e}", file=sys.stderr)
         return 2
+    except RunError as e:
+        print(f"drake-cito: {e}", file=sys.stderr)
+        return 1
     except OSError as e:  # an output path that cannot be written, for example
         print(f"drake-cito: error: {e.strerror or e}: {e.filename or ''}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("drake-cito: interrupted", file=sys.stderr)
         return 130
+    except Exception as e:  # noqa: BLE001  (a bug: the user gets a line, the log the rest)
+        where = _log_internal_error(argv, e)
+        if where.startswith("stderr"):
+            import traceback
+
+            traceback.print_exception(e)
+        first = (str(e).strip().splitlines() or [""])[0]
+        print(f"drake-cito: internal error ({type(e).__name__}: {first}); the traceback is in "
+              f"{where}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ import json
 import os
 from pathlib import Path
 
+from drake_cito.errors import InputError
 from drake_cito.result import write_text
 
 
@@ -107,16 +108,16 @@ def build_report(source: Path, output: Path) -> Path:
     """Writes the report of everything under `source` (one result or many) to `output`."""
     source, output = Path(source), Path(output)
     if not source.is_dir():
-        raise ValueError(f"{source} is not a directory")
+        raise InputError(f"{source} is not a directory")
     results = []
     for f in sorted(source.rglob("result.json")):
         try:
             results.append((f.parent, json.loads(f.read_text())))
         except (json.JSONDecodeError, UnicodeDecodeError):
-            raise ValueError(f"{f} is not valid JSON") from None
+            raise InputError(f"{f} is not valid JSON") from None
     tables = sorted(source.rglob("table.md"))
     if not results and not tables:
-        raise ValueError(f"{source} holds no result (no result.json or table.md below it)")
+        raise InputError(f"{source} holds no result (no result.json or table.md below it)")
     parts = ["<h1>drake_cito report</h1>"]
     if results:
         parts += _results_section(results, source)

@@ -8,6 +8,7 @@ import dataclasses
 import io
 from pathlib import Path
 
+from drake_cito.errors import RunError
 from drake_cito.result import write_text
 from drake_cito.settings import Settings
 from drake_cito.task import Task
@@ -63,7 +64,7 @@ def run_cases(*, engine: str, output: Path, settings: Settings, task: Task | Non
                  output=Path(output), scheduler=scheduler, workers=workers)
     failed = [r for r in rows if r["status"] == "failed"]
     if failed:
-        raise ValueError(f"{len(failed)} of the nine cases failed: "
+        raise RunError(f"{len(failed)} of the nine cases failed: "
                          f"{failed[0]['case']}: {failed[0]['error']}")
     return {(t.contact_model, t.beta): json.loads(
         (Path(output) / case_name(t) / "result.json").read_text()) for t in tasks}

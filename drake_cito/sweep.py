@@ -23,6 +23,7 @@ import json
 import time
 from pathlib import Path
 
+from drake_cito.errors import InputError
 from drake_cito.result import write_text
 
 COLUMNS = ("case", "contact_model", "beta", "goal_x_m", "goal_y_m", "engine", "method",
@@ -91,7 +92,7 @@ def _client(scheduler: str, workers: int):
     try:
         from distributed import Client, LocalCluster
     except ImportError:
-        raise ValueError(INSTALL_HINT) from None
+        raise InputError(INSTALL_HINT) from None
     if scheduler == "local":
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None)
@@ -103,7 +104,7 @@ def sweep(*, tasks: list, settings, engine: str, method: str, output: Path,
           scheduler: str = "local", workers: int = 2, progress: bool = True) -> list[dict]:
     """Solves every task; writes the case directories, sweep.csv and sweep.png."""
     if workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {workers}")
+        raise InputError(f"--workers must be >= 1, got {workers}")
     output = Path(output)
     output.mkdir(parents=True, exist_ok=True)
     # Dask's scheduler and client run an event loop in a thread of this process. Were the

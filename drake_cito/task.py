@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_cito.errors import InputError
 from drake_cito.yaml_io import dump_yaml, load_dataclass
 
 __all__ = ["Task", "Weights", "Candidate", "load_task", "validate_task", "check_number",
@@ -141,7 +142,7 @@ def _check_vector(name: str, value, size: int) -> None:
     except (TypeError, ValueError):
         ok = False
     if not ok:
-        raise ValueError(f"{name} must be {size} finite numbers, got {value!r}")
+        raise InputError(f"{name} must be {size} finite numbers, got {value!r}")
 
 
 def check_number(name: str, value, *, lo: float | None = None, hi: float | None = None,
@@ -150,7 +151,7 @@ def check_number(name: str, value, *, lo: float | None = None, hi: float | None 
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
+        raise InputError(f"{name} must be a number, got {value!r}") from None
     bad = not math.isfinite(v)
     if lo is not None:
         bad = bad or (v <= lo if lo_open else v < lo)
@@ -160,34 +161,34 @@ def check_number(name: str, value, *, lo: float | None = None, hi: float | None 
         lo_s = "" if lo is None else f"{'>' if lo_open else '>='} {lo:g}"
         hi_s = "" if hi is None else f"{'<' if hi_open else '<='} {hi:g}"
         rng = " and ".join(x for x in (lo_s, hi_s) if x)
-        raise ValueError(f"{name} must be a finite number{' ' + rng if rng else ''}, "
+        raise InputError(f"{name} must be a finite number{' ' + rng if rng else ''}, "
                          f"got {value!r}")
 
 
 def validate_task(task: Task) -> Task:
-    """Checks every field of a task; raises ValueError naming the first bad one."""
+    """Checks every field of a task; raises InputError (a ValueError) naming the first bad one."""
     from drake_cito import resources
 
     if task.version != TASK_VERSION:
-        raise ValueError(
+        raise InputError(
             f"version: this task has format version {task.version}; "
             f"this drake_cito reads version {TASK_VERSION}")
     if not math.isfinite(task.beta) or task.beta <= 0:
-        raise ValueError(f"beta must be a finite positive number, got {task.beta}")
+        raise InputError(f"beta must be a finite positive number, got {task.beta}")
     q0 = task.q0()
     lo, hi = JOINT_LIMITS_RAD[:, 0], JOINT_LIMITS_RAD[:, 1]
     bad = np.flatnonzero((q0 < lo) | (q0 > hi))
     if bad.size:
         j = int(bad[0])
-        raise ValueError(
+        raise InputError(
             f"beta={task.beta:g}: q0[{j}] = {q0[j]:.4f} rad is outside the limits "
             f"[{lo[j]}, {hi[j]}] of right_j{j}")
     check_number("horizon_s", task.horizon_s, lo=0, lo_open=True)
     if not isinstance(task.num_control_steps, int) or task.num_control_steps < 1:
-        raise ValueError(f"num_control_steps must be an integer >= 1, "
+        raise InputError(f"num_control_steps must be an integer >= 1, "
                          f"got {task.num_control_steps!r}")
     if task.contact_model not in CONTACT_MODELS:
-        raise ValueError(
+        raise InputError(
             f"contact_model must be one of {', '.join(CONTACT_MODELS)}, "
             f"got {task.contact_model!r}")
     _check_vector("goal_offset_m", task.goal_offset_m, 2)
@@ -201,10 +202,10 @@ def validate_task(task: Task) -> Task:
             ("object_candidate.frame", resources.CUBE_URL, task.object_candidate.frame)):
         links = resources.link_names(url)
         if frame not in links:
-            raise ValueError(f"{name} must name a link of {url.rsplit('/', 1)[-1]} "
+            raise InputError(f"{name} must name a link of {url.rsplit('/', 1)[-1]} "
                              f"({', '.join(links)}), got {frame!r}")
     if abs(np.linalg.norm(task.object_normal_O) - 1.0) > 1e-9:
-        raise ValueError("object_normal_O must be a unit vector")
+        raise InputError("object_normal_O must be a unit vector")
     check_number("stiffness_N", task.stiffness_N, lo=0, lo_open=True)
     check_number("curvature_c", task.curvature_c, lo=0, lo_open=True)
     check_number("success_tolerance_m", task.success_tolerance_m, lo=0, lo_open=True)

@@ -3,11 +3,13 @@
 import dataclasses
 from pathlib import Path
 
+from drake_cito.errors import InputError
+
 
 def load_dataclass(defaults, filename, label: str, **overrides):
     """`defaults` overridden by the YAML file (if any) and the keywords.
 
-    Raises ValueError naming the file for a missing or malformed file, an unknown
+    Raises InputError (a ValueError) naming the file for a missing or malformed file, an unknown
     key or a value of the wrong type.
     """
     from pydrake.common.yaml import yaml_load_typed
@@ -16,12 +18,12 @@ def load_dataclass(defaults, filename, label: str, **overrides):
     if filename is not None:
         path = Path(filename)
         if not path.is_file():
-            raise ValueError(f"{label} file {path} does not exist")
+            raise InputError(f"{label} file {path} does not exist")
         try:
             obj = yaml_load_typed(schema=type(defaults), filename=str(path), defaults=obj)
         except Exception as e:  # yaml syntax and schema errors alike
             msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-            raise ValueError(f"{label} file {path}: {msg}") from None
+            raise InputError(f"{label} file {path}: {msg}") from None
     if overrides:
         obj = dataclasses.replace(obj, **overrides)
     return obj

@@ -1,0 +1,35 @@
+"""The two kinds of error the command line tells apart from a bug.
+
+InputError: bad input found by validation (a field, a file, a directory, a scene that
+cannot be built); the CLI prints it as one line and exits with 2. RunError: a run that
+ended without its result though nothing was wrong with the input or the code (cases of a
+reproduction that failed); one line, exit 1. Anything else is an internal error: the CLI
+writes the traceback to its log and exits with 1.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+
+
+class InputError(ValueError):
+    """Bad input, found by validation; the message names the field, file or argument."""
+
+
+class RunError(RuntimeError):
+    """A run that ended without its result (not bad input, not a bug)."""
+
+
+@contextmanager
+def checking_input():
+    """Any ValueError raised inside (by a loader or validator of user input) is an InputError.
+
+    Wrap only the reading and checking of what the user gave, never the computation: a
+    ValueError from the computation is a bug and must not pose as bad input.
+    """
+    try:
+        yield
+    except InputError:
+        raise
+    except ValueError as e:
+        raise InputError(str(e)) from e
