@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-all lint bench reproduce clean
+.PHONY: run test test-all test-install lint bench reproduce clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -28,7 +28,11 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q -m ""
+	$(BIN)/python -m pytest -q -m "not install"
+
+# The wheel (not an editable install) in a fresh venv, a solve from outside the tree.
+test-install: $(STAMP)
+	$(BIN)/python -m pytest -q -m install tests/test_install.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check drake_cito scripts tests

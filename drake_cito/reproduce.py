@@ -70,13 +70,28 @@ def run_cases(*, engine: str, output: Path, settings: Settings, task: Task | Non
         (Path(output) / case_name(t) / "result.json").read_text()) for t in tasks}
 
 
-def findings(res: dict) -> list[tuple[str, str, str]]:
+def moved_toward_goal(task: Task, final_object_position_W) -> float:
+    """How far the cube's centre moved along the task's goal direction [m] (the distance
+    moved in the table plane if the goal offset is zero); final_object_position_W: (3,) m."""
+    import numpy as np
+
+    moved = np.asarray(final_object_position_W, float)[:2] - np.asarray(
+        task.object_position_W, float)[:2]
+    offset = np.asarray(task.goal_offset_m, float)
+    norm = float(np.linalg.norm(offset))
+    return float(moved @ offset / norm) if norm > 0 else float(np.linalg.norm(moved))
+
+
+def findings(res: dict, *, task: Task) -> list[tuple[str, str, str]]:
     """The paper's five findings, each (claim, "held" | "not held" | "vacuous", evidence).
 
+    res: {(model, beta): result.json} of the nine cases of `task` (its start and goal).
     A comparison "holds" only between models that pushed the cube (moved it at least
     PUSH_DISCOVERED_M toward the goal): a model that did nothing has no physical
     inaccuracy to speak of, and a finding that holds only through it is vacuous.
     """
+    from drake_cito import run
+
     def val(metric, model, beta):
         return res[(model, beta)][metric]
 
@@ -84,15 +99,16 @@ def findings(res: dict) -> list[tuple[str, str, str]]:
         return "vacuous" if held and not pushed else ("held" if held else "not held")
 
     out = []
-    moved = {key: r["final_object_position_W"][0] - (r["goal_position_W"][0] - 0.25)
+    moved = {key: moved_toward_goal(task, r["final_object_position_W"])
              for key, r in res.items()}
     pushed = {key: m >= PUSH_DISCOVERED_M for key, m in moved.items()}
     held = all(pushed.values())
     out.append(("every model discovers a push from zero torques", verdict(held, True),
                 "cube moved " + ", ".join(f"{k[0]} b={k[1]:g}: {v:.3f} m"
                                          for k, v in sorted(moved.items()))))
-    ok = {m: all(val("position_error_m", m, b) < 0.10 for b in BETAS) for m in MODELS}
-    out.append(("VSCM is the only model with position error < 0.10 m for all beta",
+    limit = run.PAPER_SUCCESS_POSITION_ERROR_M
+    ok = {m: all(val("position_error_m", m, b) < limit for b in BETAS) for m in MODELS}
+    out.append((f"VSCM is the only model with position error < {limit:.2f} m for all beta",
                 verdict(ok["vscm"] and not ok["cccm"] and not ok["scm"], True),
                 ", ".join(f"{m}: {'all' if v else 'not all'}" for m, v in ok.items())))
     held = all(val("physical_inaccuracy_Ns", "cccm", b)
@@ -112,8 +128,9 @@ def findings(res: dict) -> list[tuple[str, str, str]]:
     return out
 
 
-def tables(res: dict, engine: str) -> tuple[str, str]:
-    """(table.md, table.csv) with the paper's values beside ours, cell by cell."""
+def tables(res: dict, engine: str, *, task: Task | None = None) -> tuple[str, str]:
+    """(table.md, table.csv) with the paper's values beside ours, cell by cell; task: the
+    cases' task (its start and goal; the paper's by default)."""
     md = [f"# Reproduction of the paper's Tables I-IV ({engine} engine)", ""]
     rows = []
     for metric, title in TITLES.items():
@@ -145,7 +162,7 @@ def tables(res: dict, engine: str) -> tuple[str, str]:
         md.append(f"| {b:g} | " + " | ".join(cells) + " |")
     md.append("")
     md += ["## The paper's findings", "", "| finding | held here | evidence |", "|---|---|---|"]
-    for claim, verdict, evidence in findings(res):
+    for claim, verdict, evidence in findings(res, task=task or Task()):
         md.append(f"| {claim} | {verdict} | {evidence} |")
         rows.append(["finding", "", claim, "", verdict])
     md.append("")
@@ -171,7 +188,7 @@ def reproduce(*, engine: str, output: Path, settings: Settings, task: Task | Non
     output.mkdir(parents=True, exist_ok=True)
     res = run_cases(engine=engine, output=output, settings=settings, task=task,
                     workers=workers, scheduler=scheduler)
-    md, table_csv = tables(res, engine)
+    md, table_csv = tables(res, engine, task=task)
     write_text(output / "table.md", md)
     write_text(output / "table.csv", table_csv)
     figures(output, task)

@@ -36,3 +36,15 @@ def link_names(url: str) -> list[str]:
     import xml.etree.ElementTree as ET
 
     return [e.get("name") for e in ET.parse(resolve(url)).getroot().iter("link")]
+
+
+def collision_box_size(url: str, name: str) -> tuple[float, float, float]:
+    """The size (x, y, z) [m] of the <collision name=...> box of a URDF file."""
+    import xml.etree.ElementTree as ET
+
+    for c in ET.parse(resolve(url)).getroot().iter("collision"):
+        box = c.find("geometry/box")
+        if c.get("name") == name and box is not None:
+            x, y, z = (float(v) for v in box.get("size").split())
+            return x, y, z
+    raise ValueError(f"{url} has no collision box named {name!r}")

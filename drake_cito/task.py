@@ -79,7 +79,8 @@ class Task:
     goal_offset_m: list[float] = field(default_factory=lambda: [0.25, 0.0])
     # Initial position of the cube's centre in world, p_WO [m]; it rests on the table.
     object_position_W: list[float] = field(default_factory=lambda: [0.979, 0.0, 0.097])
-    # Centre of the table's top face in world [m]; the table is 0.9 m x 0.8 m.
+    # Centre of the table's top face in world [m]; the table is 0.9 m x 0.8 m (table.urdf).
+    # The cube must start resting on it and, like its goal, lie wholly on it.
     table_top_W: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.047])
     # Robot contact candidate: the centre of the end-effector plate's front face.
     ee_candidate: Candidate = field(
@@ -165,6 +166,42 @@ def check_number(name: str, value, *, lo: float | None = None, hi: float | None 
                          f"got {value!r}")
 
 
+#: How far the cube's bottom may start above or below the table's top and still rest on it
+#: [m]; the 0.3 s of settling absorb it (a drop of 1 mm lasts 14 ms).
+RESTING_TOLERANCE_M = 1e-3
+
+
+def _check_on_table(task: Task) -> None:
+    """The cube starts resting on the table, and it and its goal lie wholly on the table top.
+
+    The table's extent and the cube's edge come from the models (table_box, cube_box).
+    """
+    from drake_cito import resources
+
+    table = np.array(resources.collision_box_size(resources.TABLE_URL, "table_box"))
+    edge = max(resources.collision_box_size(resources.CUBE_URL, "cube_box"))
+    top = np.asarray(task.table_top_W, dtype=float)
+    start = np.asarray(task.object_position_W, dtype=float)
+    reach = table[:2] / 2 - edge / 2  # the cube's centre may lie this far from the top's
+    gap = start[2] - edge / 2 - top[2]
+    if abs(gap) > RESTING_TOLERANCE_M:
+        raise InputError(
+            f"object_position_W: the cube (edge {edge:g} m) must rest on the table top "
+            f"(z = {top[2]:g} m), so its centre at z = {top[2] + edge / 2:g} m; got "
+            f"z = {start[2]:g} m, {gap * 1e3:+.1f} mm off (tolerance "
+            f"{RESTING_TOLERANCE_M * 1e3:g} mm)")
+    for name, p in (("object_position_W", start[:2]),
+                    ("goal_offset_m", task.goal_position_W()[:2])):
+        if np.any(np.abs(p - top[:2]) > reach + 1e-12):
+            what = "the cube" if name == "object_position_W" else "the goal"
+            raise InputError(
+                f"{name}: {what} at (x, y) = ({p[0]:.4g}, {p[1]:.4g}) m does not lie on the "
+                f"table top ({table[0]:g} m x {table[1]:g} m about ({top[0]:g}, {top[1]:g}) m; "
+                f"the cube's centre must stay within x in [{top[0] - reach[0]:.3f}, "
+                f"{top[0] + reach[0]:.3f}] m, y in [{top[1] - reach[1]:.3f}, "
+                f"{top[1] + reach[1]:.3f}] m)")
+
+
 def validate_task(task: Task) -> Task:
     """Checks every field of a task; raises InputError (a ValueError) naming the first bad one."""
     from drake_cito import resources
@@ -206,6 +243,7 @@ def validate_task(task: Task) -> Task:
                              f"({', '.join(links)}), got {frame!r}")
     if abs(np.linalg.norm(task.object_normal_O) - 1.0) > 1e-9:
         raise InputError("object_normal_O must be a unit vector")
+    _check_on_table(task)
     check_number("stiffness_N", task.stiffness_N, lo=0, lo_open=True)
     check_number("curvature_c", task.curvature_c, lo=0, lo_open=True)
     check_number("success_tolerance_m", task.success_tolerance_m, lo=0, lo_open=True)

@@ -88,3 +88,46 @@ def test_physical_method_pushes_by_contact(tmp_path, engine, beta):
     for e in ex.values():
         assert e["execution_orientation_error_rad"] <= task.orientation_tolerance_rad
         assert contact_before_motion(e)
+
+
+def _nine(task, final_of, error_of=lambda model: 0.05):
+    """Made-up results of the nine cases: each cube ends at final_of(model) (x, y) [m]."""
+    from drake_cito.reproduce import BETAS, MODELS
+
+    z = task.object_position_W[2]
+    return {(m, b): {"final_object_position_W": [*final_of(m), z],
+                     "goal_position_W": list(task.goal_position_W()),
+                     "position_error_m": error_of(m), "physical_inaccuracy_Ns": 0.1,
+                     "solve_time_s": 1.0} for m in MODELS for b in BETAS}
+
+
+def test_findings_measure_the_push_along_the_tasks_own_goal():
+    """A push is measured from the task's start along its goal offset, not as x against a
+    literal 0.25 m: a cube left where it was has not been pushed toward a goal in +y,
+    one carried 0.05 m of a 0.15 m offset has not been pushed PUSH_DISCOVERED_M."""
+    from drake_cito.reproduce import PUSH_DISCOVERED_M, findings, moved_toward_goal
+
+    start = Task().object_position_W[:2]
+    side = Task(goal_offset_m=[0.0, 0.25])
+    assert findings(_nine(side, lambda m: start), task=side)[0][1] == "not held"
+    goal = side.goal_position_W()[:2]
+    assert findings(_nine(side, lambda m: goal), task=side)[0][1] == "held"
+    short = Task(goal_offset_m=[0.15, 0.0])
+    assert moved_toward_goal(short, [start[0] + 0.05, start[1], 0.1]) == pytest.approx(0.05)
+    assert 0.05 < PUSH_DISCOVERED_M
+    res = _nine(short, lambda m: (start[0] + 0.05, start[1]))
+    assert findings(res, task=short)[0][1] == "not held"
+
+
+def test_the_position_error_finding_uses_the_named_paper_criterion(monkeypatch):
+    import drake_cito.run
+    from drake_cito.reproduce import findings
+
+    task = Task()
+    res = _nine(task, lambda m: task.goal_position_W()[:2],
+                lambda m: 0.07 if m == "vscm" else 0.5)
+    claim, verdict, _ = findings(res, task=task)[1]
+    assert verdict == "held" and "0.10 m" in claim
+    monkeypatch.setattr(drake_cito.run, "PAPER_SUCCESS_POSITION_ERROR_M", 0.05)
+    claim, verdict, _ = findings(res, task=task)[1]
+    assert verdict == "not held" and "0.05 m" in claim

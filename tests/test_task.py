@@ -52,3 +52,44 @@ def test_missing_file():
 
 def test_goal_position():
     np.testing.assert_allclose(Task().goal_position_W(), [1.229, 0.0, 0.097])
+
+
+@pytest.mark.parametrize("text, field", [
+    ("goal_offset_m: [1.0e9, 0.0]\n", "goal_offset_m"),  # no scene can serve it
+    ("goal_offset_m: [0.0, 0.40]\n", "goal_offset_m"),   # the cube would hang off the side
+    ("object_position_W: [0.979, 0.0, 0.5]\n", "object_position_W"),  # a 40 cm drop
+    ("object_position_W: [0.979, 0.0, 0.090]\n", "object_position_W"),  # 7 mm in the table
+    ("object_position_W: [0.5, 0.0, 0.097]\n", "object_position_W"),  # beside the table
+])
+def test_a_cube_or_goal_off_the_table_is_bad_input(tmp_path, capsys, text, field):
+    from drake_cito.cli import main
+
+    f = tmp_path / "t.yaml"
+    f.write_text(text)
+    assert main(["task", "--task", str(f)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"drake-cito: error: {field}")
+
+
+def test_the_table_check_uses_the_models_extent():
+    """The table (0.9 m x 0.8 m about its top's centre) and the cube (edge 0.1 m) come
+    from table.urdf and cube.urdf: a goal whose cube just fits on the table passes, one
+    a millimetre further does not; a table moved with its cube still holds it."""
+    from drake_cito.errors import InputError
+    from drake_cito.resources import CUBE_URL, TABLE_URL, collision_box_size
+    from drake_cito.task import validate_task
+
+    assert collision_box_size(TABLE_URL, "table_box") == (0.9, 0.8, 0.05)
+    assert collision_box_size(CUBE_URL, "cube_box") == (0.1, 0.1, 0.1)
+    edge_x = 1.0 + 0.45 - 0.05 - 0.979  # the goal offset that puts the cube at the far edge
+    validate_task(Task(goal_offset_m=[edge_x, 0.0]))
+    with pytest.raises(InputError, match="goal_offset_m"):
+        validate_task(Task(goal_offset_m=[edge_x + 1e-3, 0.0]))
+    validate_task(Task(goal_offset_m=[0.2, 0.35]))
+    with pytest.raises(InputError, match="goal_offset_m"):
+        validate_task(Task(goal_offset_m=[0.2, 0.351]))
+    validate_task(Task(object_position_W=[0.979, 0.0, 0.0975]))  # 0.5 mm: within 1 mm
+    raised = Task(table_top_W=[1.0, 0.0, 0.15], object_position_W=[0.979, 0.0, 0.2])
+    from drake_cito.task import _check_on_table
+
+    _check_on_table(raised)  # rests (it starts in collision with the arm: describe says so)
