@@ -67,7 +67,8 @@ def run_cases(*, engine: str, output: Path, settings: Settings, task: Task | Non
         raise RunError(f"{len(failed)} of the nine cases failed: "
                          f"{failed[0]['case']}: {failed[0]['error']}")
     return {(t.contact_model, t.beta): json.loads(
-        (Path(output) / case_name(t) / "result.json").read_text()) for t in tasks}
+        (Path(output) / case_name(t, engine=engine, method="paper") / "result.json").read_text())
+        for t in tasks}
 
 
 def moved_toward_goal(task: Task, final_object_position_W) -> float:
@@ -191,11 +192,11 @@ def reproduce(*, engine: str, output: Path, settings: Settings, task: Task | Non
     md, table_csv = tables(res, engine, task=task)
     write_text(output / "table.md", md)
     write_text(output / "table.csv", table_csv)
-    figures(output, task)
+    figures(output, task, engine=engine)
     return res
 
 
-def figures(output: Path, task: Task | None = None) -> None:
+def figures(output: Path, task: Task | None = None, *, engine: str) -> None:
     """The paper's Fig. 2 and Fig. 7 and each case's own figures, under `output`."""
     import numpy as np
 
@@ -210,7 +211,8 @@ def figures(output: Path, task: Task | None = None) -> None:
     for beta in BETAS:
         for model in MODELS:
             d = output / case_name(dataclasses.replace(task or Task(), beta=beta,
-                                                       contact_model=model))
+                                                       contact_model=model),
+                                   engine=engine, method="paper")
             info, arrays, task, settings = load_result(d)
             rep = drake_replay(task, settings, arrays["u"],
                                decision_parameter(task, arrays, info), arrays["x"][0],

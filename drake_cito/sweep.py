@@ -8,8 +8,14 @@ scheduler, so the same sweep runs on a cluster (dask-jobqueue, Kubernetes, ...).
 
 The sweep writes DIR/<case>/ (the result files of ``run``), DIR/sweep.csv (one row
 per case: inputs, status, the paper's metrics, execution errors, times) and
-DIR/sweep.png (execution error over the grid). A case that fails does not stop the
-sweep; its row says why. A case whose result.json exists is not solved again.
+DIR/sweep.png (execution error over the grid). A case that fails, a worker that dies
+(KilledWorker) or a scheduler that goes away does not stop the sweep: each such case is a
+row saying why, and sweep.csv is written. A case is not solved again when its directory
+holds a result of the same engine, method, task (and task version) and settings.
+
+The case directories are written by the workers, and reproduce reads them back: on a
+remote scheduler the workers and this process need a shared filesystem, with the output
+directory at the same path on all of them.
 """
 
 from __future__ import annotations
@@ -38,9 +44,10 @@ INSTALL_HINT = "sweep needs Dask distributed: pip install \"drake_cito[cluster]\
                "(or pip install -e \".[cluster]\" in a clone)"
 
 
-def case_name(task) -> str:
+def case_name(task, *, engine: str, method: str) -> str:
+    """The case's directory name: contact model, beta, goal offset [m], engine, method."""
     gx, gy = task.goal_offset_m
-    return f"{task.contact_model}_beta{task.beta:g}_goal{gx:+.3f}_{gy:+.3f}"
+    return f"{task.contact_model}_beta{task.beta:g}_goal{gx:+.3f}_{gy:+.3f}_{engine}_{method}"
 
 
 def grid(base, *, betas, goal_offsets) -> list:
@@ -52,7 +59,8 @@ def grid(base, *, betas, goal_offsets) -> list:
 
 
 def _row(task, engine: str, method: str, status: str, info: dict | None, error: str = ""):
-    row = {"case": case_name(task), "contact_model": task.contact_model, "beta": task.beta,
+    row = {"case": case_name(task, engine=engine, method=method),
+           "contact_model": task.contact_model, "beta": task.beta,
            "goal_x_m": task.goal_offset_m[0], "goal_y_m": task.goal_offset_m[1],
            "engine": engine, "method": method, "status": status, "error": error}
     if info:
@@ -69,23 +77,44 @@ def _row(task, engine: str, method: str, status: str, info: dict | None, error: 
     return row
 
 
+def _why(e: BaseException) -> str:
+    first = (str(e).strip().splitlines() or [""])[0]
+    return f"{type(e).__name__}: {first}"
+
+
+def done_before(out: Path, task, settings, engine: str, method: str) -> dict | None:
+    """The result.json in `out` if it is this case's (same engine, method, task version,
+    task and settings, as written by run), else None: the case is solved again."""
+    from drake_cito.task import TASK_VERSION
+    from drake_cito.yaml_io import dump_yaml
+
+    try:
+        info = json.loads((out / "result.json").read_text())
+        same = (info.get("engine") == engine and info.get("method") == method
+                and info.get("task_version") == TASK_VERSION
+                and (out / "task.yaml").read_text() == dump_yaml(task)
+                and (out / "settings.yaml").read_text() == dump_yaml(settings))
+    except (OSError, ValueError):  # missing, unreadable or not JSON: solve again
+        return None
+    return info if same else None
+
+
 def solve_case(task, settings, engine: str, method: str, output: str) -> dict:
     """One case, as a Dask task runs it: never raises; the row says what happened."""
-    import drake_cito  # noqa: F401  (BLAS threads)
-    from drake_cito.run import run
-
-    out = Path(output)
-    if (out / "result.json").is_file():
-        return _row(task, engine, method, "done before", json.loads(
-            (out / "result.json").read_text()))
     try:
+        import drake_cito  # noqa: F401  (BLAS threads)
+        from drake_cito.run import run
+
+        out = Path(output)
         settings = dataclasses.replace(settings, workers=1)
+        info = done_before(out, task, settings, engine, method)
+        if info is not None:
+            return _row(task, engine, method, "done before", info)
         info = run(task=task, settings=settings, engine=engine, output=out, method=method,
                    progress=False)
         return _row(task, engine, method, "solved", info)
     except Exception as e:  # noqa: BLE001  (a failed case is a row, not the sweep's end)
-        return _row(task, engine, method, "failed", None,
-                    f"{type(e).__name__}: {str(e).strip().splitlines()[0] if str(e) else ''}")
+        return _row(task, engine, method, "failed", None, _why(e))
 
 
 def _client(scheduler: str, workers: int):
@@ -121,16 +150,23 @@ def sweep(*, tasks: list, settings, engine: str, method: str, output: Path,
 
 
 def _sweep(tasks, settings, engine, method, output, scheduler, workers, progress):
+    names = [case_name(t, engine=engine, method=method) for t in tasks]
+    if len(set(names)) < len(names):
+        raise InputError("the sweep lists a case twice (same model, beta and goal offset)")
     client, cluster = _client(scheduler, workers)
     t0 = time.perf_counter()
+    rows = {}
     try:
         from distributed import as_completed
 
         futures = {client.submit(solve_case, t, settings, engine, method,
-                                 str(output / case_name(t)), pure=False): t for t in tasks}
-        rows = {}
+                                 str(output / name), pure=False): t
+                   for t, name in zip(tasks, names)}
         for i, fut in enumerate(as_completed(futures), 1):
-            row = fut.result()
+            try:
+                row = fut.result()
+            except Exception as e:  # noqa: BLE001  (a killed worker, an unpicklable case)
+                row = _row(futures[fut], engine, method, "failed", None, _why(e))
             rows[row["case"]] = row
             if progress:
                 ex = row.get(f"execution_error_m_{engine}")
@@ -138,11 +174,15 @@ def _sweep(tasks, settings, engine, method, output, scheduler, workers, progress
                       + (f", execution error {ex:.4f} m" if ex is not None else "")
                       + (f" ({row['error']})" if row["error"] else "")
                       + f"  {time.perf_counter() - t0:.0f} s", flush=True)
+    except Exception as e:  # noqa: BLE001  (the scheduler went away: the rest are rows too)
+        lost = _why(e)
+        for t, name in zip(tasks, names):
+            rows.setdefault(name, _row(t, engine, method, "failed", None, f"no answer: {lost}"))
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
-    ordered = [rows[case_name(t)] for t in tasks]
+    ordered = [rows[name] for name in names]
     write_text(output / "sweep.csv", to_csv(ordered))
     from drake_cito.plots import plot_sweep
 

@@ -26,7 +26,8 @@ def main():
                         help="engine to solve on when the results are missing")
     args = parser.parse_args()
     root = Path(args.results)
-    cases = [(t.contact_model, t.beta, root / case_name(t)) for t in case_tasks()]
+    cases = [(t.contact_model, t.beta, root / case_name(t, engine=args.engine, method="paper"))
+             for t in case_tasks()]
     if not all((d / "result.json").is_file() for _, _, d in cases):
         run_cases(engine=args.engine, output=root, settings=Settings())
     rows = []

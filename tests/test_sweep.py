@@ -1,7 +1,9 @@
 """Sweeps on a real Dask LocalCluster (two worker processes)."""
 
 import csv
+import json
 
+import numpy as np
 import pytest
 
 from drake_cito.settings import Settings, SolverSettings
@@ -16,6 +18,8 @@ def _read(path):
 
 
 def test_a_two_case_sweep_on_a_local_cluster(tmp_path):
+    """Each row is what its own case executed (its goal, its execution block), and a second
+    run solves nothing again while a run with other settings solves again."""
     from drake_cito.sweep import grid, sweep
 
     tasks = grid(Task(contact_model="vscm"), betas=[7.0],
@@ -25,28 +29,95 @@ def test_a_two_case_sweep_on_a_local_cluster(tmp_path):
                  output=tmp_path, scheduler="local", workers=2, progress=False)
     assert [r["status"] for r in rows] == ["solved", "solved"]
     table = _read(tmp_path / "sweep.csv")
-    assert len(table) == 2
-    for row in table:
-        assert float(row["execution_error_m_mujoco"]) >= 0.0
-        assert float(row["execution_error_m_drake"]) >= 0.0
-        assert (tmp_path / row["case"] / "result.json").is_file()
-    assert table[1]["goal_y_m"] == "0.05"
+    assert [r["case"] for r in table] == ["vscm_beta7_goal+0.250_+0.000_mujoco_paper",
+                                          "vscm_beta7_goal+0.200_+0.050_mujoco_paper"]
+    for task, row in zip(tasks, table):
+        info = json.loads((tmp_path / row["case"] / "result.json").read_text())
+        goal = task.goal_position_W()
+        assert info["goal_position_W"] == pytest.approx(goal, abs=1e-12)  # its own goal
+        for e in ("drake", "mujoco"):
+            final = np.array(info["execution"][e]["final_object_position_W"])
+            assert float(row[f"execution_error_m_{e}"]) == pytest.approx(
+                np.linalg.norm(final - goal), rel=1e-12)
     assert (tmp_path / "sweep.png").stat().st_size > 0
-    # Run again: nothing is solved twice.
+    # Run again: nothing is solved twice (the result files are not rewritten).
+    stamps = [(tmp_path / r["case"] / "result.json").stat().st_mtime_ns for r in table]
     again = sweep(tasks=tasks, settings=settings, engine="mujoco", method="paper",
                   output=tmp_path, scheduler="local", workers=2, progress=False)
     assert [r["status"] for r in again] == ["done before", "done before"]
-    assert [r["execution_error_m_mujoco"] for r in again] == \
-        [r["execution_error_m_mujoco"] for r in rows]
+    assert [(tmp_path / r["case"] / "result.json").stat().st_mtime_ns for r in table] == stamps
+    # Other settings: the case is solved again and its files say so.
+    more = Settings(solver=SolverSettings(max_iterations=3))
+    third = sweep(tasks=tasks[:1], settings=more, engine="mujoco", method="paper",
+                  output=tmp_path, scheduler="local", workers=1, progress=False)
+    assert third[0]["status"] == "solved"
+    assert "max_iterations: 3" in (tmp_path / table[0]["case"] / "settings.yaml").read_text()
 
 
-def test_a_failing_case_is_a_row_not_the_end(tmp_path):
-    from drake_cito.sweep import sweep
+def test_done_before_only_for_the_same_engine_method_task_and_settings(tmp_path):
+    import dataclasses
 
-    rows = sweep(tasks=[Task()], settings=Settings(), engine="bullet", method="paper",
-                 output=tmp_path, scheduler="local", workers=1, progress=False)
-    assert rows[0]["status"] == "failed" and "engine" in rows[0]["error"]
-    assert _read(tmp_path / "sweep.csv")[0]["status"] == "failed"
+    from drake_cito.result import write_text
+    from drake_cito.sweep import case_name, done_before
+    from drake_cito.task import TASK_VERSION
+    from drake_cito.yaml_io import dump_yaml
+
+    task, settings = Task(), Settings(workers=1)
+    write_text(tmp_path / "task.yaml", dump_yaml(task))
+    write_text(tmp_path / "settings.yaml", dump_yaml(settings))
+    info = {"engine": "mujoco", "method": "paper", "task_version": TASK_VERSION}
+    write_text(tmp_path / "result.json", json.dumps(info))
+    assert done_before(tmp_path, task, settings, "mujoco", "paper") == info
+    assert done_before(tmp_path, task, settings, "drake", "paper") is None
+    assert done_before(tmp_path, task, settings, "mujoco", "physical") is None
+    assert done_before(tmp_path, dataclasses.replace(task, beta=6.0), settings, "mujoco",
+                       "paper") is None
+    assert done_before(tmp_path, task, dataclasses.replace(settings, time_step_s=0.005),
+                       "mujoco", "paper") is None
+    write_text(tmp_path / "result.json", json.dumps({**info, "task_version": 0}))
+    assert done_before(tmp_path, task, settings, "mujoco", "paper") is None
+    write_text(tmp_path / "result.json", "{not json")
+    assert done_before(tmp_path, task, settings, "mujoco", "paper") is None
+    names = {case_name(task, engine=e, method=m) for e in ("drake", "mujoco")
+             for m in ("paper", "physical")}
+    assert len(names) == 4  # two sweeps into one directory do not collide
+
+
+def test_a_killed_worker_is_a_row_not_the_end(tmp_path, monkeypatch):
+    """The beta = 6 case kills its worker process (Dask reports KilledWorker); the other
+    case, on the other worker, is still solved and sweep.csv has both rows."""
+    import importlib
+    import os
+
+    import dask
+
+    import drake_cito.sweep as sweep_module
+
+    def crash_or_solve(task, *args):
+        if task.beta == 6.0:
+            os._exit(3)
+        return importlib.import_module("drake_cito.sweep").solve_case(task, *args)
+
+    monkeypatch.setattr(sweep_module, "solve_case", crash_or_solve)
+    tasks = [Task(beta=6.0), Task(beta=7.0)]
+    settings = Settings(solver=SolverSettings(max_iterations=1))
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):  # no retries
+        rows = sweep_module.sweep(tasks=tasks, settings=settings, engine="mujoco",
+                                  method="paper", output=tmp_path, scheduler="local",
+                                  workers=2, progress=False)
+    assert [r["status"] for r in rows] == ["failed", "solved"], rows
+    assert "KilledWorker" in rows[0]["error"]
+    table = _read(tmp_path / "sweep.csv")
+    assert [r["status"] for r in table] == ["failed", "solved"]
+    assert float(table[1]["execution_error_m_mujoco"]) > 0
+
+
+def test_an_error_inside_a_case_is_its_row(tmp_path):
+    from drake_cito.sweep import solve_case
+
+    row = solve_case(Task(contact_model="lcp"), Settings(), "mujoco", "paper", str(tmp_path))
+    assert row["status"] == "failed" and "contact_model" in row["error"]
+    assert row["case"] == "lcp_beta7_goal+0.250_+0.000_mujoco_paper"
 
 
 def test_sweep_without_dask_says_how_to_install(monkeypatch, tmp_path):
