@@ -108,26 +108,49 @@ def plot_result(arrays: dict, info: dict, out_dir: Path, contact_force=None) -> 
     return paths
 
 
-def plot_sweep(rows: list[dict], engine: str, stem: Path) -> list[Path]:
-    """Execution error in the solving engine over the grid: one panel per beta, the goal
-    offsets as points coloured by the error (grey: failed)."""
+def sweep_figure(rows: list[dict], engine: str):
+    """The figure of plot_sweep: a panel per contact model (rows) and beta (columns), each
+    case a point at its goal offset [m] coloured by its execution error in `engine` [m]
+    and labelled with it in mm (grey cross: failed). Axis labels are shared, on the outer
+    panels only, so no label reaches into a neighbouring panel."""
+    models = sorted({r["contact_model"] for r in rows})
     betas = sorted({r["beta"] for r in rows})
-    fig, axes = plt.subplots(1, len(betas), figsize=(4 * len(betas), 3.6), squeeze=False)
     key = f"execution_error_m_{engine}"
     errs = [r[key] for r in rows if r.get(key) is not None]
     vmax = max(errs) if errs else 1.0
-    for ax, b in zip(axes[0], betas):
-        sub = [r for r in rows if r["beta"] == b]
-        ok = [r for r in sub if r.get(key) is not None]
-        bad = [r for r in sub if r.get(key) is None]
-        sc = ax.scatter([r["goal_x_m"] for r in ok], [r["goal_y_m"] for r in ok],
-                        c=[r[key] for r in ok], vmin=0.0, vmax=vmax, cmap="viridis", s=80)
-        if bad:
-            ax.scatter([r["goal_x_m"] for r in bad], [r["goal_y_m"] for r in bad],
-                       c="0.6", marker="x", s=60, label="failed")
-            ax.legend(fontsize=7)
-        ax.set_title(f"beta = {b:g}")
-        ax.set_xlabel("goal offset x [m]")
-        ax.set_ylabel("goal offset y [m]")
-    fig.colorbar(sc, ax=axes[0].tolist(), label=f"execution error in {engine} [m]")
-    return _save(fig, stem)
+    fig, axes = plt.subplots(len(models), len(betas), sharex=True, sharey=True,
+                             squeeze=False, layout="constrained",
+                             figsize=(1.0 + 3.0 * len(betas), 0.8 + 2.6 * len(models)))
+    sc = None
+    for i, model in enumerate(models):
+        for j, b in enumerate(betas):
+            ax = axes[i][j]
+            sub = [r for r in rows if r["contact_model"] == model and r["beta"] == b]
+            ok = [r for r in sub if r.get(key) is not None]
+            bad = [r for r in sub if r.get(key) is None]
+            if ok:
+                sc = ax.scatter([r["goal_x_m"] for r in ok], [r["goal_y_m"] for r in ok],
+                                c=[r[key] for r in ok], vmin=0.0, vmax=vmax, cmap="viridis",
+                                s=70, edgecolors="k", linewidths=0.5)
+                for r in ok:
+                    ax.annotate(f"{r[key] * 1e3:.1f} mm", (r["goal_x_m"], r["goal_y_m"]),
+                                textcoords="offset points", xytext=(0, 7), ha="center",
+                                fontsize=7)
+            if bad:
+                ax.scatter([r["goal_x_m"] for r in bad], [r["goal_y_m"] for r in bad],
+                           c="0.5", marker="x", s=60, label="failed")
+                ax.legend(fontsize=7, loc="lower right")
+            ax.set_title(f"{model.upper()}, beta = {b:g}", fontsize=9)
+            ax.tick_params(labelsize=7)
+            ax.margins(0.35)
+    fig.supxlabel("goal offset x [m]", fontsize=9)
+    fig.supylabel("goal offset y [m]", fontsize=9)
+    if sc is not None:
+        fig.colorbar(sc, ax=axes.ravel().tolist(), shrink=0.8,
+                     label=f"execution error in {engine} [m]")
+    return fig
+
+
+def plot_sweep(rows: list[dict], engine: str, stem: Path) -> list[Path]:
+    """Execution error in the solving engine over the grid (sweep_figure), as PNG and PDF."""
+    return _save(sweep_figure(rows, engine), stem)

@@ -120,6 +120,41 @@ def test_an_error_inside_a_case_is_its_row(tmp_path):
     assert row["case"] == "lcp_beta7_goal+0.250_+0.000_mujoco_paper"
 
 
+def test_sweep_figure_shows_every_case_and_keeps_labels_apart(tmp_path):
+    """reproduce's nine cases share one goal: each must have its own point (a panel per
+    contact model and beta), a failed case its cross, and no panel's ticks, labels or
+    title may reach into another panel or the shared axis labels."""
+    import itertools
+
+    from drake_cito.plots import plot_sweep, sweep_figure
+
+    cases = list(itertools.product(("cccm", "scm", "vscm"), (5.0, 6.0, 7.0)))
+    rows = [{"contact_model": m, "beta": b, "goal_x_m": 0.25, "goal_y_m": 0.0,
+             "execution_error_m_mujoco": None if (m, b) == ("scm", 6.0) else 0.01 * (i + 1)}
+            for i, (m, b) in enumerate(cases)]
+    fig = sweep_figure(rows, "mujoco")
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    panels = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
+    assert len(panels) == 9
+    titles = {}
+    for ax in panels:
+        points = np.vstack([c.get_offsets() for c in ax.collections])
+        assert points.tolist() == [[0.25, 0.0]]  # this case's point, and only it
+        titles[ax.get_title()] = [t.get_text() for t in ax.texts]
+    assert titles["SCM, beta = 6"] == []  # failed: a cross, no value
+    assert titles["VSCM, beta = 7"] == ["90.0 mm"] and titles["CCCM, beta = 5"] == ["10.0 mm"]
+    boxes = [ax.get_tightbbox(renderer) for ax in panels]
+    for a, b in itertools.combinations(boxes, 2):
+        assert not a.overlaps(b)
+    for label in (fig.get_supxlabel(), fig.get_supylabel()):
+        assert label
+    shared = [t.get_window_extent(renderer) for t in fig.texts]
+    assert len(shared) == 2 and not any(t.overlaps(b) for t in shared for b in boxes)
+    (png, _) = plot_sweep(rows, "mujoco", tmp_path / "sweep")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_sweep_without_dask_says_how_to_install(monkeypatch, tmp_path):
     import builtins
 
