@@ -53,7 +53,15 @@ def test_scripted_arm_push_moves_the_cube_by_contact(engines, name):
     u[:10, 1], u[:10, 3] = 4.0, -4.0
     u[10:14, 1], u[10:14, 3] = -4.0, 4.0
     r = rollout(engines[name], CCCM, u, np.zeros(N), steps_per_control=SPC)
-    assert r.gamma.max() == 0.0
+    # Nothing but the arm moves the cube: it rests (measured: within 3e-11 m in Drake,
+    # 2.2e-7 m in MuJoCo, its settling) until the first robot-cube contact (0.36-0.37 s),
+    # then slides.
+    eng = engines[name]
+    touching = [eng.robot_touches_cube(eng.from_canonical(x)) for x in r.x]
+    assert any(touching)
+    k = touching.index(True)
+    assert 0.2 < r.t[k] < 0.5
+    assert np.abs(r.x[:k + 1, 11:14] - r.x[0, 11:14]).max() < 1e-5
     assert r.p_WO[0] - r.x[0, 11] > 0.05
     if name == "drake":
         touched = {b for x in r.x for _, b in engines["drake"].robot_contacts(x)}

@@ -23,9 +23,16 @@ def _scripted_push():
     return u
 
 
-def test_no_force_model_is_zero_everywhere():
-    for phi in (-0.01, 0.0, 0.05, 1.0):
-        assert NoForce().gamma(phi, 100.0) == (0.0, 0.0, 0.0)
+@pytest.mark.parametrize("name", ["drake", "mujoco"])
+def test_with_the_virtual_force_off_nothing_moves_at_rest(engines, name):
+    """u = 0 with the virtual force off: tau = C_hat holds the arm and nothing touches the
+    cube 11 cm away, so both stay put for the whole second (measured: the arm exactly, the
+    cube within 2.2e-7 m in MuJoCo, its settling), while a 1 N virtual force would slide it
+    0.5 m (test_engines). A NoForce that pushed, or a law that let the arm sag, fails."""
+    r = rollout(engines[name], NoForce(), np.zeros((N, 7)), steps_per_control=SPC)
+    assert np.all(r.gamma == 0.0) and np.all(np.asarray(r.gamma_sim) == 0.0)
+    assert np.abs(r.x[:, :7] - r.x[0, :7]).max() < 1e-9
+    assert np.abs(r.x[:, 11:14] - r.x[0, 11:14]).max() < 1e-5
 
 
 def test_execution_of_a_scripted_push_sees_real_contact(engines):
@@ -188,17 +195,24 @@ def test_cross_entropy_stops_when_its_target_is_met():
 
 
 def test_cross_entropy_keeps_the_best_on_interrupt():
-    calls = {"n": 0}
+    calls, seen = {"n": 0}, []
 
     def cost(U):
         calls["n"] += 1
         if calls["n"] == 4:
             raise KeyboardInterrupt
-        return np.sum((U - 1.0) ** 2, axis=(1, 2))
+        c = np.sum((U - 1.0) ** 2, axis=(1, 2))
+        seen.extend(c.tolist())
+        return c
 
-    res = cross_entropy(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM,
-                        settings=SearchSettings(iterations=50))
-    assert res.status == "interrupted" and res.cost <= res.initial_cost
+    # From the lower torque limits every sample (clipped to the limits) is no worse.
+    start = -np.tile(TORQUE_LIMITS_NM, (N, 1))
+    res = cross_entropy(cost, start, TORQUE_LIMITS_NM, settings=SearchSettings(iterations=50))
+    assert res.status == "interrupted" and calls["n"] == 4
+    # The plan returned is the best one evaluated before Ctrl-C, with its own cost.
+    assert res.cost == pytest.approx(np.sum((res.u - 1.0) ** 2), rel=1e-12)
+    assert res.cost == min(seen)
+    assert res.cost < res.initial_cost == pytest.approx(np.sum((start - 1.0) ** 2))
 
 
 def test_objective_measures_errors_in_tolerances(engines):
@@ -261,7 +275,7 @@ def test_a_failing_stage_leaves_the_best_plan(monkeypatch):
     assert out.produced_by == "discovery" and out.plan.virtual_force
 
 
-def test_physical_method_pushes_by_contact_in_both_engines(tmp_path):
+def test_physical_method_pushes_by_contact_in_both_engines(tmp_path, capsys):
     """The heart of the physical method, fast case: VSCM beta = 7 solved on MuJoCo with the
     default settings, then executed with the virtual force off. Measured: MuJoCo 7.4 mm,
     Drake 1.25 cm; first contact 0.17 s, the cube moves from 0.18 s."""
@@ -286,7 +300,15 @@ def test_physical_method_pushes_by_contact_in_both_engines(tmp_path):
     # start is within half the tolerances already).
     assert info["produced_by"].startswith(("polish", "robust"))
     # The execute command reports the same numbers from the saved result.
+    capsys.readouterr()
     assert main(["execute", "--result", str(tmp_path), "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    for name in ("drake", "mujoco"):
+        for key in ("execution_error_m", "execution_orientation_error_rad",
+                    "first_contact_time_s", "cube_moved_time_s", "contact_impulse_Ns"):
+            assert again[name][key] == pytest.approx(ex[name][key], rel=1e-9, abs=1e-12), key
+        assert again[name]["final_object_position_W"] == pytest.approx(
+            ex[name]["final_object_position_W"], abs=1e-12)
 
 
 def test_a_bounded_objective_gives_the_same_search_with_fewer_rollouts(engines):
@@ -312,7 +334,7 @@ def test_a_bounded_objective_gives_the_same_search_with_fewer_rollouts(engines):
 
 
 @pytest.mark.parametrize("model", ["cccm", "scm"])
-def test_physical_stages_follow_any_contact_model(model):
+def test_physical_stages_follow_any_contact_model(engines, model):
     """The stages after discovery take only its controls, so CCCM's and SCM's discoveries
     hand over as VSCM's do: short searches here (the plumbing, not the push)."""
     from drake_cito.method import run_method
@@ -328,7 +350,12 @@ def test_physical_stages_follow_any_contact_model(model):
     assert names == ["discovery", "reach", "polish"], names
     polish = out.records[2]
     assert polish.status == "iteration_limit" and polish.rollouts == 1 + 3 * 8
-    assert polish.cost_after <= polish.cost_before
+    # The record reports the plan's own execution, played again here from MuJoCo's start.
+    mj = engines["mujoco"]
+    played = execute(task=Task(beta=7.0, contact_model=model), settings=settings,
+                     u=out.plan.u, x0=mj.to_canonical(mj.initial_state()), engines=("mujoco",))
+    assert polish.position_error_m["mujoco"] == pytest.approx(
+        played["mujoco"]["execution_error_m"], rel=1e-9)
     assert set(polish.position_error_m) == {"mujoco"}
     assert out.produced_by == "polish[0]" and not out.plan.virtual_force
     np.testing.assert_array_equal(out.plan.u, out.stage_plans["polish[0]"])
