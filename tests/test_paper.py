@@ -3,10 +3,11 @@
 Regression values come from `python scripts/bench_solve.py --method paper` on the development
 machine (2 cores, Drake 1.51.1, MuJoCo 4.0.1, two worker processes): VSCM final position error
 1.7e-3 / 2.2e-3 / 2.6e-2 m on MuJoCo for beta = 7 / 6 / 5 (optimized rollout, virtual force
-on), 1e-4 / 1e-4 / 6e-4 m with the variables scaled. The tests ask for the paper's success
-criterion (0.10 m) or, for the fast case, a tenth of it. The physical method's slow tests ask
-for the issue's execution targets; measured (bench_solve.py --method physical): all six cases
-meet them (one run; Drake beta = 5 only on its third robust run).
+on), 1e-4 / 1e-4 / 6e-4 m with the variables scaled; the README's later bench table (SNOPT's
+line-search tolerance 0.99) has at most 0.0036 m on either engine. The tests ask for the
+paper's success criterion (0.10 m) and, as a regression bound, 0.01 m. The physical method's
+slow tests ask for the issue's execution targets; measured (bench_solve.py --method
+physical): all six cases meet them (one run; Drake beta = 5 only on its third robust run).
 """
 
 import pytest
@@ -63,8 +64,16 @@ def test_scaled_variables_give_the_solver_numbers_of_order_one():
 @pytest.mark.parametrize("engine", ["mujoco", "drake"])
 @pytest.mark.parametrize("beta", [5.0, 6.0, 7.0])
 def test_vscm_meets_the_papers_success_criterion(engine, beta):
+    """The paper's criterion (0.10 m), and a regression bound from our own numbers: the
+    optimizer's VSCM position error measured 0.0001 / 0.0001 / 0.0034 m on MuJoCo and
+    0.0001 / 0.0036 / 0.0000 m on Drake for beta = 7 / 6 / 5 (README's bench table of the
+    paper method, bench_solve.py, one run with the defaults). 0.01 m, three times the
+    largest, fails a solve that falls back to the paper's own 0.02-0.08 m."""
+    from drake_cito.run import PAPER_SUCCESS_POSITION_ERROR_M
+
     sol, m = _solve(engine, beta)
-    assert m["position_error_m"] < 0.10
+    assert m["position_error_m"] < PAPER_SUCCESS_POSITION_ERROR_M
+    assert m["position_error_m"] < 0.01
 
 
 @pytest.mark.slow

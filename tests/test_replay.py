@@ -31,8 +31,51 @@ def test_simulator_replay_matches_the_optimizer_rollout(solved, tmp_path):
     assert c["replay_gap_m"] < 1e-3
     assert c["engine_gap_m"] < 0.05
     assert set(c["engines"]) == {"drake", "mujoco"}
-    assert (tmp_path / "comparison.png").stat().st_size > 0
-    assert json.loads((tmp_path / "comparison.json").read_text())["replay_gap_m"] < 1e-3
+    # The written files hold these numbers: the gaps and final poses again from the npz.
+    import numpy as np
+
+    from drake_cito.compare import replay_gap
+    from drake_cito.result import load_result
+
+    assert json.loads((tmp_path / "comparison.json").read_text()) == json.loads(json.dumps(c))
+    z = np.load(tmp_path / "comparison.npz")
+    _, arrays, _, _ = load_result(solved)  # solved on Drake: its rollout is the optimizer's
+    assert replay_gap(z["t"], z["x_drake"], arrays["x"])["replay_gap_m"] == c["replay_gap_m"]
+    assert np.linalg.norm(z["x_drake"][-1, 11:14] - z["x_mujoco"][-1, 11:14]) == \
+        pytest.approx(c["engine_gap_m"], rel=1e-12)
+    for name in ("drake", "mujoco"):
+        assert z[f"x_{name}"][-1, 11:14].tolist() == pytest.approx(
+            c["engines"][name]["final_object_position_W"], abs=1e-12)
+    from matplotlib.image import imread
+
+    png = imread(tmp_path / "comparison.png")[..., :3]
+    assert png.shape[0] > 200 and png.shape[1] > 300 and png.std() > 0.02
+
+
+def test_the_no_force_simulator_is_the_engines_execution(engines):
+    """execute's Drake Simulator (the LeafSystem controller, gamma = 0) and the Drake
+    engine's own no-force rollout are the same physics by two code paths; on the scripted
+    push, where contact moves the cube 0.15 m, they agree to 9e-12 (measured, any state
+    entry) over the whole second."""
+    import numpy as np
+
+    from drake_cito.contact import NoForce
+    from drake_cito.replay import drake_replay
+    from drake_cito.rollout import rollout
+
+    N, SPC = 20, 5
+    u = np.zeros((N, 7))
+    u[:10, 1], u[:10, 3] = 4.0, -4.0
+    u[10:14, 1], u[10:14, 3] = -4.0, 4.0
+    task, settings = Task(beta=7.0), Settings()
+    r = rollout(engines["drake"], NoForce(), u, steps_per_control=SPC)
+    sim = drake_replay(task, settings, u, None, r.x[0], contact=NoForce())
+    assert np.linalg.norm(r.x[-1, 11:14] - r.x[0, 11:14]) > 0.1
+    assert np.abs(sim["x"] - r.x).max() < 1e-9
+    eng = engines["drake"]
+    first = next(t for t, x in zip(r.t, r.x) if eng.robot_touches_cube(eng.from_canonical(x)))
+    assert sim["contact_time_s"] == pytest.approx(first, abs=1e-9)
+    assert settings.time_step_s * np.abs(sim["contact_force_W"][:, 0]).sum() > 0.02  # N s
 
 
 def test_recording_is_self_contained_html(solved, tmp_path):
