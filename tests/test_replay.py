@@ -79,6 +79,10 @@ def test_the_no_force_simulator_is_the_engines_execution(engines):
 
 
 def test_recording_is_self_contained_html(solved, tmp_path):
+    import base64
+    import re
+    import struct
+
     from drake_cito.recording import record
 
     out = record(solved, tmp_path / "rec.html", engine="both")
@@ -86,6 +90,16 @@ def test_recording_is_self_contained_html(solved, tmp_path):
     assert text.startswith("<!DOCTYPE html>") or "<html" in text[:200]
     assert 1e6 < len(text) < 2e7
     assert 'src="http' not in text and "src='http" not in text  # nothing fetched
+    # The page replays meshcat's own commands (msgpack, base64): both scenes with their
+    # goal overlays, the goal where the task puts it, the force arrows, and the animation.
+    commands = b"".join(base64.b64decode(c) for c in re.findall(
+        r"data:application/octet-binary;base64,([A-Za-z0-9+/]+=*)", text))
+    for path in (b"/drake/overlay/goal", b"/mujoco/overlay/goal",
+                 b"/drake/overlay/virtual_force", b"/drake/overlay/contact_force"):
+        assert path in commands, path
+    goal = Task(beta=7.0).goal_position_W()
+    assert all(struct.pack(">d", v) in commands for v in goal)  # msgpack float64
+    assert b"set_animation" in commands
 
 
 def test_plots_and_report(solved, tmp_path):
@@ -94,12 +108,19 @@ def test_plots_and_report(solved, tmp_path):
     case = tmp_path / "case"
     shutil.copytree(solved, case)
     assert main(["plot", "--result", str(case)]) == 0
+    import base64
+
+    from matplotlib.image import imread
+
     for stem in ("forces", "cube_pose", "cost", "fig2_gamma_vs_phi"):
-        assert (case / f"{stem}.png").is_file() and (case / f"{stem}.pdf").is_file()
+        pixels = imread(case / f"{stem}.png")[..., :3]  # a figure, drawn: not one colour
+        assert pixels.shape[0] > 200 and pixels.std() > 0.02, stem
+        assert (case / f"{stem}.pdf").read_bytes()[:5] == b"%PDF-"
     assert not [p for p in case.iterdir() if p.name.endswith(".tmp")]
     assert main(["report", "--from", str(tmp_path), "--output", str(tmp_path / "r.html")]) == 0
     page = (tmp_path / "r.html").read_text()
-    assert "data:image/png;base64" in page
+    for stem in ("forces", "cube_pose", "cost"):  # the report carries these very figures
+        assert base64.b64encode((case / f"{stem}.png").read_bytes()).decode() in page, stem
     # It leads with the result: the execution table comes before any figure.
     assert page.index("Execution") < page.index("data:image/png")
     assert "execution error Drake / MuJoCo" in page
