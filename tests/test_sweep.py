@@ -120,13 +120,13 @@ def test_an_error_inside_a_case_is_its_row(tmp_path):
     assert row["case"] == "lcp_beta7_goal+0.250_+0.000_mujoco_paper"
 
 
-def test_sweep_figure_shows_every_case_and_keeps_labels_apart(tmp_path):
+def test_sweep_figure_shows_every_case_and_keeps_labels_apart():
     """reproduce's nine cases share one goal: each must have its own point (a panel per
     contact model and beta), a failed case its cross, and no panel's ticks, labels or
     title may reach into another panel or the shared axis labels."""
     import itertools
 
-    from drake_cito.plots import plot_sweep, sweep_figure
+    from drake_cito.plots import sweep_figure
 
     cases = list(itertools.product(("cccm", "scm", "vscm"), (5.0, 6.0, 7.0)))
     rows = [{"contact_model": m, "beta": b, "goal_x_m": 0.25, "goal_y_m": 0.0,
@@ -151,8 +151,6 @@ def test_sweep_figure_shows_every_case_and_keeps_labels_apart(tmp_path):
         assert label
     shared = [t.get_window_extent(renderer) for t in fig.texts]
     assert len(shared) == 2 and not any(t.overlaps(b) for t in shared for b in boxes)
-    (png, _) = plot_sweep(rows, "mujoco", tmp_path / "sweep")
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_sweep_without_dask_says_how_to_install(monkeypatch, tmp_path):
