@@ -23,7 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_cito.errors import InputError, RunError, checking_input
+from drake_cito.errors import (  # noqa: F401  (log_path: where internal errors go)
+    InputError,
+    RunError,
+    checking_input,
+    log_internal_error,
+    log_path,
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -356,32 +362,6 @@ def model_script(contact_model: str, argv=None) -> int:
     return main(["solve", "--contact-model", contact_model, *argv])
 
 
-def log_path() -> Path:
-    """Where an internal error's traceback goes: $XDG_STATE_HOME/drake-cito/error.log
-    (~/.local/state/drake-cito/error.log when XDG_STATE_HOME is unset)."""
-    import os
-
-    state = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
-    return Path(state) / "drake-cito" / "error.log"
-
-
-def _log_internal_error(argv, error: BaseException) -> str:
-    """Appends the command and its traceback to log_path(); where it went, for the user."""
-    import time
-    import traceback
-
-    path = log_path()
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "a") as f:
-            f.write(f"--- {time.strftime('%Y-%m-%dT%H:%M:%S%z')} drake-cito "
-                    f"{' '.join(argv)}\n")
-            f.write("".join(traceback.format_exception(error)))
-        return str(path)
-    except OSError:
-        return "stderr (the log could not be written)"
-
-
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
@@ -400,7 +380,7 @@ def main(argv=None) -> int:
         print("drake-cito: interrupted", file=sys.stderr)
         return 130
     except Exception as e:  # noqa: BLE001  (a bug: the user gets a line, the log the rest)
-        where = _log_internal_error(argv, e)
+        where = log_internal_error(argv, e)
         if where.startswith("stderr"):
             import traceback
 

@@ -4,12 +4,13 @@ InputError: bad input found by validation (a field, a file, a directory, a scene
 cannot be built); the CLI prints it as one line and exits with 2. RunError: a run that
 ended without its result though nothing was wrong with the input or the code (cases of a
 reproduction that failed); one line, exit 1. Anything else is an internal error: the CLI
-writes the traceback to its log and exits with 1.
+writes the traceback to log_path() and exits with 1.
 """
 
 from __future__ import annotations
 
 from contextlib import contextmanager
+from pathlib import Path
 
 
 class InputError(ValueError):
@@ -33,3 +34,29 @@ def checking_input():
         raise
     except ValueError as e:
         raise InputError(str(e)) from e
+
+
+def log_path() -> Path:
+    """Where an internal error's traceback goes: $XDG_STATE_HOME/drake-cito/error.log
+    (~/.local/state/drake-cito/error.log when XDG_STATE_HOME is unset)."""
+    import os
+
+    state = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(state) / "drake-cito" / "error.log"
+
+
+def log_internal_error(argv, error: BaseException) -> str:
+    """Appends the command and its traceback to log_path(); where it went, for the user."""
+    import time
+    import traceback
+
+    path = log_path()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "a") as f:
+            f.write(f"--- {time.strftime('%Y-%m-%dT%H:%M:%S%z')} drake-cito "
+                    f"{' '.join(argv)}\n")
+            f.write("".join(traceback.format_exception(error)))
+        return str(path)
+    except OSError:
+        return "stderr (the log could not be written)"
