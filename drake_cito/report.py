@@ -14,6 +14,7 @@ import json
 import os
 from pathlib import Path
 
+from drake_cito.errors import InputError
 from drake_cito.result import write_text
 
 
@@ -139,17 +140,17 @@ def build_report(source: Path, output: Path) -> Path:
     """Writes the report of everything under `source` (one result or many) to `output`."""
     source, output = Path(source), Path(output)
     if not source.is_dir():
-        raise ValueError(f"{source} is not a directory")
+        raise InputError(f"{source} is not a directory")
     results = []
     for f in sorted(source.rglob("result.json")):
         try:
             results.append((f.parent, json.loads(f.read_text())))
         except (json.JSONDecodeError, UnicodeDecodeError):
-            raise ValueError(f"{f} is not valid JSON") from None
+            raise InputError(f"{f} is not valid JSON") from None
     tables = sorted(source.rglob("table.md"))
     robust = sorted(source.rglob("robustness.json"))
     if not results and not tables and not robust:
-        raise ValueError(f"{source} holds no result (no result.json, table.md or "
+        raise InputError(f"{source} holds no result (no result.json, table.md or "
                          f"robustness.json below it)")
     parts = ["<h1>drake_cito report</h1>"]
     if results:

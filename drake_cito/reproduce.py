@@ -8,6 +8,7 @@ import dataclasses
 import io
 from pathlib import Path
 
+from drake_cito.errors import RunError
 from drake_cito.result import write_text
 from drake_cito.settings import Settings
 from drake_cito.task import Task
@@ -63,19 +64,35 @@ def run_cases(*, engine: str, output: Path, settings: Settings, task: Task | Non
                  output=Path(output), scheduler=scheduler, workers=workers)
     failed = [r for r in rows if r["status"] == "failed"]
     if failed:
-        raise ValueError(f"{len(failed)} of the nine cases failed: "
+        raise RunError(f"{len(failed)} of the nine cases failed: "
                          f"{failed[0]['case']}: {failed[0]['error']}")
     return {(t.contact_model, t.beta): json.loads(
-        (Path(output) / case_name(t) / "result.json").read_text()) for t in tasks}
+        (Path(output) / case_name(t, engine=engine, method="paper") / "result.json").read_text())
+        for t in tasks}
 
 
-def findings(res: dict) -> list[tuple[str, str, str]]:
+def moved_toward_goal(task: Task, final_object_position_W) -> float:
+    """How far the cube's centre moved along the task's goal direction [m] (the distance
+    moved in the table plane if the goal offset is zero); final_object_position_W: (3,) m."""
+    import numpy as np
+
+    moved = np.asarray(final_object_position_W, float)[:2] - np.asarray(
+        task.object_position_W, float)[:2]
+    offset = np.asarray(task.goal_offset_m, float)
+    norm = float(np.linalg.norm(offset))
+    return float(moved @ offset / norm) if norm > 0 else float(np.linalg.norm(moved))
+
+
+def findings(res: dict, *, task: Task) -> list[tuple[str, str, str]]:
     """The paper's five findings, each (claim, "held" | "not held" | "vacuous", evidence).
 
+    res: {(model, beta): result.json} of the nine cases of `task` (its start and goal).
     A comparison "holds" only between models that pushed the cube (moved it at least
     PUSH_DISCOVERED_M toward the goal): a model that did nothing has no physical
     inaccuracy to speak of, and a finding that holds only through it is vacuous.
     """
+    from drake_cito import run
+
     def val(metric, model, beta):
         return res[(model, beta)][metric]
 
@@ -83,15 +100,16 @@ def findings(res: dict) -> list[tuple[str, str, str]]:
         return "vacuous" if held and not pushed else ("held" if held else "not held")
 
     out = []
-    moved = {key: r["final_object_position_W"][0] - (r["goal_position_W"][0] - 0.25)
+    moved = {key: moved_toward_goal(task, r["final_object_position_W"])
              for key, r in res.items()}
     pushed = {key: m >= PUSH_DISCOVERED_M for key, m in moved.items()}
     held = all(pushed.values())
     out.append(("every model discovers a push from zero torques", verdict(held, True),
                 "cube moved " + ", ".join(f"{k[0]} b={k[1]:g}: {v:.3f} m"
                                          for k, v in sorted(moved.items()))))
-    ok = {m: all(val("position_error_m", m, b) < 0.10 for b in BETAS) for m in MODELS}
-    out.append(("VSCM is the only model with position error < 0.10 m for all beta",
+    limit = run.PAPER_SUCCESS_POSITION_ERROR_M
+    ok = {m: all(val("position_error_m", m, b) < limit for b in BETAS) for m in MODELS}
+    out.append((f"VSCM is the only model with position error < {limit:.2f} m for all beta",
                 verdict(ok["vscm"] and not ok["cccm"] and not ok["scm"], True),
                 ", ".join(f"{m}: {'all' if v else 'not all'}" for m, v in ok.items())))
     held = all(val("physical_inaccuracy_Ns", "cccm", b)
@@ -111,8 +129,9 @@ def findings(res: dict) -> list[tuple[str, str, str]]:
     return out
 
 
-def tables(res: dict, engine: str) -> tuple[str, str]:
-    """(table.md, table.csv) with the paper's values beside ours, cell by cell."""
+def tables(res: dict, engine: str, *, task: Task | None = None) -> tuple[str, str]:
+    """(table.md, table.csv) with the paper's values beside ours, cell by cell; task: the
+    cases' task (its start and goal; the paper's by default)."""
     md = [f"# Reproduction of the paper's Tables I-IV ({engine} engine)", ""]
     rows = []
     for metric, title in TITLES.items():
@@ -144,7 +163,7 @@ def tables(res: dict, engine: str) -> tuple[str, str]:
         md.append(f"| {b:g} | " + " | ".join(cells) + " |")
     md.append("")
     md += ["## The paper's findings", "", "| finding | held here | evidence |", "|---|---|---|"]
-    for claim, verdict, evidence in findings(res):
+    for claim, verdict, evidence in findings(res, task=task or Task()):
         md.append(f"| {claim} | {verdict} | {evidence} |")
         rows.append(["finding", "", claim, "", verdict])
     md.append("")
@@ -170,14 +189,14 @@ def reproduce(*, engine: str, output: Path, settings: Settings, task: Task | Non
     output.mkdir(parents=True, exist_ok=True)
     res = run_cases(engine=engine, output=output, settings=settings, task=task,
                     workers=workers, scheduler=scheduler)
-    md, table_csv = tables(res, engine)
+    md, table_csv = tables(res, engine, task=task)
     write_text(output / "table.md", md)
     write_text(output / "table.csv", table_csv)
-    figures(output, task)
+    figures(output, task, engine=engine)
     return res
 
 
-def figures(output: Path, task: Task | None = None) -> None:
+def figures(output: Path, task: Task | None = None, *, engine: str) -> None:
     """The paper's Fig. 2 and Fig. 7 and each case's own figures, under `output`."""
     import numpy as np
 
@@ -192,7 +211,8 @@ def figures(output: Path, task: Task | None = None) -> None:
     for beta in BETAS:
         for model in MODELS:
             d = output / case_name(dataclasses.replace(task or Task(), beta=beta,
-                                                       contact_model=model))
+                                                       contact_model=model),
+                                   engine=engine, method="paper")
             info, arrays, task, settings = load_result(d)
             rep = drake_replay(task, settings, arrays["u"],
                                decision_parameter(task, arrays, info), arrays["x"][0],

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_cito.errors import InputError
 from drake_cito.yaml_io import dump_yaml, load_dataclass
 
 __all__ = ["Task", "Weights", "Candidate", "load_task", "validate_task", "check_number",
@@ -78,7 +79,8 @@ class Task:
     goal_offset_m: list[float] = field(default_factory=lambda: [0.25, 0.0])
     # Initial position of the cube's centre in world, p_WO [m]; it rests on the table.
     object_position_W: list[float] = field(default_factory=lambda: [0.979, 0.0, 0.097])
-    # Centre of the table's top face in world [m]; the table is 0.9 m x 0.8 m.
+    # Centre of the table's top face in world [m]; the table is 0.9 m x 0.8 m (table.urdf).
+    # The cube must start resting on it and, like its goal, lie wholly on it.
     table_top_W: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.047])
     # Robot contact candidate: the centre of the end-effector plate's front face.
     ee_candidate: Candidate = field(
@@ -141,7 +143,7 @@ def _check_vector(name: str, value, size: int) -> None:
     except (TypeError, ValueError):
         ok = False
     if not ok:
-        raise ValueError(f"{name} must be {size} finite numbers, got {value!r}")
+        raise InputError(f"{name} must be {size} finite numbers, got {value!r}")
 
 
 def check_number(name: str, value, *, lo: float | None = None, hi: float | None = None,
@@ -150,7 +152,7 @@ def check_number(name: str, value, *, lo: float | None = None, hi: float | None 
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
+        raise InputError(f"{name} must be a number, got {value!r}") from None
     bad = not math.isfinite(v)
     if lo is not None:
         bad = bad or (v <= lo if lo_open else v < lo)
@@ -160,34 +162,70 @@ def check_number(name: str, value, *, lo: float | None = None, hi: float | None 
         lo_s = "" if lo is None else f"{'>' if lo_open else '>='} {lo:g}"
         hi_s = "" if hi is None else f"{'<' if hi_open else '<='} {hi:g}"
         rng = " and ".join(x for x in (lo_s, hi_s) if x)
-        raise ValueError(f"{name} must be a finite number{' ' + rng if rng else ''}, "
+        raise InputError(f"{name} must be a finite number{' ' + rng if rng else ''}, "
                          f"got {value!r}")
 
 
+#: How far the cube's bottom may start above or below the table's top and still rest on it
+#: [m]; the 0.3 s of settling absorb it (a drop of 1 mm lasts 14 ms).
+RESTING_TOLERANCE_M = 1e-3
+
+
+def _check_on_table(task: Task) -> None:
+    """The cube starts resting on the table, and it and its goal lie wholly on the table top.
+
+    The table's extent and the cube's edge come from the models (table_box, cube_box).
+    """
+    from drake_cito import resources
+
+    table = np.array(resources.collision_box_size(resources.TABLE_URL, "table_box"))
+    edge = max(resources.collision_box_size(resources.CUBE_URL, "cube_box"))
+    top = np.asarray(task.table_top_W, dtype=float)
+    start = np.asarray(task.object_position_W, dtype=float)
+    reach = table[:2] / 2 - edge / 2  # the cube's centre may lie this far from the top's
+    gap = start[2] - edge / 2 - top[2]
+    if abs(gap) > RESTING_TOLERANCE_M:
+        raise InputError(
+            f"object_position_W: the cube (edge {edge:g} m) must rest on the table top "
+            f"(z = {top[2]:g} m), so its centre at z = {top[2] + edge / 2:g} m; got "
+            f"z = {start[2]:g} m, {gap * 1e3:+.1f} mm off (tolerance "
+            f"{RESTING_TOLERANCE_M * 1e3:g} mm)")
+    for name, p in (("object_position_W", start[:2]),
+                    ("goal_offset_m", task.goal_position_W()[:2])):
+        if np.any(np.abs(p - top[:2]) > reach + 1e-12):
+            what = "the cube" if name == "object_position_W" else "the goal"
+            raise InputError(
+                f"{name}: {what} at (x, y) = ({p[0]:.4g}, {p[1]:.4g}) m does not lie on the "
+                f"table top ({table[0]:g} m x {table[1]:g} m about ({top[0]:g}, {top[1]:g}) m; "
+                f"the cube's centre must stay within x in [{top[0] - reach[0]:.3f}, "
+                f"{top[0] + reach[0]:.3f}] m, y in [{top[1] - reach[1]:.3f}, "
+                f"{top[1] + reach[1]:.3f}] m)")
+
+
 def validate_task(task: Task) -> Task:
-    """Checks every field of a task; raises ValueError naming the first bad one."""
+    """Checks every field of a task; raises InputError (a ValueError) naming the first bad one."""
     from drake_cito import resources
 
     if task.version != TASK_VERSION:
-        raise ValueError(
+        raise InputError(
             f"version: this task has format version {task.version}; "
             f"this drake_cito reads version {TASK_VERSION}")
     if not math.isfinite(task.beta) or task.beta <= 0:
-        raise ValueError(f"beta must be a finite positive number, got {task.beta}")
+        raise InputError(f"beta must be a finite positive number, got {task.beta}")
     q0 = task.q0()
     lo, hi = JOINT_LIMITS_RAD[:, 0], JOINT_LIMITS_RAD[:, 1]
     bad = np.flatnonzero((q0 < lo) | (q0 > hi))
     if bad.size:
         j = int(bad[0])
-        raise ValueError(
+        raise InputError(
             f"beta={task.beta:g}: q0[{j}] = {q0[j]:.4f} rad is outside the limits "
             f"[{lo[j]}, {hi[j]}] of right_j{j}")
     check_number("horizon_s", task.horizon_s, lo=0, lo_open=True)
     if not isinstance(task.num_control_steps, int) or task.num_control_steps < 1:
-        raise ValueError(f"num_control_steps must be an integer >= 1, "
+        raise InputError(f"num_control_steps must be an integer >= 1, "
                          f"got {task.num_control_steps!r}")
     if task.contact_model not in CONTACT_MODELS:
-        raise ValueError(
+        raise InputError(
             f"contact_model must be one of {', '.join(CONTACT_MODELS)}, "
             f"got {task.contact_model!r}")
     _check_vector("goal_offset_m", task.goal_offset_m, 2)
@@ -201,10 +239,11 @@ def validate_task(task: Task) -> Task:
             ("object_candidate.frame", resources.CUBE_URL, task.object_candidate.frame)):
         links = resources.link_names(url)
         if frame not in links:
-            raise ValueError(f"{name} must name a link of {url.rsplit('/', 1)[-1]} "
+            raise InputError(f"{name} must name a link of {url.rsplit('/', 1)[-1]} "
                              f"({', '.join(links)}), got {frame!r}")
     if abs(np.linalg.norm(task.object_normal_O) - 1.0) > 1e-9:
-        raise ValueError("object_normal_O must be a unit vector")
+        raise InputError("object_normal_O must be a unit vector")
+    _check_on_table(task)
     check_number("stiffness_N", task.stiffness_N, lo=0, lo_open=True)
     check_number("curvature_c", task.curvature_c, lo=0, lo_open=True)
     check_number("success_tolerance_m", task.success_tolerance_m, lo=0, lo_open=True)

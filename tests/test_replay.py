@@ -31,11 +31,58 @@ def test_simulator_replay_matches_the_optimizer_rollout(solved, tmp_path):
     assert c["replay_gap_m"] < 1e-3
     assert c["engine_gap_m"] < 0.05
     assert set(c["engines"]) == {"drake", "mujoco"}
-    assert (tmp_path / "comparison.png").stat().st_size > 0
-    assert json.loads((tmp_path / "comparison.json").read_text())["replay_gap_m"] < 1e-3
+    # The written files hold these numbers: the gaps and final poses again from the npz.
+    import numpy as np
+
+    from drake_cito.compare import replay_gap
+    from drake_cito.result import load_result
+
+    assert json.loads((tmp_path / "comparison.json").read_text()) == json.loads(json.dumps(c))
+    z = np.load(tmp_path / "comparison.npz")
+    _, arrays, _, _ = load_result(solved)  # solved on Drake: its rollout is the optimizer's
+    assert replay_gap(z["t"], z["x_drake"], arrays["x"])["replay_gap_m"] == c["replay_gap_m"]
+    assert np.linalg.norm(z["x_drake"][-1, 11:14] - z["x_mujoco"][-1, 11:14]) == \
+        pytest.approx(c["engine_gap_m"], rel=1e-12)
+    for name in ("drake", "mujoco"):
+        assert z[f"x_{name}"][-1, 11:14].tolist() == pytest.approx(
+            c["engines"][name]["final_object_position_W"], abs=1e-12)
+    from matplotlib.image import imread
+
+    png = imread(tmp_path / "comparison.png")[..., :3]
+    assert png.shape[0] > 200 and png.shape[1] > 300 and png.std() > 0.02
+
+
+def test_the_no_force_simulator_is_the_engines_execution(engines):
+    """execute's Drake Simulator (the LeafSystem controller, gamma = 0) and the Drake
+    engine's own no-force rollout are the same physics by two code paths; on the scripted
+    push, where contact moves the cube 0.15 m, they agree to 9e-12 (measured, any state
+    entry) over the whole second."""
+    import numpy as np
+
+    from drake_cito.contact import NoForce
+    from drake_cito.replay import drake_replay
+    from drake_cito.rollout import rollout
+
+    N, SPC = 20, 5
+    u = np.zeros((N, 7))
+    u[:10, 1], u[:10, 3] = 4.0, -4.0
+    u[10:14, 1], u[10:14, 3] = -4.0, 4.0
+    task, settings = Task(beta=7.0), Settings()
+    r = rollout(engines["drake"], NoForce(), u, steps_per_control=SPC)
+    sim = drake_replay(task, settings, u, None, r.x[0], contact=NoForce())
+    assert np.linalg.norm(r.x[-1, 11:14] - r.x[0, 11:14]) > 0.1
+    assert np.abs(sim["x"] - r.x).max() < 1e-9
+    eng = engines["drake"]
+    first = next(t for t, x in zip(r.t, r.x) if eng.robot_touches_cube(eng.from_canonical(x)))
+    assert sim["contact_time_s"] == pytest.approx(first, abs=1e-9)
+    assert settings.time_step_s * np.abs(sim["contact_force_W"][:, 0]).sum() > 0.02  # N s
 
 
 def test_recording_is_self_contained_html(solved, tmp_path):
+    import base64
+    import re
+    import struct
+
     from drake_cito.recording import record
 
     out = record(solved, tmp_path / "rec.html", engine="both")
@@ -43,6 +90,16 @@ def test_recording_is_self_contained_html(solved, tmp_path):
     assert text.startswith("<!DOCTYPE html>") or "<html" in text[:200]
     assert 1e6 < len(text) < 2e7
     assert 'src="http' not in text and "src='http" not in text  # nothing fetched
+    # The page replays meshcat's own commands (msgpack, base64): both scenes with their
+    # goal overlays, the goal where the task puts it, the force arrows, and the animation.
+    commands = b"".join(base64.b64decode(c) for c in re.findall(
+        r"data:application/octet-binary;base64,([A-Za-z0-9+/]+=*)", text))
+    for path in (b"/drake/overlay/goal", b"/mujoco/overlay/goal",
+                 b"/drake/overlay/virtual_force", b"/drake/overlay/contact_force"):
+        assert path in commands, path
+    goal = Task(beta=7.0).goal_position_W()
+    assert all(struct.pack(">d", v) in commands for v in goal)  # msgpack float64
+    assert b"set_animation" in commands
 
 
 def test_plots_and_report(solved, tmp_path):
@@ -51,12 +108,19 @@ def test_plots_and_report(solved, tmp_path):
     case = tmp_path / "case"
     shutil.copytree(solved, case)
     assert main(["plot", "--result", str(case)]) == 0
+    import base64
+
+    from matplotlib.image import imread
+
     for stem in ("forces", "cube_pose", "cost", "fig2_gamma_vs_phi"):
-        assert (case / f"{stem}.png").is_file() and (case / f"{stem}.pdf").is_file()
+        pixels = imread(case / f"{stem}.png")[..., :3]  # a figure, drawn: not one colour
+        assert pixels.shape[0] > 200 and pixels.std() > 0.02, stem
+        assert (case / f"{stem}.pdf").read_bytes()[:5] == b"%PDF-"
     assert not [p for p in case.iterdir() if p.name.endswith(".tmp")]
     assert main(["report", "--from", str(tmp_path), "--output", str(tmp_path / "r.html")]) == 0
     page = (tmp_path / "r.html").read_text()
-    assert "data:image/png;base64" in page
+    for stem in ("forces", "cube_pose", "cost"):  # the report carries these very figures
+        assert base64.b64encode((case / f"{stem}.png").read_bytes()).decode() in page, stem
     # It leads with the result: the execution table comes before any figure.
     assert page.index("Execution") < page.index("data:image/png")
     assert "execution error Drake / MuJoCo" in page
