@@ -16,14 +16,13 @@ Subcommands:
 
 from __future__ import annotations
 
-import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from drake_cito.cli_parser import build_parser  # noqa: F401  (re-exported for tests)
 from drake_cito.errors import (  # noqa: F401  (log_path: where internal errors go)
     InputError,
     RunError,
@@ -31,29 +30,6 @@ from drake_cito.errors import (  # noqa: F401  (log_path: where internal errors 
     log_internal_error,
     log_path,
 )
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit code 2
-        print(f"drake-cito: error: {message}", file=sys.stderr)
-        raise SystemExit(2)
-
-
-def _beta(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"beta must be a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"beta must be finite, got {text!r}")
-    return value
-
-
-def _common(p):
-    p.add_argument("--beta", type=_beta, default=None, help="initial-configuration parameter")
-    p.add_argument("--task", default=None, help="YAML file overriding the paper's task")
-    p.add_argument("--settings", default=None, help="YAML file overriding the settings")
-    p.add_argument("--contact-model", default=None, help="cccm, scm or vscm")
 
 
 def _load(args):
@@ -210,17 +186,6 @@ def cmd_execute(args) -> int:
     return 0
 
 
-def _goal_offset(text: str):
-    try:
-        x, y = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"a goal offset is X,Y in metres, got {text!r}") \
-            from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise argparse.ArgumentTypeError(f"a goal offset must be finite, got {text!r}")
-    return (x, y)
-
-
 def cmd_sweep(args) -> int:
     from drake_cito.sweep import grid, sweep
 
@@ -304,103 +269,6 @@ def cmd_robustness(args) -> int:
     from drake_cito.robustness_cli import robustness_command
 
     return robustness_command(args)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    from drake_cito.robustness_cli import robustness_scale
-    from drake_cito.settings import SOLVERS
-
-    parser = _Parser(prog="drake-cito", description=__doc__,
-                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    p = sub.add_parser("task", help="print the resolved task and scene")
-    _common(p)
-    p.add_argument("--json", action="store_true", help="print JSON")
-    p.set_defaults(func=cmd_task)
-    p = sub.add_parser("zero-torque", help="roll out u = 0 in both engines")
-    _common(p)
-    p.set_defaults(func=cmd_zero_torque)
-    for name, func, helptext in (("solve", cmd_solve, "solve one case"),
-                                 ("reproduce", cmd_reproduce, "solve the nine paper cases")):
-        p = sub.add_parser(name, help=helptext)
-        _common(p)
-        p.add_argument("--engine", choices=("drake", "mujoco"), default="drake")
-        p.add_argument("--solver", choices=SOLVERS, default=None)
-        p.add_argument("--max-iterations", type=int, default=None)
-        p.add_argument("--output", required=True, help="result directory")
-        if name == "reproduce":
-            p.add_argument("--workers", type=int, default=2, help="Dask worker processes")
-            p.add_argument("--scheduler", default="local",
-                           help="local (a LocalCluster here) or a Dask scheduler's address")
-        else:
-            p.add_argument("--method", choices=("physical", "paper"), default="physical",
-                           help="physical (default): discovery, then stages with the virtual "
-                                "force off; paper: the published program alone")
-            p.add_argument("--robust", action=argparse.BooleanOptionalAction, default=None,
-                           help="physical method: end with the worse of both engines as the "
-                                "cost (default: on)")
-            p.add_argument("--robustness", action=argparse.BooleanOptionalAction, default=True,
-                           help="after the solve, execute the plan open loop in 8 perturbed "
-                                "worlds per engine (robustness.json; default: on)")
-        p.set_defaults(func=func)
-    p = sub.add_parser("sweep", help="solve a grid of betas and goal offsets on Dask")
-    _common(p)
-    p.add_argument("--betas", nargs="+", type=_beta, default=None)
-    p.add_argument("--goal-offsets", nargs="+", type=_goal_offset, default=None,
-                   metavar="X,Y", help="goal offsets of the cube in the table plane [m]")
-    p.add_argument("--engine", choices=("drake", "mujoco"), default="mujoco")
-    p.add_argument("--method", choices=("physical", "paper"), default="physical")
-    p.add_argument("--solver", choices=SOLVERS, default=None)
-    p.add_argument("--max-iterations", type=int, default=None)
-    p.add_argument("--scheduler", default="local",
-                   help="local (a LocalCluster on this machine) or a Dask scheduler address")
-    p.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
-    p.add_argument("--output", required=True, help="sweep directory")
-    p.set_defaults(func=cmd_sweep)
-    p = sub.add_parser("execute", help="play a result's controls with the virtual force off")
-    p.add_argument("--result", required=True)
-    p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="both")
-    p.add_argument("--json", action="store_true", help="print JSON")
-    p.set_defaults(func=cmd_execute)
-    # Commands that read one result directory.
-    for name, func, helptext in (
-            ("compare-engines", cmd_compare, "replay a result in Drake and MuJoCo"),
-            ("record", cmd_record, "offline meshcat recording of a result"),
-            ("plot", cmd_plot, "figures of a result")):
-        p = sub.add_parser(name, help=helptext)
-        p.add_argument("--result", required=True)
-        if name == "record":
-            p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="drake")
-            p.add_argument("--controller", choices=("open-loop", "mpc"), default="open-loop",
-                           help="mpc: show the plan executed by the MPC (nominal worlds)")
-            p.add_argument("--output", required=True, help="the .html file to write")
-        else:
-            p.add_argument("--output", default=None, help="directory (default: the result's)")
-        p.set_defaults(func=func)
-    p = sub.add_parser("robustness", help="execute a result in perturbed worlds")
-    p.add_argument("--result", required=True)
-    p.add_argument("--controller", nargs="+", choices=("open-loop", "mpc", "push"),
-                   default=["open-loop"],
-                   help="one or more of open-loop, mpc, push (the sustained push of "
-                        "control/push.py, for goals within the arm's reach)")
-    p.add_argument("--samples", type=int, default=32, help="perturbed worlds per engine")
-    p.add_argument("--seed", type=int, default=0, help="seed of the perturbations' draws")
-    p.add_argument("--perturbations", default=None, help="YAML file overriding the ranges")
-    p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="both")
-    p.add_argument("--planner-engine", choices=("mujoco", "drake"), default="mujoco",
-                   help="the MPC's planner model (nominal parameters)")
-    p.add_argument("--scales", nargs="+", type=robustness_scale, default=[1.0],
-                   help="perturbation scales; the first is the main test, all make the "
-                        "success-rate curve (e.g. 1 0.5 2)")
-    p.add_argument("--output", default=None, help="directory (default: the result's)")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
-    p.add_argument("--json", action="store_true", help="print the summary as one JSON line last")
-    p.set_defaults(func=cmd_robustness)
-    p = sub.add_parser("report", help="one static HTML page from a results directory")
-    p.add_argument("--from", dest="source", required=True)
-    p.add_argument("--output", required=True)
-    p.set_defaults(func=cmd_report)
-    return parser
 
 
 def model_script(contact_model: str, argv=None) -> int:
