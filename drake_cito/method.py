@@ -39,7 +39,7 @@ class MethodOutcome:
     @property
     def failed(self) -> list[StageRecord]:
         """The stages that raised (their plans were left out)."""
-        return [r for r in self.records if r.status == "failed"]
+        return [r for r in self.records if r.raised]
 
 
 def run_method(*, method: str, task, settings, engine: str, log_file=None,
@@ -163,7 +163,7 @@ def _alternative_discovery(ctx: StageContext, out: MethodOutcome, seed: int):
         plan, record = stage.run(None, ctx)
     except Exception as e:  # noqa: BLE001  (no alternative; the other starts stand)
         note = f"{type(e).__name__}: {e}"
-        out.records.append(StageRecord(name="discovery_alt", status="failed",
+        out.records.append(StageRecord(name="discovery_alt", status="failed", raised=True,
                                        label="discovery_alt", note=note, start=seed))
         ctx.warn(f"stage discovery_alt failed ({note}); the other starts stand")
         return None, None
@@ -193,7 +193,7 @@ def _run_stage(stage, plan: Plan, produced_by: str, ctx: StageContext, out: Meth
         new_plan, record = stage.run(plan, ctx)
     except Exception as e:  # a stage that fails leaves the best plan so far
         note = f"{type(e).__name__}: {e}"
-        record = StageRecord(name=stage.name, status="failed", note=note)
+        record = StageRecord(name=stage.name, status="failed", note=note, raised=True)
         new_plan = None
         ctx.warn(f"stage {label} failed ({note}); going on from the plan of {produced_by}")
     record.start, record.label = seed, label

@@ -87,7 +87,8 @@ def _results_section(results: list[tuple[Path, dict]], source: Path) -> list[str
             pair("first_contact_time_s", ".2f"), pair("contact_impulse_Ns", ".3f"),
             _fmt(dr.get("virtual_impulse_Ns", mj.get("virtual_impulse_Ns")), ".3f")]))
     parts.append("</table>")
-    parts += ["<h2>Outcome and the paper's metrics (optimized rollout)</h2>",
+    parts += ["<h2>Outcome and the paper's metrics (the reported plan's rollout: the "
+              "optimized one for the paper method, the execution for a physical plan)</h2>",
               "<table><tr><th>case</th><th>status</th><th>success</th>"
               "<th>plan from</th><th>plan status</th><th>discovery status</th>"
               "<th>position error [m]</th><th>orientation error [rad]</th>"

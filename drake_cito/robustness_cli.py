@@ -12,11 +12,12 @@ def solve_robustness(args, task, settings) -> None:
     from drake_cito.result import load_result
     from drake_cito.robustness import SOLVE_SAMPLES, robustness, table, write_robustness
 
-    _, arrays, _, _ = load_result(Path(args.output))
+    info, arrays, _, _ = load_result(Path(args.output))
     print(f"robustness: {SOLVE_SAMPLES} perturbed worlds per engine, open loop "
           f"(--no-robustness skips this)", flush=True)
     res = robustness(task=task, settings=settings, plan_u=arrays["u"],
                      controllers=["open-loop"], samples=SOLVE_SAMPLES, seed=0)
+    res["result"], res["produced_by"] = Path(args.output).name, info.get("produced_by")
     write_robustness(Path(args.output), res)
     print(table(res))
 
@@ -35,16 +36,18 @@ def robustness_scale(text: str) -> float:
 def robustness_command(args) -> int:
     """`drake-cito robustness`: runs the test on a result, writes robustness.json, .md and
     .png, prints the table (and with --json the summary line last)."""
+    from drake_cito.errors import InputError, checking_input
     from drake_cito.perturbation import load_perturbations
     from drake_cito.result import load_result
     from drake_cito.robustness import progress, robustness, table, write_robustness
 
-    perturbations = load_perturbations(args.perturbations)
+    with checking_input():  # the ranges and the result: bad input, one line, exit 2
+        perturbations = load_perturbations(args.perturbations)
+        info, arrays, task, settings = load_result(Path(args.result))
     if args.samples < 1:
-        raise ValueError(f"--samples must be >= 1, got {args.samples}")
+        raise InputError(f"--samples must be >= 1, got {args.samples}")
     if args.seed < 0:
-        raise ValueError(f"--seed must be >= 0, got {args.seed}")
-    info, arrays, task, settings = load_result(Path(args.result))
+        raise InputError(f"--seed must be >= 0, got {args.seed}")
     out = Path(args.output or args.result)
     out.mkdir(parents=True, exist_ok=True)
     engines = ("drake", "mujoco") if args.engine == "both" else (args.engine,)
@@ -54,7 +57,9 @@ def robustness_command(args) -> int:
                      seed=args.seed, perturbations=perturbations,
                      planner_engine=args.planner_engine, scales=args.scales,
                      say=None if args.quiet else progress)
+    # Which plan was tested (the push controller's rows ignore it).
     res["result"] = Path(args.result).name
+    res["produced_by"] = info.get("produced_by")
     path = write_robustness(out, res)
     from drake_cito.robustness_plot import plot_robustness
 

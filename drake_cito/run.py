@@ -17,8 +17,9 @@ from drake_cito.settings import Settings
 from drake_cito.solve import metrics
 from drake_cito.task import Task
 
-#: The paper's success criterion: final position error below this, measured on the
-#: optimizer's own rollout (virtual force on) [m].
+#: The paper's success criterion: final position error below this [m], measured on the
+#: reported plan's rollout (the paper method's: the optimized rollout, virtual force on;
+#: a physical plan's: its execution on the solving engine).
 PAPER_SUCCESS_POSITION_ERROR_M = 0.10
 
 
@@ -124,6 +125,19 @@ def _plan_block(out, discovery: dict) -> dict:
             "derivative_passes": 0, "plain_rollouts": rec.rollouts}
 
 
+def method_success(method: str, *, solver_success: bool, task_success: bool,
+                   virtual_force: bool, interrupted: bool, failed: bool) -> bool:
+    """result.json's success: the reported plan meets the method's criterion (paper: the
+    solver's success, converged or stalled after real progress with a feasible iterate;
+    physical: a plan of its stages, virtual force off, meeting every task criterion), and
+    the method ran as designed (no interrupt, no stage that raised)."""
+    if interrupted or failed:
+        return False
+    if method == "paper":
+        return bool(solver_success)
+    return bool(task_success and not virtual_force)
+
+
 def method_status(*, interrupted: bool, failed: list, success: bool) -> str:
     """The method's outcome: interrupted, stage_failed (a stage raised), met (the reported
     plan meets the method's criterion) or not_met."""
@@ -160,11 +174,10 @@ def _write(out, *, task, settings, engine, output, method, t_start, interrupted)
     was_interrupted = out.interrupted or interrupted()
     # The method's criterion: paper, the solver's success (converged, or stalled after
     # real progress, feasible); physical, a plan of its stages meeting every task criterion.
-    if method == "paper":
-        success = discovery["success"] and not was_interrupted
-    else:
-        success = task_success and not plan.virtual_force and not was_interrupted
     failed = [{"stage": f.label or f.name, "note": f.note} for f in out.failed]
+    success = method_success(method, solver_success=discovery["success"],
+                             task_success=task_success, virtual_force=plan.virtual_force,
+                             interrupted=was_interrupted, failed=bool(failed))
     summary = {
         "method": method, "contact_model": task.contact_model, "beta": task.beta,
         **_plan_block(out, discovery),

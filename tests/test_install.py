@@ -70,5 +70,9 @@ def test_the_wheel_installs_and_solves_outside_the_tree(tmp_path):
     for engine in ("drake", "mujoco"):
         err = info["execution"][engine]["execution_error_m"]
         assert 0.0 < err < 1.0  # a real execution of a two-iteration plan, not a NaN
+    # solve's small robustness set ran from the installed package too (8 worlds per engine).
+    rob = json.loads((work / "case" / "robustness.json").read_text())
+    assert rob["samples"] == 8 and set(rob["summary"]) == {"drake", "mujoco"}
     assert sorted(p.name for p in (work / "case").iterdir()) == [
-        "result.json", "settings.yaml", "solver.log", "task.yaml", "trajectory.npz"]
+        "result.json", "robustness.json", "settings.yaml", "solver.log", "task.yaml",
+        "trajectory.npz"]

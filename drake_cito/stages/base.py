@@ -42,6 +42,9 @@ class StageRecord:
     position_error_m: dict = field(default_factory=dict)
     orientation_error_rad: dict = field(default_factory=dict)
     note: str = ""
+    # Whether the stage raised (an error, not a solver's own "failed" outcome): its plan
+    # was left out and the method's status is stage_failed.
+    raised: bool = False
     start: int | None = None  # which start (sampler seed) of the physical method, if any
     # For a start's last stage: its plan executed in both engines (cost, errors)
     assessment: dict = field(default_factory=dict)
