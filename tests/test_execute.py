@@ -9,7 +9,7 @@ from drake_cito.contact import NoForce
 from drake_cito.execute import contact_before_motion, execute
 from drake_cito.rollout import rollout
 from drake_cito.settings import SearchSettings, Settings
-from drake_cito.stages.search import cross_entropy
+from drake_cito.stages.search import elitist_search
 from drake_cito.task import TORQUE_LIMITS_NM, Task
 
 N, SPC = 20, 5
@@ -126,7 +126,7 @@ def test_engines_agree_on_a_scripted_push(engines):
     assert abs(travel["drake"] - travel["mujoco"]) < 0.01
 
 
-def test_cross_entropy_finds_a_known_optimum():
+def test_elitist_search_finds_a_known_optimum():
     """A quadratic bowl over the 140 torques, scaled by the limits, minimum at a known u.
     Measured after 200 iterations: 4.9e-2 of the initial cost (the greedy update trades
     precision for staying in the best basin; README, "Measured alternatives")."""
@@ -137,25 +137,25 @@ def test_cross_entropy_finds_a_known_optimum():
 
     s = SearchSettings(samples=48, iterations=200, sigma_fraction=0.02, stall_iterations=0,
                        smooth_fraction=0.0)
-    res = cross_entropy(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM, settings=s)
+    res = elitist_search(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM, settings=s)
     assert res.cost < 0.1 * res.initial_cost
-    again = cross_entropy(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM, settings=s)
+    again = elitist_search(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM, settings=s)
     np.testing.assert_array_equal(res.u, again.u)  # the same seed, the same search
 
 
-def test_cross_entropy_never_returns_worse_than_its_start():
+def test_elitist_search_never_returns_worse_than_its_start():
     def cost(U):  # any move away from the start is worse; NaN for some
         c = np.sum(U ** 2, axis=(1, 2))
         c[1::3] = np.nan
         return c
 
-    res = cross_entropy(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM,
-                        settings=SearchSettings(iterations=5, stall_iterations=0))
+    res = elitist_search(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM,
+                         settings=SearchSettings(iterations=5, stall_iterations=0))
     assert res.cost == res.initial_cost == 0.0
     np.testing.assert_array_equal(res.u, np.zeros((N, 7)))
 
 
-def test_cross_entropy_stops_when_its_target_is_met():
+def test_elitist_search_stops_when_its_target_is_met():
     """The same bowl as above: stop(j) is asked about each new best sample j of the batch
     (the batch is kept to check it) and ends the search at the first that is good enough;
     without it the search runs to its iteration limit."""
@@ -171,7 +171,7 @@ def test_cross_entropy_stops_when_its_target_is_met():
 
     s = SearchSettings(samples=48, iterations=200, sigma_fraction=0.02, stall_iterations=0,
                        smooth_fraction=0.0)
-    full = cross_entropy(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM, settings=s)
+    full = elitist_search(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM, settings=s)
     threshold = 0.2 * full.initial_cost
     asked = []
 
@@ -180,17 +180,17 @@ def test_cross_entropy_stops_when_its_target_is_met():
         return bool(bowl(batches[-1][j:j + 1])[0] <= threshold)
 
     batches.clear()
-    res = cross_entropy(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM, settings=s, stop=stop)
+    res = elitist_search(cost, np.zeros((N, 7)), TORQUE_LIMITS_NM, settings=s, stop=stop)
     assert full.status == "iteration_limit" and full.iterations == 200
     assert res.status == "target_met" and res.cost <= threshold
     assert res.iterations < 200 and asked
     np.testing.assert_array_equal(res.u, np.clip(res.u, -TORQUE_LIMITS_NM, TORQUE_LIMITS_NM))
     # The start itself is asked first; a start that already meets the target is returned.
-    res0 = cross_entropy(cost, target, TORQUE_LIMITS_NM, settings=s, stop=lambda j: True)
+    res0 = elitist_search(cost, target, TORQUE_LIMITS_NM, settings=s, stop=lambda j: True)
     assert res0.status == "target_met" and res0.iterations == 0 and res0.rollouts == 1
 
 
-def test_cross_entropy_keeps_the_best_on_interrupt():
+def test_elitist_search_keeps_the_best_on_interrupt():
     calls, seen = {"n": 0}, []
 
     def cost(U):
@@ -203,7 +203,7 @@ def test_cross_entropy_keeps_the_best_on_interrupt():
 
     # From the lower torque limits every sample (clipped to the limits) is no worse.
     start = -np.tile(TORQUE_LIMITS_NM, (N, 1))
-    res = cross_entropy(cost, start, TORQUE_LIMITS_NM, settings=SearchSettings(iterations=50))
+    res = elitist_search(cost, start, TORQUE_LIMITS_NM, settings=SearchSettings(iterations=50))
     assert res.status == "interrupted" and calls["n"] == 4
     # The plan returned is the best one evaluated before Ctrl-C, with its own cost.
     assert res.cost == pytest.approx(np.sum((res.u - 1.0) ** 2), rel=1e-12)
@@ -320,7 +320,7 @@ def test_a_bounded_objective_gives_the_same_search_with_fewer_rollouts(engines):
         obj = ExecutionObjective(task, settings, [engines["mujoco"], engines["drake"]],
                                  tolerances=tol)
         cost = obj if lazy else (lambda U, _o=obj: _o(U))  # no supports_bound: exact
-        runs[lazy] = (cross_entropy(cost, _scripted_push(), TORQUE_LIMITS_NM, settings=s),
+        runs[lazy] = (elitist_search(cost, _scripted_push(), TORQUE_LIMITS_NM, settings=s),
                       obj.rollouts)
     (a, n_lazy), (b, n_exact) = runs[True], runs[False]
     np.testing.assert_array_equal(a.u, b.u)

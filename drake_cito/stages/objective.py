@@ -84,7 +84,7 @@ class ExecutionObjective:
                 "position_error_m": pos,
                 "orientation_error_rad": float(np.linalg.norm(rpy))}
 
-    #: ``__call__`` takes `bound` (``search.cross_entropy`` passes its best cost).
+    #: ``__call__`` takes `bound` (``search.elitist_search`` passes its best cost).
     supports_bound = True
 
     def __call__(self, U: np.ndarray, *, bound: float = np.inf) -> np.ndarray:

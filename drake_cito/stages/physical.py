@@ -20,7 +20,7 @@ import numpy as np
 
 from drake_cito.stages.base import Plan, Stage, StageContext, StageRecord
 from drake_cito.stages.objective import ExecutionObjective
-from drake_cito.stages.search import cross_entropy
+from drake_cito.stages.search import elitist_search
 from drake_cito.task import TORQUE_LIMITS_NM
 
 
@@ -110,8 +110,8 @@ class SearchStage(Stage):
                         f"{elapsed:6.1f} s  best cost {best:10.4f}")
 
         stop = _target(objective, names, ctx, self.target_margin)
-        res = cross_entropy(objective, plan.u, TORQUE_LIMITS_NM, settings=self.search,
-                            progress=progress, stop=stop)
+        res = elitist_search(objective, plan.u, TORQUE_LIMITS_NM, settings=self.search,
+                             progress=progress, stop=stop)
         err = _errors(objective, res.u, names)
         record = StageRecord(
             name=self.name, status=res.status, time_s=res.time_s, rollouts=res.rollouts,

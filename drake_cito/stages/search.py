@@ -19,7 +19,7 @@ import numpy as np
 
 from drake_cito.settings import SearchSettings
 
-__all__ = ["SearchSettings", "SearchResult", "cross_entropy"]
+__all__ = ["SearchSettings", "SearchResult", "elitist_search"]
 
 
 @dataclass
@@ -37,8 +37,8 @@ class SearchResult:
     history: list = field(default_factory=list)  # (iteration, elapsed s, best cost)
 
 
-def cross_entropy(cost_batch, u0: np.ndarray, limits: np.ndarray, *,
-                  settings: SearchSettings, progress=None, stop=None) -> SearchResult:
+def elitist_search(cost_batch, u0: np.ndarray, limits: np.ndarray, *,
+                   settings: SearchSettings, progress=None, stop=None) -> SearchResult:
     """Minimises cost_batch over u within |u| <= limits, starting around u0.
 
     Args:
