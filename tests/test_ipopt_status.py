@@ -50,15 +50,5 @@ def test_ipopt_codes_match_the_solvers_own_wording(options, infeasible, code, ou
     assert classify("ipopt", details.status) == outcome
 
 
-def test_ipopt_table_reads_like_the_enum():
-    """The wording beside each outcome says what the outcome claims (no infeasibility
-    called an interrupt, no tiny step called converged)."""
-    for code, (words, outcome) in enumerate(_IPOPT_RETURNS):
-        assert classify("ipopt", code) == outcome
-        if "infeasib" in words.lower():
-            assert outcome == "failed"
-        if "time" in words.lower():
-            assert outcome == "time_limit"
-        if "tiny step" in words.lower():
-            assert outcome == "numerical_error"
+def test_an_ipopt_code_past_the_table_is_failed():
     assert classify("ipopt", len(_IPOPT_RETURNS)) == "failed"

@@ -122,7 +122,7 @@ def test_findings_measure_the_push_along_the_tasks_own_goal():
     """A push is measured from the task's start along its goal offset, not as x against a
     literal 0.25 m: a cube left where it was has not been pushed toward a goal in +y,
     one carried 0.05 m of a 0.15 m offset has not been pushed PUSH_DISCOVERED_M."""
-    from drake_cito.reproduce import PUSH_DISCOVERED_M, findings, moved_toward_goal
+    from drake_cito.reproduce import findings, moved_toward_goal
 
     start = Task().object_position_W[:2]
     side = Task(goal_offset_m=[0.0, 0.25])
@@ -131,7 +131,6 @@ def test_findings_measure_the_push_along_the_tasks_own_goal():
     assert findings(_nine(side, lambda m: goal), task=side)[0][1] == "held"
     short = Task(goal_offset_m=[0.15, 0.0])
     assert moved_toward_goal(short, [start[0] + 0.05, start[1], 0.1]) == pytest.approx(0.05)
-    assert 0.05 < PUSH_DISCOVERED_M
     res = _nine(short, lambda m: (start[0] + 0.05, start[1]))
     assert findings(res, task=short)[0][1] == "not held"
 

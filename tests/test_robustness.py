@@ -144,7 +144,12 @@ def test_robustness_command_writes_json_and_figure(tmp_path, capsys):
     errors = [r["mujoco"]["open-loop"]["final_error_m"] for r in rows]
     assert line["mujoco"]["worst_error_m"] == max(errors)
     assert [c["scale"] for c in res["scale_curve"]] == [1.0, 0.5]
-    assert (d / "robustness.png").stat().st_size > 10_000
+    from matplotlib.image import imread
+
+    pixels = imread(d / "robustness.png")[..., :3]  # robustness_plot: 3.4 x 3.6 in a panel
+    panels = len(res["engines"]) * len(res["controllers"]) + 1  # and the scale curve
+    assert pixels.shape[:2] == (round(3.6 * 110), round(3.4 * panels * 110))  # at 110 dpi
+    assert len(np.unique(pixels.reshape(-1, 3), axis=0)) > 1 and pixels.std() > 0.02
     # the report shows the table and the figure
     from drake_cito.report import build_report
 

@@ -39,7 +39,12 @@ def test_a_two_case_sweep_on_a_local_cluster(tmp_path):
             final = np.array(info["execution"][e]["final_object_position_W"])
             assert float(row[f"execution_error_m_{e}"]) == pytest.approx(
                 np.linalg.norm(final - goal), rel=1e-12)
-    assert (tmp_path / "sweep.png").stat().st_size > 0
+    from matplotlib.image import imread
+
+    pixels = imread(tmp_path / "sweep.png")[..., :3]  # one panel: 4 x 3.4 in at 120 dpi,
+    height, width = pixels.shape[:2]                  # cropped to what is drawn
+    assert 0.8 * 408 < height < 1.1 * 408 and 0.8 * 480 < width < 1.1 * 480
+    assert len(np.unique(pixels.reshape(-1, 3), axis=0)) > 1 and pixels.std() > 0.02
     # Run again: nothing is solved twice (the result files are not rewritten).
     stamps = [(tmp_path / r["case"] / "result.json").stat().st_mtime_ns for r in table]
     again = sweep(tasks=tasks, settings=settings, engine="mujoco", method="paper",
