@@ -12,7 +12,7 @@ from drake_cito.control.mpc import PredictiveSampling
 from drake_cito.control.open_loop import OpenLoop
 from drake_cito.control.world import contact_share, make_world, summarize
 from drake_cito.engines.base import object_pose_series
-from drake_cito.execute import execute
+from drake_cito.execute import execute, settled_states
 from drake_cito.perturbation import (
     NOMINAL,
     Perturbations,
@@ -92,14 +92,16 @@ def test_contact_share_is_the_touched_part_of_the_path():
 
 @pytest.mark.parametrize("engine", ["mujoco", "drake"])
 def test_open_loop_world_is_the_execution_of_execute_py(case, engine):
-    """The world executor against the established execution (execute.py) from the same
-    start, nominal world: the same physics by two code paths."""
+    """The world executor against the established execution (execute.py), nominal world:
+    the same start (execute's settled state of that engine, exactly) and the same physics
+    by two code paths."""
     task, settings = case
     u = _plan()
     world = make_world(engine, task=task, settings=settings, sample=NOMINAL)
     run = world.execute(OpenLoop(), u)
-    ref = execute(task=task, settings=settings, u=u, x0={engine: world.x0},
-                  engines=(engine,))[engine]
+    x0 = settled_states(task, settings, engines=(engine,))[engine]
+    assert np.array_equal(world.x0, x0) and np.array_equal(run["x"][0], x0)
+    ref = execute(task=task, settings=settings, u=u, engines=(engine,))[engine]
     s = summarize(run, task=task)
     assert abs(s["final_error_m"] - ref["execution_error_m"]) < 1e-9
     assert s["first_contact_time_s"] == pytest.approx(ref["first_contact_time_s"], abs=0.011)
