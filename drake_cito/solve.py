@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import re
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -12,17 +11,15 @@ from pydrake.solvers import CommonSolverOption, IpoptSolver, SnoptSolver, Solver
 
 from drake_cito.interrupts import interrupts_deferred
 from drake_cito.program import Evaluation, Problem, StopSolve
-
-#: The outcomes a solve can report (Solution.status).
-STATUSES = ("converged", "stalled", "iteration_limit", "time_limit", "interrupted", "failed",
-            "numerical_error")
-#: The outcomes that can count as success when the reported iterate is feasible
-#: ("stalled" only after real progress: ``succeeded``).
-SUCCESS_STATUSES = ("converged", "stalled")
-#: Real progress for the stall-after-progress rule: the reported cost is at most this
-#: fraction of the initial guess's (the stall rule's own mark of a found push,
-#: ``Problem.check_stall``).
-PROGRESS_FRACTION = 0.5
+from drake_cito.solvers.base import (  # noqa: F401  (importable from here, as before)
+    PROGRESS_FRACTION,
+    STATUSES,
+    SUCCESS_STATUSES,
+    Solution,
+    check_solver_takes,
+    succeeded,
+)
+from drake_cito.solvers.program_ddp import solve_ddp
 
 # SNOPT's exit information codes (SNOPT 7 manual, section 8.6), by outcome.
 _SNOPT_CODES = {1: "converged", 2: "converged", 31: "iteration_limit", 32: "iteration_limit",
@@ -65,30 +62,6 @@ def classify(solver: str, code: int) -> str:
     return table.get(int(code), "failed")
 
 
-@dataclass
-class Solution:
-    """The outcome of a solve: the chosen iterate and how the solver ended."""
-
-    solver: str
-    status: str          # one of STATUSES
-    solver_code: int | None  # the solver's own exit code (SNOPT info, Ipopt status);
-                         # None when the solve ended by our stall rule or an interrupt
-    solver_message: str  # the solver's own wording of its exit
-    success: bool        # ``succeeded``: converged, or stalled after real progress, with a
-                         # feasible reported iterate
-    solve_time_s: float  # wall-clock of the solve [s]
-    iterations: int      # major iterations (SNOPT) or iterations (Ipopt); -1 if unknown
-    evaluation: Evaluation
-    # Rollouts with derivatives, and plain ones: SNOPT's and Ipopt's evaluations are all
-    # derivative passes (None: as many as the evaluations); DDP's line searches are plain.
-    derivative_passes: int | None = None
-    plain_rollouts: int = 0
-
-    @property
-    def cost(self) -> float:
-        return self.evaluation.cost
-
-
 def make_solver(name: str):
     """The solver called name; ValueError naming the other one if it is unavailable.
     None for ddp (ours, ``solvers/``)."""
@@ -102,14 +75,6 @@ def make_solver(name: str):
         raise ValueError(f"solver {name} is not available in this Drake build; "
                          f"use --solver {other}")
     return solver
-
-
-def check_solver_takes(solver: str, contact_model: str) -> None:
-    """ValueError if the solver cannot take the contact model's program: DDP has box
-    constraints only, CCCM's complementarity constraints need SNOPT or Ipopt."""
-    if solver == "ddp" and contact_model == "cccm":
-        raise ValueError("solver ddp does not take contact model cccm (its complementarity "
-                         "constraints); use --solver snopt or ipopt")
 
 
 def _options(problem: Problem, solver, log_file: Path | None) -> SolverOptions:
@@ -177,20 +142,6 @@ def _choose(problem: Problem, x: np.ndarray | None, initial: Evaluation) -> Eval
     return initial
 
 
-def succeeded(status: str, *, cost: float, violation: float, initial_cost: float,
-              tolerance: float) -> bool:
-    """Whether a solve's outcome counts as success: the reported iterate is feasible
-    (violation <= tolerance) and the solver converged, or our stall rule stopped it after
-    real progress (stall after progress: cost <= PROGRESS_FRACTION * initial_cost; a cost
-    that never moved from the initial guess's is a stall, not a success)."""
-    if not (np.isfinite(cost) and violation <= tolerance):
-        return False
-    if status == "converged":
-        return True
-    return status == "stalled" and bool(np.isfinite(initial_cost)) and \
-        cost <= PROGRESS_FRACTION * initial_cost
-
-
 def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
     """Solves from the program's initial guess (u = 0 and the model's p, s).
 
@@ -199,7 +150,6 @@ def solve(problem: Problem, *, log_file: Path | None = None) -> Solution:
     """
     cfg = problem.settings.solver
     if cfg.solver == "ddp":
-        from drake_cito.solvers.program_ddp import solve_ddp
         return solve_ddp(problem, log_file=log_file)
     solver = make_solver(cfg.solver)
     # The solver writes its print file as it goes: into a temporary name beside the

@@ -21,6 +21,7 @@ import numpy as np
 
 from drake_cito.rollout import linearize_control_steps
 from drake_cito.solvers import ddp
+from drake_cito.solvers.base import Solution, check_solver_takes, succeeded
 from drake_cito.task import TORQUE_LIMITS_NM
 
 
@@ -153,14 +154,12 @@ class ProgramDdp:
 
 
 def solve_ddp(problem, *, log_file=None):
-    """Solves the Problem by DDP from its initial guess; a solve.Solution like SNOPT's.
+    """Solves the Problem by DDP from its initial guess; a Solution like SNOPT's.
 
     The reported evaluation is Problem.evaluate of the last accepted plan (so the
     metrics and the files downstream are computed as for SNOPT); the iterations'
     rollouts are problem.stats' evaluations, their costs its history.
     """
-    from drake_cito.solve import Solution, check_solver_takes, succeeded
-
     check_solver_takes("ddp", problem.contact.name)
     cfg = problem.settings.solver
     t0 = time.perf_counter()
