@@ -40,6 +40,22 @@ def replay_gap(t: np.ndarray, x_a: np.ndarray, x_b: np.ndarray) -> dict:
             "replay_gap_state_time_s": float(t[k])}
 
 
+def replay_starts(task, settings, arrays, info) -> dict:
+    """Each engine's start state for a replay of a result, (27,) canonical by engine name.
+
+    A plan with the virtual force (the paper's) is replayed as solved: both engines from
+    the solving engine's settled state, the result's x[0]. A plan without it (a physical
+    plan) is executed as ``execute`` and solve's execution block do: each engine from its
+    own settled state (``execute.settled_states``).
+    """
+    if info.get("virtual_force", True):
+        x0 = np.asarray(arrays["x"][0], dtype=float)
+        return {"drake": x0, "mujoco": x0}
+    from drake_cito.execute import settled_states
+
+    return settled_states(task, settings, ("drake", "mujoco"))
+
+
 def compare(result_dir: Path, output: Path | None = None) -> dict:
     """Replays a result in both engines; writes comparison.json and comparison.png."""
     info, arrays, task, settings = load_result(result_dir)
@@ -47,7 +63,7 @@ def compare(result_dir: Path, output: Path | None = None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     u, p = arrays["u"], decision_parameter(task, arrays, info)
     contact = plan_contact_model(task, info)
-    x0 = arrays["x"][0]
+    x0 = replay_starts(task, settings, arrays, info)
     goal = task.goal_position_W()
     engine = DrakeEngine(task, settings)
     # The optimizer's own Drake rollout of these controls (the result's own if solved on Drake).
@@ -56,9 +72,9 @@ def compare(result_dir: Path, output: Path | None = None) -> dict:
     else:
         x_opt = rollout(engine, contact, u, p,
                         steps_per_control=settings.steps_per_control(task.control_period_s),
-                        x0=x0).x
-    dr = drake_replay(task, settings, u, p, x0, contact=contact)
-    mj = mujoco_replay(task, settings, u, p, x0, contact=contact)
+                        x0=x0["drake"]).x
+    dr = drake_replay(task, settings, u, p, x0["drake"], contact=contact)
+    mj = mujoco_replay(task, settings, u, p, x0["mujoco"], contact=contact)
     runs = {"drake": dr, "mujoco": mj}
     engines = {}
     for name, run in runs.items():

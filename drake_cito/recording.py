@@ -26,6 +26,7 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
+from drake_cito.compare import replay_starts
 from drake_cito.engines.drake import DrakeEngine
 from drake_cito.engines.drake_scene import add_scene
 from drake_cito.replay import drake_replay, mujoco_replay
@@ -77,14 +78,17 @@ def record(result_dir: Path, output: Path, engine: str = "drake",
     if controller not in ("open-loop", "mpc"):
         raise ValueError(f"controller must be open-loop or mpc, got {controller!r}")
     info, arrays, task, settings = load_result(result_dir)
-    u, p, x0 = arrays["u"], decision_parameter(task, arrays, info), arrays["x"][0]
+    u, p = arrays["u"], decision_parameter(task, arrays, info)
+    # As solved for a paper plan; a physical plan from each engine's own settled state.
+    x0 = replay_starts(task, settings, arrays, info)
     contact = plan_contact_model(task, info)
-    dr = drake_replay(task, settings, u, p, x0, contact=contact)
+    dr = drake_replay(task, settings, u, p, x0["drake"], contact=contact)
     runs = {}
     if engine in ("drake", "both"):
         runs["drake"] = dr["x"]
     if engine in ("mujoco", "both"):
-        runs["mujoco"] = mujoco_replay(task, settings, u, p, x0, contact=contact)["x"]
+        runs["mujoco"] = mujoco_replay(task, settings, u, p, x0["mujoco"],
+                                       contact=contact)["x"]
     if controller == "mpc":
         from drake_cito.contact import NoForce
         from drake_cito.control import make_controller

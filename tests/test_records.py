@@ -50,8 +50,36 @@ def tiny_result(tmp_path_factory):
     d = tmp_path_factory.mktemp("tiny")
     (d / "tiny.yaml").write_text(TINY_YAML)
     code = main(["solve", "--contact-model", "vscm", "--beta", "7", "--engine", "mujoco",
-                 "--settings", str(d / "tiny.yaml"), "--output", str(d / "out")])
+                 "--no-robustness", "--settings", str(d / "tiny.yaml"),
+                 "--output", str(d / "out")])
     return d / "out", json.loads((d / "out" / "result.json").read_text()), code
+
+
+def _reported_discovery_cost(hist: np.ndarray, tolerance: float) -> float:
+    """The discovery cost ``solve._choose`` reports, from discovery_cost_history's rows
+    (evaluation, elapsed s, cost, violation): the best feasible cost if any evaluation was
+    feasible (the final iterate is reported only when no worse), else NaN (then the
+    reported iterate is the solver's final one or the initial guess: some row's cost)."""
+    feasible = np.isfinite(hist[:, 2]) & (hist[:, 3] <= tolerance)
+    return float(hist[feasible, 2].min()) if feasible.any() else float("nan")
+
+
+def _check_the_arrays_and_discovery(d, info):
+    """trajectory.npz's final cube position is the top level's, and discovery's cost is
+    the one its history says was reported."""
+    from drake_cito.result import load_result
+
+    _, arrays, _, settings = load_result(d)
+    np.testing.assert_allclose(arrays["x"][-1, 11:14], info["final_object_position_W"],
+                               rtol=0, atol=1e-12)
+    hist = arrays["discovery_cost_history"]
+    assert hist.shape == (info["discovery"]["evaluations"], 4)
+    best = _reported_discovery_cost(hist, settings.solver.feasibility_tolerance)
+    cost = info["discovery"]["cost"]
+    if np.isfinite(best):
+        assert cost == pytest.approx(best, rel=1e-12, abs=0)
+    else:
+        assert np.any(np.isclose(hist[:, 2], cost, rtol=1e-12, atol=0))
 
 
 # -- success -----------------------------------------------------------------------
@@ -144,6 +172,65 @@ def test_the_top_level_describes_the_reported_plan(tiny_result):
     assert disc["cost"] != info["cost"]
     hist = np.load(d / "trajectory.npz")["discovery_cost_history"]
     assert len(hist) == disc["evaluations"]
+    # A physical plan: the top level's pose and error are its execution on the solving
+    # engine (virtual force off, from that engine's settled state).
+    assert info["virtual_force"] is False and info["engine"] == "mujoco"
+    own = info["execution"][info["engine"]]
+    assert abs(info["position_error_m"] - own["execution_error_m"]) <= 1e-9
+    np.testing.assert_allclose(info["final_object_position_W"],
+                               own["final_object_position_W"], rtol=0, atol=1e-9)
+    _check_the_arrays_and_discovery(d, info)
+
+
+def _execution(position_m: float, orientation_rad: float = 0.01) -> dict:
+    finite = bool(np.isfinite(position_m) and np.isfinite(orientation_rad))
+    return {"finite": finite, "execution_error_m": position_m,
+            "execution_orientation_error_rad": orientation_rad}
+
+
+def test_task_criteria_judge_each_engine_on_position_and_orientation():
+    """run.task_criteria on made-up executions (MuJoCo the solving engine): the position
+    within success_tolerance_m there and cross_engine_tolerance_m in the other engine,
+    the orientation within orientation_tolerance_rad in both; NaN meets nothing."""
+    from drake_cito.run import task_criteria
+
+    task = Task(beta=7.0)
+    assert (task.success_tolerance_m, task.cross_engine_tolerance_m) == (0.02, 0.03)
+    assert task.orientation_tolerance_rad < 0.06
+
+    def judge(drake: dict, mujoco: dict) -> tuple[dict, bool]:
+        crit = task_criteria(task, "mujoco", {"drake": drake, "mujoco": mujoco})
+        return crit, all(c["position_met"] and c["orientation_met"] for c in crit.values())
+
+    crit, met = judge(_execution(0.01), _execution(0.01))
+    assert met
+    assert crit["mujoco"]["position_tolerance_m"] == task.success_tolerance_m
+    assert crit["drake"]["position_tolerance_m"] == task.cross_engine_tolerance_m
+    assert all(c["orientation_tolerance_rad"] == task.orientation_tolerance_rad
+               for c in crit.values())
+    # The position is fine, the cube turned 0.06 rad: not met, in either engine.
+    for engine in ("drake", "mujoco"):
+        runs = {"drake": _execution(0.01), "mujoco": _execution(0.01)}
+        runs[engine] = _execution(0.01, 0.06)
+        crit, met = judge(**runs)
+        assert crit[engine]["position_met"] and not crit[engine]["orientation_met"]
+        assert not met, engine
+    # 0.025 m: within the other engine's tolerance, not the solving engine's.
+    crit, met = judge(_execution(0.025), _execution(0.01))
+    assert crit["drake"]["position_met"] and crit["drake"]["orientation_met"] and met
+    crit, met = judge(_execution(0.01), _execution(0.025))
+    assert not crit["mujoco"]["position_met"] and crit["mujoco"]["orientation_met"]
+    assert not met
+    # An execution that blew up (NaN) meets no criterion, wherever it happened.
+    for engine in ("drake", "mujoco"):
+        runs = {"drake": _execution(0.01), "mujoco": _execution(0.01)}
+        runs[engine] = _execution(float("nan"), float("nan"))
+        crit, met = judge(**runs)
+        assert not crit[engine]["position_met"] and not crit[engine]["orientation_met"]
+        assert not met, engine
+    crit, met = judge(_execution(float("nan"), 0.01), _execution(0.01))
+    assert not crit["drake"]["position_met"] and not crit["drake"]["orientation_met"]
+    assert not met
 
 
 def test_success_uses_every_task_criterion(tiny_result):
@@ -195,6 +282,35 @@ def test_the_execution_block_is_a_fresh_execution_in_each_engine(tiny_result, ca
     assert set(rec["position_error_m"]) == {"drake", "mujoco"}  # robust judged both
 
 
+def test_compare_engines_executes_a_physical_plan_as_the_result_did(tiny_result, tmp_path):
+    """compare-engines on a physical plan (no virtual force) starts each engine from its
+    own settled state, as the execution block does: comparison.json's per-engine errors
+    and final cube positions are the block's to 1e-9. Both engines used to start from
+    the solving engine's settled cube (here MuJoCo's, 8e-5 m off Drake's; Drake's error
+    then moved by 6e-11 m only, so the start states are checked too)."""
+    from drake_cito.compare import compare
+    from drake_cito.execute import settled_states
+    from drake_cito.result import load_result
+
+    d, info, _ = tiny_result
+    assert info["virtual_force"] is False
+    c = compare(d, tmp_path)
+    _, _, task, settings = load_result(d)
+    z = np.load(tmp_path / "comparison.npz")
+    for name, x0 in settled_states(task, settings).items():
+        np.testing.assert_allclose(z[f"x_{name}"][0], x0, rtol=0, atol=1e-12, err_msg=name)
+    saved = json.loads((tmp_path / "comparison.json").read_text())
+    assert saved["execution"] == info["execution"]
+    for name in ("drake", "mujoco"):
+        ex, got = info["execution"][name], saved["engines"][name]
+        assert abs(got["position_error_m"] - ex["execution_error_m"]) <= 1e-9, name
+        assert abs(got["orientation_error_rad"]
+                   - ex["execution_orientation_error_rad"]) <= 1e-9, name
+        np.testing.assert_allclose(got["final_object_position_W"],
+                                   ex["final_object_position_W"], rtol=0, atol=1e-9)
+        assert got == c["engines"][name]
+
+
 def test_the_paper_method_reports_its_solve(tmp_path):
     """--method paper --solver ipopt --max-iterations 2: Ipopt's iteration limit, not a
     success; the top level is discovery's block."""
@@ -203,7 +319,8 @@ def test_the_paper_method_reports_its_solve(tmp_path):
     (tmp_path / "s.yaml").write_text("workers: 1\n")
     code = main(["solve", "--contact-model", "vscm", "--beta", "7", "--engine", "mujoco",
                  "--method", "paper", "--solver", "ipopt", "--max-iterations", "2",
-                 "--settings", str(tmp_path / "s.yaml"), "--output", str(tmp_path / "out")])
+                 "--no-robustness", "--settings", str(tmp_path / "s.yaml"),
+                 "--output", str(tmp_path / "out")])
     info = json.loads((tmp_path / "out" / "result.json").read_text())
     assert code == 0
     assert info["solver_status"] == "iteration_limit" and info["success"] is False
@@ -211,6 +328,9 @@ def test_the_paper_method_reports_its_solve(tmp_path):
     for key, value in info["discovery"].items():
         if key not in ("success", "unstable_rollouts"):
             assert info[key] == value, key
+    # The paper's plan keeps its virtual force: the top level is its optimized rollout's.
+    assert info["virtual_force"] is True
+    _check_the_arrays_and_discovery(tmp_path / "out", info)
 
 
 # -- failures and Ctrl-C ---------------------------------------------------------------
@@ -228,7 +348,8 @@ def test_failed_stages_show_in_the_status_and_the_exit_code(tmp_path, monkeypatc
     monkeypatch.setattr(physical.Reach, "run", broken)
     (tmp_path / "s.yaml").write_text(TINY_YAML.replace("starts: 2", "starts: 1"))
     code = main(["solve", "--contact-model", "vscm", "--beta", "7", "--engine", "mujoco",
-                 "--settings", str(tmp_path / "s.yaml"), "--output", str(tmp_path / "out")])
+                 "--no-robustness", "--settings", str(tmp_path / "s.yaml"),
+                 "--output", str(tmp_path / "out")])
     info = json.loads((tmp_path / "out" / "result.json").read_text())
     err = capsys.readouterr().err
     assert code == 1
@@ -273,8 +394,8 @@ def test_ctrl_c_while_the_result_is_made_still_writes_it(tmp_path, monkeypatch):
     (out / "result.json").write_text("{}")  # an earlier run's: removed first
     (tmp_path / "s.yaml").write_text("workers: 1\n")
     code = main(["solve", "--contact-model", "vscm", "--beta", "7", "--engine", "mujoco",
-                 "--method", "paper", "--max-iterations", "1", "--settings",
-                 str(tmp_path / "s.yaml"), "--output", str(out)])
+                 "--method", "paper", "--max-iterations", "1", "--no-robustness",
+                 "--settings", str(tmp_path / "s.yaml"), "--output", str(out)])
     info = json.loads((out / "result.json").read_text())
     assert code == 130
     assert info["interrupted"] is True and info["success"] is False
@@ -312,8 +433,9 @@ def _interrupt_after(tmp_path, line: str, *, discovery_iterations: int = 4):
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [sys.executable, "-m", "drake_cito.cli", "solve", "--contact-model", "vscm",
-         "--beta", "7", "--engine", "mujoco", "--settings", str(tmp_path / "s.yaml"),
-         "--output", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+         "--beta", "7", "--engine", "mujoco", "--no-robustness",
+         "--settings", str(tmp_path / "s.yaml"), "--output", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     seen = []
     for text in proc.stdout:
         seen.append(text)

@@ -46,6 +46,8 @@ def test_simulator_replay_matches_the_optimizer_rollout(solved, tmp_path):
     for name in ("drake", "mujoco"):
         assert z[f"x_{name}"][-1, 11:14].tolist() == pytest.approx(
             c["engines"][name]["final_object_position_W"], abs=1e-12)
+        # A paper plan (virtual force on) is replayed as solved: from the result's x[0].
+        np.testing.assert_allclose(z[f"x_{name}"][0], arrays["x"][0], rtol=0, atol=1e-12)
     from matplotlib.image import imread
 
     png = imread(tmp_path / "comparison.png")[..., :3]
