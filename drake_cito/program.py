@@ -29,6 +29,11 @@ from drake_cito.rollout import Rollout, num_decision_variables, rollout
 from drake_cito.settings import Settings
 from drake_cito.task import TORQUE_LIMITS_NM, Task
 
+#: Real progress: the cost is at most this fraction of the initial guess's. The stall rule
+#: waits four windows until then (``Problem.check_stall``), and a stall counts as a
+#: success only after it (``solvers/base.succeeded``).
+PROGRESS_FRACTION = 0.5
+
 
 class StopSolve(Exception):
     """Raised from a callback to end the solve early (stall or interrupt)."""
@@ -195,7 +200,7 @@ class Problem:
             return
         # Before a push is found (the cost has not halved from its start) progress from
         # zero torques is slow: allow four windows without improvement, not one.
-        if self.best.cost > 0.5 * hist[0][2]:
+        if self.best.cost > PROGRESS_FRACTION * hist[0][2]:
             window *= 4
             if len(hist) <= window:
                 return

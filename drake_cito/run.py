@@ -76,14 +76,13 @@ def task_criteria(task: Task, engine: str, execution: dict) -> dict:
     orientation_tolerance_rad in both; a non-finite execution meets none."""
     out = {}
     for name, e in execution.items():
-        p_tol = task.success_tolerance_m if name == engine else task.cross_engine_tolerance_m
+        p_tol, o_tol = task.tolerances(name, engine)
         pos, ori = e["execution_error_m"], e["execution_orientation_error_rad"]
         out[name] = {
             "position_error_m": pos, "position_tolerance_m": p_tol,
             "position_met": bool(e["finite"] and pos <= p_tol),
-            "orientation_error_rad": ori,
-            "orientation_tolerance_rad": task.orientation_tolerance_rad,
-            "orientation_met": bool(e["finite"] and ori <= task.orientation_tolerance_rad)}
+            "orientation_error_rad": ori, "orientation_tolerance_rad": o_tol,
+            "orientation_met": bool(e["finite"] and ori <= o_tol)}
     return out
 
 

@@ -123,6 +123,14 @@ class Task:
         """Initial arm configuration, shape (7,) [rad]."""
         return initial_configuration(self.beta)
 
+    def tolerances(self, engine: str, solving_engine: str) -> tuple[float, float]:
+        """(position [m], orientation [rad]) an execution in `engine` of a plan solved on
+        `solving_engine` must stay within: success_tolerance_m in the solving engine,
+        cross_engine_tolerance_m in the other; orientation_tolerance_rad in both."""
+        p_tol = (self.success_tolerance_m if engine == solving_engine
+                 else self.cross_engine_tolerance_m)
+        return p_tol, self.orientation_tolerance_rad
+
     def goal_position_W(self) -> np.ndarray:
         """Goal position of the cube's centre in world, shape (3,) [m]."""
         p = np.array(self.object_position_W, dtype=float)

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_cito.program import Evaluation
+from drake_cito.program import PROGRESS_FRACTION, Evaluation
 
 #: The outcomes a solve can report (Solution.status).
 STATUSES = ("converged", "stalled", "iteration_limit", "time_limit", "interrupted", "failed",
@@ -16,10 +16,6 @@ STATUSES = ("converged", "stalled", "iteration_limit", "time_limit", "interrupte
 #: The outcomes that can count as success when the reported iterate is feasible
 #: ("stalled" only after real progress: ``succeeded``).
 SUCCESS_STATUSES = ("converged", "stalled")
-#: Real progress for the stall-after-progress rule: the reported cost is at most this
-#: fraction of the initial guess's (the stall rule's own mark of a found push,
-#: ``Problem.check_stall``).
-PROGRESS_FRACTION = 0.5
 
 
 @dataclass

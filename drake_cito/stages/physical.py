@@ -27,10 +27,7 @@ from drake_cito.task import TORQUE_LIMITS_NM
 def _tolerances(names: list[str], ctx: StageContext) -> list[tuple[float, float]]:
     """(position [m], orientation [rad]) tolerance of each engine: success_tolerance_m in
     the solving engine, cross_engine_tolerance_m elsewhere; orientation_tolerance_rad."""
-    task = ctx.task
-    return [(task.success_tolerance_m if n == ctx.engine_name
-             else task.cross_engine_tolerance_m, task.orientation_tolerance_rad)
-            for n in names]
+    return [ctx.task.tolerances(n, ctx.engine_name) for n in names]
 
 
 def _errors(objective: ExecutionObjective, u: np.ndarray, names: list[str]) -> dict:
