@@ -88,6 +88,32 @@ def test_box_qp_matches_the_clamped_optimum():
     assert free.tolist() == [False, True]
 
 
+def test_regularization_schedule():
+    """Failures compound the factor (Tassa's delta); a full step lowers mu, compounding
+    over consecutive full steps; a short accepted step raises mu by one factor and
+    resets it, so runs of short steps cannot compound mu upwards."""
+    f0 = ddp.MU_FACTOR
+    mu, factor = ddp.MU_START, 1.0
+    mu, factor = ddp._increase(mu, factor)          # failure
+    assert mu == pytest.approx(ddp.MU_START * f0)
+    mu, factor = ddp._increase(mu, factor)          # second failure in a row
+    assert mu == pytest.approx(ddp.MU_START * f0 ** 3)
+    for _ in range(3):                              # short accepted steps: x f0 each
+        mu, factor = ddp._after_step(mu, factor, ddp.STEP_SIZES[-1])
+    assert mu == pytest.approx(ddp.MU_START * f0 ** 6) and factor == 1.0
+    mu, factor = ddp._increase(mu, factor)          # a failure starts again at f0
+    assert mu == pytest.approx(ddp.MU_START * f0 ** 7)
+    mu, factor = ddp._after_step(mu, factor, ddp.STEP_SIZES[1])  # intermediate: kept
+    assert mu == pytest.approx(ddp.MU_START * f0 ** 7) and factor == 1.0
+    mu, factor = ddp._after_step(mu, factor, 1.0)   # full steps: down, compounding
+    assert mu == pytest.approx(ddp.MU_START * f0 ** 6)
+    mu, factor = ddp._after_step(mu, factor, 1.0)
+    assert mu == pytest.approx(ddp.MU_START * f0 ** 4)
+    for _ in range(10):                             # floored at MU_MIN
+        mu, factor = ddp._after_step(mu, factor, 1.0)
+    assert mu == ddp.MU_MIN
+
+
 def test_ddp_reaches_the_exact_optimum_of_a_box_constrained_lq_problem():
     prob, data = _lq_problem()
     w_star, c_star = _exact(data)

@@ -15,8 +15,8 @@ the paper (projected Newton: the clamped controls get no feedback); a line searc
 plain rollouts over step sizes 1, 10^-1/2, ..., 10^-3, accepting the first whose decrease
 is at least ARMIJO times the predicted one. The regularization mu (added to Q_ww)
 follows the paper's schedule (section II-F: a growing factor on failure, a shrinking
-one on success), except that an accepted step of SHORT_STEP or less raises it too:
-the model was not trusted to its full step. Controls are used as the caller scales
+one on success), lowered after a full step; an accepted step of SHORT_STEP or less
+raises it by one factor, not compounded (the model was not trusted to its full step). Controls are used as the caller scales
 them: give bounds of order one so that mu means the same for every control.
 """
 
@@ -28,13 +28,12 @@ from typing import Callable
 
 import numpy as np
 
-#: Step sizes of the line search, tried in order.
 #: Step sizes of the line search, tried in order: 1 down to 1e-3 in seven.
 STEP_SIZES = tuple(10 ** (-i / 2) for i in range(7))
 #: Accept a step when (actual decrease) / (predicted decrease) exceeds this.
 ARMIJO = 1e-4
-#: An accepted step this short (or shorter) raises the regularization as a failed one
-#: does; a full step lowers it. The convergence test spans WINDOW accepted iterations.
+#: An accepted step this short (or shorter) raises mu by one MU_FACTOR, not compounded;
+#: the convergence test spans WINDOW accepted iterations.
 SHORT_STEP, WINDOW = 0.1, 5
 #: The regularization mu added to Q_ww (in the caller's scaled controls): factor,
 #: smallest, largest, start. The start matters on the paper's program: from mu = 1e-3 or
@@ -289,12 +288,7 @@ def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
             traj, lin = accepted, None
             out.trajectory = traj
             out.history.append((out.rollouts, time.perf_counter() - t0, traj.cost))
-            # A full step: the model held, trust it more; a short one: less.
-            if alpha == STEP_SIZES[0]:
-                factor = min(factor / MU_FACTOR, 1.0 / MU_FACTOR)
-                mu = mu * factor if mu * factor > MU_MIN else MU_MIN
-            elif alpha <= SHORT_STEP:
-                mu, factor = _increase(mu, factor)
+            mu, factor = _after_step(mu, factor, alpha)
             # Converged: the last WINDOW accepted iterations together gained less than
             # the tolerance.
             past = [c for (_, _, c) in out.history[-WINDOW - 1:]]
@@ -308,5 +302,24 @@ def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
 
 
 def _increase(mu: float, factor: float) -> tuple[float, float]:
+    """A failure (Q_ww + mu I not positive definite, or no step size accepted): the
+    factor grows while failures follow each other (Tassa's delta)."""
     factor = max(MU_FACTOR, factor * MU_FACTOR)
     return max(MU_MIN, mu * factor), factor
+
+
+def _after_step(mu: float, factor: float, alpha: float) -> tuple[float, float]:
+    """An accepted step of size alpha. A full step: the model held, lower mu (the
+    factor shrinks while full steps follow each other, Tassa's schedule). A step of
+    SHORT_STEP or less: the model was not trusted to its full step, so mu rises by
+    one MU_FACTOR; an intermediate one keeps mu. Either resets the factor: only
+    consecutive failures compound it. (Raising mu on a short step as a failure does,
+    compounding, took mu from 100 to ~1e11 on Drake VSCM beta 6: gradient steps too
+    small to progress, which the stopping rule took for convergence. Not raising it
+    at all left MuJoCo VSCM beta 6 at 0.053 against 0.016 with the compounding rise.)"""
+    if alpha == STEP_SIZES[0]:
+        factor = min(factor / MU_FACTOR, 1.0 / MU_FACTOR)
+        return (mu * factor if mu * factor > MU_MIN else MU_MIN), factor
+    if alpha <= SHORT_STEP:
+        return max(MU_MIN, mu * MU_FACTOR), 1.0
+    return mu, 1.0
