@@ -116,7 +116,7 @@ def _plan_block(out, discovery: dict) -> dict:
     rec = out.plan_record
     if rec.name == "discovery":
         return {k: v for k, v in discovery.items() if k not in ("success", "unstable_rollouts")}
-    return {"solver": "cross_entropy", "solver_status": rec.status, "solver_code": None,
+    return {"solver": "elitist_search", "solver_status": rec.status, "solver_code": None,
             "solver_message": rec.note, "iterations": rec.iterations,
             "evaluations": rec.rollouts, "solve_time_s": rec.time_s, "cost": rec.cost_after,
             "max_constraint_violation": None, "time_share": None,

@@ -158,7 +158,7 @@ def test_the_top_level_describes_the_reported_plan(tiny_result):
     rec = [s for s in info["stages"] if s["label"] == info["produced_by"]]
     assert len(rec) == 1 and rec[0]["name"] in ("polish", "robust")
     rec = rec[0]
-    assert info["solver"] == "cross_entropy"
+    assert info["solver"] == "elitist_search"
     assert info["solver_status"] == rec["status"]
     assert info["cost"] == rec["cost_after"]
     assert info["evaluations"] == rec["rollouts"] and info["iterations"] == rec["iterations"]
