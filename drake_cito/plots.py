@@ -102,8 +102,12 @@ def plot_result(arrays: dict, info: dict, out_dir: Path, contact_force=None) -> 
     if hist.size:
         ax.semilogy(hist[:, 0], hist[:, 2], ".", ms=3, label="cost")
         ax.semilogy(hist[:, 0], np.fmin.accumulate(hist[:, 2]), label="best")
-    ax.set_xlabel("cost-and-gradient evaluation")
-    ax.set_ylabel("cost")
+    d = info.get("discovery", info)
+    # SNOPT and Ipopt evaluate cost and gradient together; DDP's rows are its rollouts.
+    ax.set_xlabel("rollout" if d.get("solver") == "ddp" else "cost-and-gradient evaluation")
+    ax.set_ylabel("discovery's cost")
+    ax.set_title(f"discovery ({d.get('solver', '?')}); the reported plan: "
+                 f"{info.get('produced_by', 'discovery')}", fontsize=9)
     ax.legend()
     paths += _save(fig, out_dir / "cost")
     return paths
