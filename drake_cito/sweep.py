@@ -39,7 +39,7 @@ COLUMNS = ("case", "contact_model", "beta", "goal_x_m", "goal_y_m", "engine", "m
            "execution_error_m_drake", "execution_error_m_mujoco",
            "execution_orientation_error_rad_drake", "execution_orientation_error_rad_mujoco",
            "first_contact_time_s_drake", "first_contact_time_s_mujoco",
-           "solve_time_s", "total_time_s")
+           "solve_time_s", "discovery_solve_time_s", "total_time_s")
 
 INSTALL_HINT = "sweep needs Dask distributed: pip install \"drake_cito[cluster]\" " \
                "(or pip install -e \".[cluster]\" in a clone)"
@@ -72,7 +72,9 @@ def _row(task, engine: str, method: str, status: str, info: dict | None, error: 
             "total_time_s")})
         # status: the sweep's (solved, failed, ...); result_status: the method's outcome.
         row["result_status"] = info.get("status")
+        # solve_time_s is the reported plan's stage's; discovery's solve beside it.
         row["discovery_status"] = info.get("discovery", info).get("solver_status")
+        row["discovery_solve_time_s"] = info.get("discovery", info).get("solve_time_s")
         for e in ("drake", "mujoco"):
             row[f"execution_error_m_{e}"] = ex.get(e, {}).get("execution_error_m")
             row[f"execution_orientation_error_rad_{e}"] = ex.get(e, {}).get(

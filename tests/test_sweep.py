@@ -39,6 +39,11 @@ def test_a_two_case_sweep_on_a_local_cluster(tmp_path):
             final = np.array(info["execution"][e]["final_object_position_W"])
             assert float(row[f"execution_error_m_{e}"]) == pytest.approx(
                 np.linalg.norm(final - goal), rel=1e-12)
+        # the method's outcome and discovery's solve, as the case's result says
+        assert row["result_status"] == info["status"]
+        assert row["success"] == str(info["success"])
+        assert float(row["discovery_solve_time_s"]) == pytest.approx(
+            info["discovery"]["solve_time_s"], rel=1e-9)
     from matplotlib.image import imread
 
     pixels = imread(tmp_path / "sweep.png")[..., :3]  # one panel: 4 x 3.4 in at 120 dpi,
