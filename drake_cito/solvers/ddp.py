@@ -16,8 +16,9 @@ plain rollouts over step sizes 1, 10^-1/2, ..., 10^-3, accepting the first whose
 is at least ARMIJO times the predicted one. The regularization mu (added to Q_ww)
 follows the paper's schedule (section II-F: a growing factor on failure, a shrinking
 one on success), lowered after a full step; an accepted step of SHORT_STEP or less
-raises it by one factor, not compounded (the model was not trusted to its full step). Controls are used as the caller scales
-them: give bounds of order one so that mu means the same for every control.
+raises it by one factor, not compounded (the model was not trusted to its full step).
+Controls are used as the caller scales them: give bounds of order one so that mu means
+the same for every control.
 """
 
 from __future__ import annotations
