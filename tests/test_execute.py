@@ -349,7 +349,8 @@ def test_physical_stages_follow_any_contact_model(engines, model):
     # The record reports the plan's own execution, played again here from MuJoCo's start.
     mj = engines["mujoco"]
     played = execute(task=Task(beta=7.0, contact_model=model), settings=settings,
-                     u=out.plan.u, x0=mj.to_canonical(mj.initial_state()), engines=("mujoco",))
+                     u=out.plan.u, x0={"mujoco": mj.to_canonical(mj.initial_state())},
+                     engines=("mujoco",))
     assert polish.position_error_m["mujoco"] == pytest.approx(
         played["mujoco"]["execution_error_m"], rel=1e-9)
     assert set(polish.position_error_m) == {"mujoco"}

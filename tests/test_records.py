@@ -435,7 +435,10 @@ def _interrupt_after(tmp_path, line: str, *, discovery_iterations: int = 4):
         [sys.executable, "-m", "drake_cito.cli", "solve", "--contact-model", "vscm",
          "--beta", "7", "--engine", "mujoco", "--no-robustness",
          "--settings", str(tmp_path / "s.yaml"), "--output", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        # A shell without job control starts background jobs with SIGINT ignored, and
+        # Python then never raises KeyboardInterrupt: give the solve the default.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     seen = []
     for text in proc.stdout:
         seen.append(text)
