@@ -12,6 +12,10 @@ from pydrake.solvers import IpoptSolver, MathematicalProgram, SolverOptions
 
 from drake_cito.solve import _IPOPT_RETURNS, classify
 
+# Skipped, visibly, by a Drake build without Ipopt (this project's wheel has it).
+pytestmark = pytest.mark.skipif(not IpoptSolver().available(),
+                                reason="Ipopt is not in this Drake build")
+
 _LOOSE = {"tol": 1e-30, "acceptable_iter": 1, "acceptable_tol": 1e10,
           "acceptable_constr_viol_tol": 1e10, "acceptable_dual_inf_tol": 1e10,
           "acceptable_compl_inf_tol": 1e10}
@@ -28,8 +32,6 @@ CASES = [  # (Ipopt options, infeasible constraint added, expected code, our out
 
 def _ipopt(options: dict, infeasible: bool):
     solver = IpoptSolver()
-    if not solver.available():
-        pytest.skip("Ipopt is not in this Drake build")
     prog = MathematicalProgram()
     x = prog.NewContinuousVariables(2)
     prog.AddCost((1 - x[0]) ** 2 + 100 * (x[1] - x[0] ** 2) ** 2)
