@@ -193,11 +193,11 @@ def _plain_states(engine, contact, u, p, m, x) -> list | None:
     engine.reset()
     states = [x]
     for l in range(u.shape[0]):
-        for _ in range(m):
-            x = engine.step(x, u[l], lambda ph, _l=l: contact.gamma(ph, p[_l])[0]).x_next
-            if not np.all(np.isfinite(x)):
-                return None
-            states.append(x)
+        xs = engine.steps(x, u[l], lambda ph, _l=l: contact.gamma(ph, p[_l])[0], m)
+        if not np.all(np.isfinite(xs[-1])):
+            return None
+        states.extend(xs)
+        x = xs[-1]
     return states
 
 

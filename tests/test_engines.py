@@ -255,3 +255,38 @@ def test_state_sizes_and_robot_links_come_from_the_models(engines):
     paired = [sorted((int(m.pair_geom1[i]), int(m.pair_geom2[i]))) for i in range(m.npair)]
     for g in robot_geoms:  # each robot sphere against the cube's box and the table's
         assert sum(g in p for p in paired) == 2
+
+
+@pytest.mark.parametrize("name", ["drake", "mujoco"])
+def test_steps_are_step_bit_for_bit(engines, name):
+    """Engine.steps (the plain forward passes' loop; MuJoCo's own, with its Python cut)
+    gives step's states exactly, here through the arm's push of the scripted test above
+    and a virtual force that grows as the plate nears the face, while the cube is hit."""
+    eng = engines[name]
+    u = np.zeros((N, 7))
+    u[:10, 1], u[:10, 3] = 4.0, -4.0
+    u[10:14, 1], u[10:14, 3] = -4.0, 4.0
+
+    def gamma(phi):
+        return 2.0 * np.exp(-phi / 0.05)
+
+    x0 = eng.initial_state()  # first: settling it steps the engine
+    eng.reset()
+    x = x0
+    one_by_one = []
+    for l in range(N):
+        for _ in range(SPC):
+            x = eng.step(x, u[l], gamma).x_next
+            one_by_one.append(x)
+    eng.reset()
+    x = x0
+    chunks = []
+    for l in range(N):
+        chunks.append(eng.steps(x, u[l], gamma, SPC))
+        x = chunks[-1][-1]
+    together = np.concatenate(chunks)
+    assert np.all(np.isfinite(together))
+    # The cube moved (the comparison covers contact), and every state is the same.
+    c = eng.to_canonical(together[-1])
+    assert c[11] - 0.979 > 0.05
+    assert np.array_equal(together, np.asarray(one_by_one))

@@ -134,6 +134,19 @@ class Engine(ABC):
         dx_next/dgamma comes back as G.
         """
 
+    def steps(self, x: np.ndarray, u: np.ndarray, gamma_of_phi: GammaFn,
+              count: int) -> np.ndarray:
+        """``count`` plain steps (no derivatives) from x under the same u (7,) [N m]:
+        the states after each, shape (count, nx), the same numbers as ``step``'s
+        x_next one step at a time; once a step diverges its row and the rest are NaN."""
+        out = np.full((count, len(x)), np.nan)
+        for i in range(count):
+            x = self.step(x, u, gamma_of_phi).x_next
+            out[i] = x
+            if not np.all(np.isfinite(x)):
+                break
+        return out
+
     def execute(self, u: np.ndarray, *, steps_per_control: int,
                 x0: np.ndarray | None = None, data=None) -> dict:
         """The plan u (N, 7) [N m] with the virtual force off (tau = u + C_hat).

@@ -228,6 +228,38 @@ class MujocoEngine(Derivatives, Engine):
         mujoco.mj_step2(m, d)
         return StepResult(x_next=self._next_state(d), phi=phi, gamma=gamma)
 
+    def steps(self, x, u, gamma_of_phi, count):
+        """``Engine.steps``: ``_plain_step``'s operations in the same order, without
+        ``step``'s Python per step (README, "DDP", has the times); a test checks that
+        the states are ``step``'s bit for bit."""
+        m, d = self.model, self.data
+        self._set(d, x)
+        nq = self.nq
+        out = np.full((count, nq + self.nv), np.nan)
+        u = np.asarray(u, dtype=float)
+        warn, unstable = d.warning.number, self._unstable
+        site_xpos, ee, obj = d.site_xpos, self.ee_site, self.obj_site
+        bias, ctrl = d.qfrc_bias, d.ctrl
+        reaction, jac = self.reaction, self._jac_p
+        for i in range(count):
+            warn[unstable] = 0
+            mujoco.mj_step1(m, d)
+            gap = site_xpos[ee] - site_xpos[obj]
+            gamma = float(gamma_of_phi(float(np.sqrt(gap.dot(gap)))))
+            tau = bias[:7].copy()
+            if reaction:
+                mujoco.mj_jacSite(m, d, jac, None, ee)
+                tau -= jac[:, :7].T @ (self._normal_W(d) * gamma)
+            ctrl[:7] = u + tau
+            ctrl[7] = gamma
+            mujoco.mj_step2(m, d)
+            row = out[i]
+            row[:nq], row[nq:] = d.qpos, d.qvel
+            if warn[unstable].any() or not np.isfinite(row).all():
+                row[:] = np.nan
+                break
+        return out
+
     def execute(self, u: np.ndarray, *, steps_per_control: int,
                 x0: np.ndarray | None = None, data=None) -> dict:
         """The plan u (N, 7) [N m] with the virtual force off, tau = u + C_hat: the

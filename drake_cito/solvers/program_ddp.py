@@ -95,10 +95,10 @@ class ProgramDdp:
             W[l] = policy(l, x)
             v = W[l] * self.scale
             u, pl = v[:7], (v[7] if self.has_p else 0.0)
-            for _ in range(m):
-                x = eng.step(x, u, lambda ph, _p=pl: contact.gamma(ph, _p)[0]).x_next
-                k += 1
-                states[k] = x
+            states[k + 1:k + m + 1] = eng.steps(
+                x, u, lambda ph, _p=pl: contact.gamma(ph, _p)[0], m)
+            k += m
+            x = states[k]
             if not np.all(np.isfinite(x)):
                 self._count(t0, np.nan)
                 return ddp.Trajectory(xs=states[::m], w=W, cost=np.nan)
