@@ -30,6 +30,7 @@ from drake_cito.errors import (  # noqa: F401  (log_path: where internal errors 
     log_internal_error,
     log_path,
 )
+from drake_cito.settings import ENGINES
 
 
 def _load(args):
@@ -94,7 +95,7 @@ def cmd_zero_torque(args) -> int:
     contact = make_contact_model(task)
     u = np.zeros((task.num_control_steps, 7))
     p = np.full(task.num_control_steps, contact.parameter_initial())
-    for name in ("drake", "mujoco"):
+    for name in ENGINES:
         engine = make_engine(name, task, settings)
         r = rollout(engine, contact, u, p if contact.has_parameter else None,
                     steps_per_control=settings.steps_per_control(task.control_period_s))
@@ -171,7 +172,7 @@ def _print_execution(ex: dict) -> None:
 
 
 def cmd_execute(args) -> int:
-    from drake_cito.execute import ENGINES, execute
+    from drake_cito.execute import execute
 
     info, arrays, task, settings = _load_result(args.result)
     engines = ENGINES if args.engine == "both" else (args.engine,)

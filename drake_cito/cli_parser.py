@@ -6,6 +6,8 @@ import argparse
 import math
 import sys
 
+from drake_cito.settings import ENGINES, SOLVERS
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit code 2
@@ -45,7 +47,6 @@ def build_parser() -> argparse.ArgumentParser:
     """The parser of every subcommand; each sets `func`, its command in drake_cito.cli."""
     from drake_cito import cli  # lazily: cli imports this module
     from drake_cito.robustness_cli import robustness_scale
-    from drake_cito.settings import SOLVERS
 
     parser = _Parser(prog="drake-cito", description=cli.__doc__,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -61,7 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
                                  ("reproduce", cli.cmd_reproduce, "solve the nine paper cases")):
         p = sub.add_parser(name, help=helptext)
         _common(p)
-        p.add_argument("--engine", choices=("drake", "mujoco"), default="drake")
+        p.add_argument("--engine", choices=ENGINES, default="drake")
         p.add_argument("--solver", choices=SOLVERS, default=None)
         p.add_argument("--max-iterations", type=int, default=None)
         p.add_argument("--output", required=True, help="result directory")
@@ -85,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--betas", nargs="+", type=_beta, default=None)
     p.add_argument("--goal-offsets", nargs="+", type=_goal_offset, default=None,
                    metavar="X,Y", help="goal offsets of the cube in the table plane [m]")
-    p.add_argument("--engine", choices=("drake", "mujoco"), default="mujoco")
+    p.add_argument("--engine", choices=ENGINES, default="mujoco")
     p.add_argument("--method", choices=("physical", "paper"), default="physical")
     p.add_argument("--solver", choices=SOLVERS, default=None)
     p.add_argument("--max-iterations", type=int, default=None)

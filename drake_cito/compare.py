@@ -18,6 +18,7 @@ from drake_cito.result import (
     write_text,
 )
 from drake_cito.rollout import rollout
+from drake_cito.settings import ENGINES
 
 #: Names of the canonical state's entries (engines/base.py), for the replay gap.
 STATE_NAMES = ([f"q{j}" for j in range(7)] + ["quat_w", "quat_x", "quat_y", "quat_z",
@@ -53,7 +54,7 @@ def replay_starts(task, settings, arrays, info) -> dict:
         return {"drake": x0, "mujoco": x0}
     from drake_cito.execute import settled_states
 
-    return settled_states(task, settings, ("drake", "mujoco"))
+    return settled_states(task, settings, ENGINES)
 
 
 def compare(result_dir: Path, output: Path | None = None) -> dict:

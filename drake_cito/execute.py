@@ -15,8 +15,8 @@ import numpy as np
 from drake_cito.contact import NoForce
 from drake_cito.engines.base import object_pose_series
 from drake_cito.replay import drake_replay, mujoco_replay
+from drake_cito.settings import ENGINES
 
-ENGINES = ("drake", "mujoco")
 #: The cube counts as moved once its centre is this far from where it started [m].
 MOVED_M = 1e-3
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from drake_cito.errors import RunError
 from drake_cito.result import write_text
-from drake_cito.settings import Settings
+from drake_cito.settings import ENGINES, Settings
 from drake_cito.task import Task
 
 MODELS = ("cccm", "scm", "vscm")
@@ -156,7 +156,7 @@ def tables(res: dict, engine: str, *, task: Task | None = None) -> tuple[str, st
         cells = []
         for m in MODELS:
             ex = res[(m, b)].get("execution", {})
-            for e in ("drake", "mujoco"):
+            for e in ENGINES:
                 err = ex.get(e, {}).get("execution_error_m", float("nan"))
                 cells.append(f"{err:.4g}")
                 rows.append(["execution_error_m", b, f"{m} {e}", "", err])

@@ -5,6 +5,8 @@ import argparse
 import math
 from pathlib import Path
 
+from drake_cito.settings import ENGINES
+
 
 def solve_robustness(args, task, settings) -> None:
     """solve's small robustness set on its result (open loop, both engines; --no-robustness
@@ -50,7 +52,7 @@ def robustness_command(args) -> int:
         raise InputError(f"--seed must be >= 0, got {args.seed}")
     out = Path(args.output or args.result)
     out.mkdir(parents=True, exist_ok=True)
-    engines = ("drake", "mujoco") if args.engine == "both" else (args.engine,)
+    engines = ENGINES if args.engine == "both" else (args.engine,)
     controllers = list(dict.fromkeys(args.controller))
     res = robustness(task=task, settings=settings, plan_u=arrays["u"],
                      controllers=controllers, engines=engines, samples=args.samples,

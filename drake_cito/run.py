@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 
 from drake_cito.contact import NoForce
-from drake_cito.execute import ENGINES, execute
+from drake_cito.execute import execute
 from drake_cito.interrupts import interrupts_deferred
 from drake_cito.method import run_method
 from drake_cito.result import write_result
 from drake_cito.rollout import rollout
-from drake_cito.settings import Settings
+from drake_cito.settings import ENGINES, Settings
 from drake_cito.solve import metrics
 from drake_cito.task import Task
 

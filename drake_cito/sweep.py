@@ -31,6 +31,7 @@ from pathlib import Path
 
 from drake_cito.errors import InputError
 from drake_cito.result import write_text
+from drake_cito.settings import ENGINES
 
 COLUMNS = ("case", "contact_model", "beta", "goal_x_m", "goal_y_m", "engine", "method",
            "status", "error", "result_status", "solver_status", "discovery_status",
@@ -75,7 +76,7 @@ def _row(task, engine: str, method: str, status: str, info: dict | None, error: 
         # solve_time_s is the reported plan's stage's; discovery's solve beside it.
         row["discovery_status"] = info.get("discovery", info).get("solver_status")
         row["discovery_solve_time_s"] = info.get("discovery", info).get("solve_time_s")
-        for e in ("drake", "mujoco"):
+        for e in ENGINES:
             row[f"execution_error_m_{e}"] = ex.get(e, {}).get("execution_error_m")
             row[f"execution_orientation_error_rad_{e}"] = ex.get(e, {}).get(
                 "execution_orientation_error_rad")

@@ -22,8 +22,9 @@ import numpy as np
 
 from drake_cito.engines.base import NQ_ROBOT, Engine, object_pose_series
 from drake_cito.perturbation import ObservationNoise, Sample, perturbed_settings, shifted_start
+from drake_cito.settings import ENGINES
 
-WORLDS = ("drake", "mujoco")
+WORLDS = ENGINES
 _ARM = [*range(7), *range(14, 21)]
 
 
