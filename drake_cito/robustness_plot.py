@@ -13,11 +13,22 @@ import numpy as np  # noqa: E402
 from drake_cito.result import atomic_write  # noqa: E402
 
 
+def placed(xy: np.ndarray, r: float):
+    """Where the final positions xy (n, 2) [cm] go on a panel with a tolerance circle of
+    radius r [cm]: the half-width lim [cm] of the square axes (at least 3 r, else 1.2 x
+    the 90th percentile of |xy|), the points to draw (n, 2) (those beyond lim on the
+    edge) and which are beyond (n,) bool, so that no miss is left off the figure."""
+    lim = max(3 * r, float(np.percentile(np.abs(xy), 90)) * 1.2)
+    out = np.abs(xy).max(axis=1) > lim
+    return np.clip(xy, -0.97 * lim, 0.97 * lim), out, lim
+
+
 def plot_robustness(res: dict, path: Path, *, goal_W=None, tolerance_m: float = 0.02) -> Path:
     """One panel per engine and controller: the final cube centres (x, y) relative to the
     goal [cm] with the tolerance circle, successes filled; and a last panel with the
     success rate over the perturbations' scale. goal_W (3,) m: the goal (default:
-    res["goal_position_W"]); tolerance_m [m]: the circle's radius."""
+    res["goal_position_W"]); tolerance_m [m]: the circle's radius. Misses beyond the
+    axes are crosses on its edge, counted in the panel with the farthest distance."""
     goal = np.asarray(goal_W if goal_W is not None else res["goal_position_W"], dtype=float)
     engines, controllers = res["engines"], res["controllers"]
     panels = [(e, c) for e in engines for c in controllers]
@@ -30,10 +41,17 @@ def plot_robustness(res: dict, path: Path, *, goal_W=None, tolerance_m: float = 
         if pts:
             xy = 100 * (np.array([p for p, _ in pts])[:, :2] - goal[:2])
             ok = np.array([s for _, s in pts])
-            ax.scatter(xy[ok, 0], xy[ok, 1], s=14, c="tab:blue", label="success")
-            ax.scatter(xy[~ok, 0], xy[~ok, 1], s=14, facecolors="none",
+            shown, out, lim = placed(xy, r)
+            ax.scatter(shown[ok & ~out, 0], shown[ok & ~out, 1], s=14, c="tab:blue",
+                       label="success")
+            ax.scatter(shown[~ok & ~out, 0], shown[~ok & ~out, 1], s=14, facecolors="none",
                        edgecolors="tab:red", label="miss")
-            lim = max(3 * r, float(np.percentile(np.abs(xy), 90)) * 1.2)
+            if out.any():
+                far = float(np.linalg.norm(xy[out], axis=1).max())
+                ax.scatter(shown[out, 0], shown[out, 1], s=22, marker="x", c="tab:red",
+                           label="miss beyond the axes")
+                ax.text(0.98, 0.02, f"{int(out.sum())} beyond, farthest {far:.0f} cm",
+                        transform=ax.transAxes, ha="right", va="bottom", fontsize=7)
             ax.set_xlim(-lim, lim)
             ax.set_ylim(-lim, lim)
         s = res["summary"][e][c]

@@ -275,3 +275,19 @@ def test_the_six_physical_cases_meet_the_robustness_targets(tmp_path, engine, be
     for world in ("drake", "mujoco"):
         assert res["summary"][world]["open-loop"]["success_rate"] >= 0.5, world
         assert res["summary"][world]["mpc"]["success_rate"] >= 0.9, world
+
+
+def test_the_figure_keeps_far_misses_on_its_panels():
+    """robustness_plot.placed: nine points near the goal and one miss 1.5 m away. The
+    axes follow the near ones (the 90th percentile), the far miss is flagged and drawn
+    on the edge, and every drawn point lies inside the axes."""
+    from drake_cito.robustness_plot import placed
+
+    rng = np.random.default_rng(3)
+    xy = np.vstack([rng.uniform(-3.0, 3.0, size=(9, 2)), [[150.0, -20.0]]])
+    shown, out, lim = placed(xy, 2.0)
+    assert out.tolist() == [False] * 9 + [True]
+    assert 6.0 <= lim < 20.0
+    assert np.abs(shown).max() < lim
+    np.testing.assert_array_equal(shown[:9], xy[:9])
+    np.testing.assert_allclose(shown[9], [0.97 * lim, -0.97 * lim])
