@@ -43,10 +43,15 @@ class _World:
         self.h = settings.time_step_s
         self.K = int(round(task.horizon_s / self.h))
 
-    def execute(self, controller, plan_u: np.ndarray) -> dict:
-        """Runs `controller` (reset here with plan_u (N, 7) N m) over the horizon."""
+    def execute(self, controller, plan_u: np.ndarray, *, x0: np.ndarray | None = None) -> dict:
+        """Runs `controller` (reset here with plan_u (N, 7) N m) over the horizon from the
+        world's start (x0 None: the settled, shifted cube) or from the canonical state x0
+        (27,) given (a cube placed elsewhere, or moving)."""
         controller.reset(task=self.task, settings=self.settings, plan_u=plan_u)
-        out = self._run(controller, ObservationNoise(self.sample))
+        x0 = self.x0 if x0 is None else np.array(x0, dtype=float)
+        if x0.shape != (27,):
+            raise ValueError(f"x0 must be a canonical state (27,), got shape {x0.shape}")
+        out = self._run(controller, ObservationNoise(self.sample), x0, self.K)
         out["stats"] = controller.stats()
         return out
 
@@ -77,18 +82,18 @@ class MujocoWorld(_World):
         # _touch[g1, g2]: a contact of g1, g2 is a robot geometry on the cube's box.
         self._touch = (robot[:, None] & box[None, :]) | (box[:, None] & robot[None, :])
 
-    def _run(self, controller, noise) -> dict:
+    def _run(self, controller, noise, x0, K) -> dict:
         mj, e = self._mj, self.engine
         m, d = e.model, e.data
         mj.mj_resetData(m, d)
-        x = e.from_canonical(self.x0)
+        x = e.from_canonical(x0)
         d.qpos[:], d.qvel[:] = x[:e.model.nq], x[e.model.nq:]
         factor = np.asarray(self.sample.torque_factor, dtype=float)
-        xs = np.full((self.K + 1, 27), np.nan)
-        xs[0] = self.x0
-        touching = np.zeros(self.K, dtype=bool)
+        xs = np.full((K + 1, 27), np.nan)
+        xs[0] = x0
+        touching = np.zeros(K, dtype=bool)
         d.ctrl[7] = 0.0
-        for k in range(self.K):
+        for k in range(K):
             e._clear_warnings(d)
             mj.mj_step1(m, d)
             n = d.ncon
@@ -180,8 +185,8 @@ class DrakeWorld(_World):
                 break
         return _trajectory(xs, touching, self.h)
 
-    def _run(self, controller, noise) -> dict:
-        return self._simulate(controller, noise, self.x0, self.K)
+    def _run(self, controller, noise, x0, K) -> dict:
+        return self._simulate(controller, noise, x0, K)
 
 
 def _trajectory(xs: np.ndarray, touching: np.ndarray, h: float) -> dict:
