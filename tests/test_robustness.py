@@ -237,12 +237,13 @@ def test_solve_runs_a_small_robustness_set_unless_told_not_to(tmp_path, monkeypa
 
 
 def test_mpc_brings_a_perturbed_cube_closer_than_open_loop_in_mujoco(case):
-    """The issue asks for a sample on which open loop misses and MPC succeeds. None was
-    found with today's plans: on 16 samples of seed 7 with the beta = 7 MuJoCo plan open
-    loop succeeded once and MPC reduced the position error in 12 of the 15 misses, but left
-    the orientation above 0.05 rad in all of them (README, robustness). So this tests what
-    MPC measurably improves, on sample 7 of seed 7 (found in that search): open loop
-    3.25 cm and 0.204 rad from the goal, MPC 0.24 cm and 0.052 rad."""
+    """The issue asks for a sample on which open loop misses and MPC succeeds. Sample 7 of
+    seed 7 with the beta = 7 MuJoCo plan (found in a search on 16 samples of that seed,
+    README, robustness) is one since the MuJoCo world recomputes the model's derived
+    constants after changing the cube's mass (mj_setConst): open loop 0.96 cm and 0.335 rad
+    from the goal, MPC 0.75 cm and 0.004 rad. (Before, with the constants of the nominal
+    mass, open loop ended 3.25 cm and 0.204 rad away and MPC 0.24 cm and 0.052 rad, just
+    outside the orientation tolerance; the test then checked those 3 cm and 5 mm.)"""
     task, settings = case
     s = sample_perturbations(Perturbations(), samples=8, seed=7)[7]
     world = make_world("mujoco", task=task, settings=settings, sample=s)
@@ -250,8 +251,8 @@ def test_mpc_brings_a_perturbed_cube_closer_than_open_loop_in_mujoco(case):
     a = summarize(world.execute(OpenLoop(), u), task=task)
     mpc = PredictiveSampling(task=task, settings=settings, seed=7)
     b = summarize(world.execute(mpc, u), task=task)
-    assert not a["success"] and a["final_error_m"] > 0.03
-    assert b["final_error_m"] < 0.005
+    assert not a["success"] and a["final_orientation_error_rad"] > 0.2
+    assert b["success"] and b["final_error_m"] < min(0.01, a["final_error_m"])
     assert b["final_orientation_error_rad"] < a["final_orientation_error_rad"] / 2
     assert mpc.stats()["improvements"] > 0
 

@@ -4,7 +4,8 @@ A world is built once per perturbation sample (``perturbation.Sample``) and reus
 every controller executed in it. Building it applies the sample to the scene: each
 body's friction (through the settings the scene is built from), the cube's mass and
 rotational inertia (Drake: the body's spatial inertia in the context; MuJoCo: the
-compiled model's body_mass and body_inertia), then settles the cube on the table for
+compiled model's body_mass and body_inertia, and the constants derived from them
+recomputed with mj_setConst), then settles the cube on the table for
 Engine.settle_time_s with the arm held at q0, puts the arm back at q0 at rest and moves
 the settled cube by the sample's shift and yaw (``perturbation.shifted_start``). The
 goal stays the task's. Executing runs the horizon at the simulation step with
@@ -72,6 +73,9 @@ class MujocoWorld(_World):
         m = engine.model
         m.body_mass[engine.cube_body] *= sample.cube_mass_factor
         m.body_inertia[engine.cube_body] *= sample.cube_mass_factor
+        # The constants the compiler derived from the masses (body_invweight0, which
+        # scales every contact's regularisation): stale, a heavier cube slid shorter.
+        mujoco.mj_setConst(m, engine.data)
         self.engine = engine
         xc = _settled(engine.to_canonical(engine.initial_state()), task.q0())
         self.x0 = shifted_start(xc, sample)
