@@ -1,0 +1,227 @@
+"""The ceiling of a push that lets go of the cube: a perfect launch, then friction alone.
+
+The paper's goal lies beyond what the arm can carry the cube to (README, "Pushes that keep
+contact"), so the cube slides the last stretch on its own and friction decides where it
+stops. This module measures how well that can go at best, in the perturbed worlds of the
+robustness test (``control/world.py``, ``perturbation.py``): the cube, settled and then
+shifted and turned by the sample as in the robustness test, is placed `release_m` (D)
+before the goal along the push and given the launch speed v along the push; the arm is
+held where the worlds park it (q0, tau = torque_factor * C_hat, u = 0); the world runs
+its horizon and the cube's end pose is judged by the robustness test's rule
+(``summarize``: within the task's 0.02 m and 0.05 rad of the goal at t = horizon).
+
+The launch speed is Coulomb's, v = sqrt(2 mu g D) with mu the settings' pair friction of
+cube and table, or (``calibrated``) the speed at which the NOMINAL world's cube stops at
+the goal, found by bisection on the slide distance, per engine: a 10 ms semi-implicit
+Euler step makes a slide at constant deceleration v^2 / (2 a) - v h / 2 long, a few mm
+short. The speed is the same for every sample: a perfect launch for the nominal world.
+
+The launch is from rest contact: the cube's velocity is set, its contact forces are those
+of a cube at rest. Both engines then let it hop (the friction's moment tips it forward in
+the first step, the front corners dig in; up to about 2 cm at 1.6 m/s), which ``max_hop_m``
+records. The mean deceleration stays mu g while the cube slides (the friction impulse is mu
+times the normal one, and that averages to m g).
+
+``coulomb_success`` is the same test by the rule alone: the cube stops D / f from its
+launch point, f = the sample's pair friction over the nominal one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drake_cito.control.open_loop import OpenLoop
+from drake_cito.control.world import make_world, summarize
+from drake_cito.perturbation import NOMINAL, perturbed_settings
+from drake_cito.robustness import aggregate
+
+#: Gravity of both engines' scenes [m/s^2] (MuJoCo's opt.gravity and Drake's default field).
+GRAVITY_M_S2 = 9.81
+
+#: The release distances the script measures by default [m before the goal].
+RELEASES_M = (0.25, 0.179, 0.15, 0.12, 0.08)
+
+
+def push_direction(task) -> np.ndarray:
+    """The unit vector (2,) of the push in the table's plane: start to goal."""
+    d = np.asarray(task.goal_offset_m, dtype=float)
+    return d / np.linalg.norm(d)
+
+
+def check_release(task, release_m: float) -> float:
+    """release_m as a float; ValueError unless 0 < D <= the goal's distance from the task's
+    start (farther back, the cube would start nearer the parked arm than the task's)."""
+    d_max = float(np.linalg.norm(task.goal_offset_m))
+    try:
+        d = float(release_m)
+    except (TypeError, ValueError):
+        raise ValueError(f"a release distance must be a number, got {release_m!r}") from None
+    if not np.isfinite(d) or d <= 0 or d > d_max + 1e-12:
+        raise ValueError(f"a release distance must lie in (0, {d_max:g}] m (the goal's "
+                         f"distance from the task's start), got {release_m!r}")
+    return d
+
+
+def coulomb_speed(settings, release_m: float) -> float:
+    """v = sqrt(2 mu g D) [m/s], mu the nominal pair friction of cube and table."""
+    return float(np.sqrt(2 * settings.pair_friction("object", "table") * GRAVITY_M_S2
+                         * release_m))
+
+
+def launch_state(world, task, *, release_m: float, speed_m_s: float) -> np.ndarray:
+    """The world's start (27,) (the settled cube, shifted and turned by the sample) moved
+    so that the cube's unshifted centre lies release_m before the goal along the push,
+    with velocity speed_m_s along the push."""
+    u = push_direction(task)
+    x = np.array(world.x0, dtype=float)
+    start = np.asarray(task.object_position_W[:2], dtype=float)
+    x[11:13] += task.goal_position_W()[:2] - release_m * u - start
+    x[24:26] = speed_m_s * u
+    return x
+
+
+def slide(world, task, *, release_m: float, speed_m_s: float) -> dict:
+    """The launched cube over the world's horizon, the arm held (u = 0): the world's run
+    (t, x, touching, ...) and x0."""
+    x0 = launch_state(world, task, release_m=release_m, speed_m_s=speed_m_s)
+    run = world.execute(OpenLoop(), np.zeros((task.num_control_steps, 7)), x0=x0)
+    run["x0"] = x0
+    return run
+
+
+def slide_distance(run: dict, task) -> float:
+    """How far the cube's centre went along the push [m] (NaN if the run diverged)."""
+    x = run["x"]
+    return float(np.dot(x[-1, 11:13] - run["x0"][11:13], push_direction(task)))
+
+
+def max_hop_m(run: dict) -> float:
+    """The highest the cube's centre rose above its start during the run [m]."""
+    z = run["x"][:, 13]
+    return float(np.nanmax(z) - z[0])
+
+
+def calibrate_speed(world, task, *, release_m: float, iterations: int = 40,
+                    tolerance_m: float = 1e-5) -> float:
+    """The launch speed [m/s] at which `world`'s cube slides release_m, by bisection on
+    the slide distance in [0.7, 1.4] x Coulomb's speed (stops at tolerance_m)."""
+    v_c = coulomb_speed(world.settings, release_m)
+    lo, hi = 0.7 * v_c, 1.4 * v_c
+
+    def excess(v):
+        return slide_distance(slide(world, task, release_m=release_m, speed_m_s=v), task) \
+            - release_m
+
+    if not (excess(lo) < 0 < excess(hi)):
+        raise RuntimeError(f"{world.name}: no launch speed in [{lo:.3f}, {hi:.3f}] m/s "
+                           f"brackets a slide of {release_m} m")
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        e = excess(mid)
+        if abs(e) <= tolerance_m:
+            return mid
+        lo, hi = (mid, hi) if e < 0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def friction_ratio(settings, sample) -> float:
+    """The sample's pair friction of cube and table over the nominal one [-]."""
+    return (perturbed_settings(settings, sample).pair_friction("object", "table")
+            / settings.pair_friction("object", "table"))
+
+
+def coulomb_success(task, settings, samples, *, release_m: float) -> dict:
+    """The rule alone (the cube stops D / f from its launch point): success rates with the
+    friction only (|D / f - D| within the position tolerance) and with the sample's shift
+    and yaw added (the end point shifted, the yaw within the orientation tolerance)."""
+    u = push_direction(task)
+    n = np.array([-u[1], u[0]])
+    tol_p, tol_o = task.success_tolerance_m, task.orientation_tolerance_rad
+    friction, pose = [], []
+    for s in samples:
+        along = release_m / friction_ratio(settings, s) - release_m
+        friction.append(abs(along) <= tol_p)
+        shift = np.asarray(s.cube_shift_W, dtype=float)
+        err = np.hypot(along + shift @ u, shift @ n)
+        pose.append(bool(err <= tol_p and abs(s.cube_yaw_rad) <= tol_o))
+    return {"friction_only": float(np.mean(friction)), "with_pose": float(np.mean(pose))}
+
+
+def ceiling(*, task, settings, samples, engines=("drake", "mujoco"), releases=RELEASES_M,
+            calibrate: bool = True, say=None) -> dict:
+    """Per release distance and engine: the launch speed used, the nominal world's error
+    at Coulomb's speed, the success rate, median and worst error (``robustness.aggregate``),
+    the median orientation error, the highest hop, how many runs the arm touched the cube
+    in and per sample the error, orientation error, success and hop; and Coulomb's rule
+    on the same samples."""
+    say = say or (lambda _msg: None)
+    releases = [check_release(task, d) for d in releases]
+    rows = [{"release_m": d, "coulomb_speed_m_s": coulomb_speed(settings, d),
+             "coulomb": coulomb_success(task, settings, samples, release_m=d)}
+            for d in releases]
+    for engine in engines:
+        nominal = make_world(engine, task=task, settings=settings, sample=NOMINAL)
+        for row in rows:
+            d, v_c = row["release_m"], row["coulomb_speed_m_s"]
+            err = slide_distance(slide(nominal, task, release_m=d, speed_m_s=v_c), task) - d
+            v = calibrate_speed(nominal, task, release_m=d) if calibrate else v_c
+            row[engine] = {"launch_speed_m_s": v, "nominal_slide_error_at_coulomb_speed_m": err,
+                           "_runs": []}
+            say(f"[release] {engine} D = {d:g} m: at Coulomb's speed {v_c:.4f} m/s the "
+                f"nominal cube stops {err * 1e3:+.1f} mm from the goal along the push; "
+                f"launch speed {v:.4f} m/s")
+        for i, s in enumerate(samples):
+            world = make_world(engine, task=task, settings=settings, sample=s)
+            for row in rows:
+                e = row[engine]
+                run = slide(world, task, release_m=row["release_m"],
+                            speed_m_s=e["launch_speed_m_s"])
+                summ = summarize(run, task=task)
+                summ["max_hop_m"] = max_hop_m(run)
+                summ["arm_touched"] = bool(np.any(run["touching"]))
+                e["_runs"].append(summ)
+            say(f"[release] {engine} sample {i + 1}/{len(samples)}")
+        for row in rows:
+            e = row[engine]
+            runs = e.pop("_runs")
+            agg = aggregate(runs, control_period_s=task.control_period_s)
+            ori = [r["final_orientation_error_rad"] for r in runs]
+            e["per_sample"] = [{k: r[k] for k in ("final_error_m",
+                                                  "final_orientation_error_rad", "success",
+                                                  "max_hop_m")} for r in runs]
+            e.update(success_rate=agg["success_rate"], median_error_m=agg["median_error_m"],
+                     worst_error_m=agg["worst_error_m"],
+                     median_orientation_error_rad=float(np.median(ori)),
+                     within_position=float(np.mean([r["final_error_m"]
+                                                    <= task.success_tolerance_m
+                                                    for r in runs])),
+                     max_hop_m=float(np.max([r["max_hop_m"] for r in runs])),
+                     arm_touched=int(sum(r["arm_touched"] for r in runs)))
+    return {"engines": list(engines), "samples": len(samples), "calibrated": calibrate,
+            "tolerances": {"position_m": task.success_tolerance_m,
+                           "orientation_rad": task.orientation_tolerance_rad},
+            "rows": rows}
+
+
+def table(res: dict) -> str:
+    """A Markdown table: per release distance, Coulomb's rule and each engine's result."""
+    lines = ["| D [m] | Coulomb: friction only / with shift and yaw | engine | launch [m/s] "
+             "| success | within 0.02 m | median error | worst error | median orientation "
+             "| highest hop |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for row in res["rows"]:
+        c = row["coulomb"]
+        for engine in res["engines"]:
+            e = row[engine]
+            lines.append(
+                f"| {row['release_m']:g} | {c['friction_only'] * 100:.0f} % / "
+                f"{c['with_pose'] * 100:.0f} % | {engine} | {e['launch_speed_m_s']:.3f} "
+                f"| {e['success_rate'] * 100:.0f} % | {e['within_position'] * 100:.0f} % "
+                f"| {e['median_error_m'] * 100:.1f} cm | {e['worst_error_m'] * 100:.1f} cm "
+                f"| {e['median_orientation_error_rad']:.3f} rad "
+                f"| {e['max_hop_m'] * 1e3:.0f} mm |")
+    return "\n".join(lines)
+
+
+__all__ = ["GRAVITY_M_S2", "RELEASES_M", "push_direction", "check_release", "coulomb_speed",
+           "launch_state", "slide", "slide_distance", "max_hop_m", "calibrate_speed",
+           "friction_ratio", "coulomb_success", "ceiling", "table"]

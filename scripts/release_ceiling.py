@@ -1,0 +1,90 @@
+"""The best a push that lets go of the cube D before the goal can do: a perfect launch.
+
+For each release distance D (metres before the goal along the push) and each world engine,
+the cube of each perturbed world of the robustness test (the standard perturbations,
+`--samples` draws with `--seed`: the same samples as ``drake-cito robustness``), settled
+and then shifted and turned by its sample, is placed D before the goal and launched along
+the push; the arm stays parked at q0. The launch speed is the one that stops the NOMINAL
+world's cube at the goal (bisection per engine; `--coulomb-speed`: sqrt(2 mu g D) instead).
+Prints per D and engine the success rate (0.02 m and 0.05 rad at t = 1 s, the robustness
+test's rule), the share within 0.02 m, the median and worst position error, the median
+orientation error and the highest hop, next to Coulomb's rule alone on the same samples
+(the cube stops D / f from the launch, f the sample's pair friction over the nominal one),
+friction only and with the sample's shift and yaw. ``drake_cito/release.py`` has the
+details.
+
+    python scripts/release_ceiling.py [--releases 0.25 0.179 0.15 0.12 0.08]
+        [--samples 32] [--seed 0] [--engine drake|mujoco|both] [--coulomb-speed]
+        [--beta 7] [--json FILE]
+"""
+
+import drake_cito  # noqa: F401, I001  (first: it limits BLAS threads before numpy loads)
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+from drake_cito.errors import InputError, checking_input
+from drake_cito.perturbation import Perturbations, sample_perturbations
+from drake_cito.release import RELEASES_M, ceiling, check_release, table
+from drake_cito.settings import load_settings
+from drake_cito.task import load_task
+
+PROG = "release_ceiling"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit code 2
+        print(f"{PROG}: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog=PROG, description=__doc__.splitlines()[0])
+    p.add_argument("--releases", type=float, nargs="+", default=list(RELEASES_M),
+                   help="release distances before the goal [m]")
+    p.add_argument("--samples", type=int, default=32)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="both")
+    p.add_argument("--coulomb-speed", action="store_true",
+                   help="launch at sqrt(2 mu g D) instead of the nominal world's speed")
+    p.add_argument("--beta", type=float, default=7.0, help="the arm's q0 parameter")
+    p.add_argument("--json", default=None, help="file to write the table to")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        with checking_input():
+            task = load_task(beta=args.beta)
+            settings = load_settings()
+            releases = [check_release(task, d) for d in args.releases]
+            samples = sample_perturbations(Perturbations(), samples=args.samples,
+                                           seed=args.seed)
+            if args.json and not Path(args.json).resolve().parent.is_dir():
+                raise ValueError(f"--json: no directory {Path(args.json).parent}")
+    except InputError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    engines = ("drake", "mujoco") if args.engine == "both" else (args.engine,)
+    say = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    res = ceiling(task=task, settings=settings, samples=samples, engines=engines,
+                  releases=releases, calibrate=not args.coulomb_speed, say=say)
+    res.update(seed=args.seed, beta=args.beta, load_average=list(os.getloadavg()))
+    print(table(res))
+    print(f"\nseed {args.seed}, {args.samples} samples, launch speed "
+          f"{'sqrt(2 mu g D)' if args.coulomb_speed else 'calibrated on the nominal world'}; "
+          f"load average {res['load_average'][0]:.1f} on {os.cpu_count()} cores at the end")
+    if args.json:
+        from drake_cito.result import write_text
+
+        write_text(Path(args.json), json.dumps(res, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

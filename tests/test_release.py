@@ -1,0 +1,145 @@
+"""A cube let go with a launch speed, in the perturbed worlds (drake_cito/release.py), and
+scripts/release_ceiling.py.
+
+The tolerances come from what the engines measure (README, "Pushes that keep contact"). A
+10 ms semi-implicit Euler step makes a slide at constant deceleration a from speed v
+v^2 / (2 a) - v h / 2 long (the position takes the velocity at the end of each step), so
+the tests compare with that discrete-time slide; the launch from rest contact makes the cube
+hop, which moved the stop by at most 3.0 mm from it over D = 0.08-0.25 m in either engine.
+"""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drake_cito.control.world import make_world
+from drake_cito.perturbation import NOMINAL, Sample
+from drake_cito.release import (
+    GRAVITY_M_S2,
+    coulomb_speed,
+    coulomb_success,
+    slide,
+    slide_distance,
+)
+from drake_cito.settings import Settings
+from drake_cito.task import Task
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "release_ceiling.py"
+TASK = Task(beta=7.0)
+#: How far the hops moved the stop from the discrete-time Coulomb slide, at most [m].
+HOP_TOLERANCE_M = 0.003
+
+
+def _discrete_slide(v: float, mu: float, h: float) -> float:
+    return v * v / (2 * mu * GRAVITY_M_S2) - v * h / 2
+
+
+@pytest.fixture(scope="module", params=["drake", "mujoco"])
+def worlds(request):
+    """The nominal world and the worlds with friction and mass changed, of one engine."""
+    s = Settings()
+    make = {"nominal": NOMINAL, "friction x0.8": Sample(friction_factor=[1.0, 0.8, 0.8]),
+            "mass x0.8": Sample(cube_mass_factor=0.8), "mass x1.2": Sample(cube_mass_factor=1.2)}
+    return s, {k: make_world(request.param, task=TASK, settings=s, sample=v)
+               for k, v in make.items()}
+
+
+@pytest.mark.parametrize("release_m", [0.25, 0.12])
+def test_a_launched_cube_stops_where_coulomb_friction_stops_it(worlds, release_m):
+    """At v = sqrt(2 mu g D) the cube slides D - v h / 2 (within the hops' 3 mm): the
+    corner spheres on the table decelerate it by mu g. Measured: within 0.8 mm at these D."""
+    s, w = worlds
+    v = coulomb_speed(s, release_m)
+    run = slide(w["nominal"], TASK, release_m=release_m, speed_m_s=v)
+    assert not run["touching"].any()  # the parked arm stays clear
+    mu = s.pair_friction("object", "table")
+    assert slide_distance(run, TASK) == pytest.approx(
+        _discrete_slide(v, mu, s.time_step_s), abs=HOP_TOLERANCE_M)
+    assert np.linalg.norm(run["x"][-1, 21:27]) < 1e-3  # at rest by the horizon
+
+
+def test_a_fifth_less_friction_slides_a_quarter_farther(worlds):
+    """Each of the cube's and the table's friction times 0.8 (the pair's times 0.8): the
+    slide plus the step's v h / 2 is 1 / 0.8 times the nominal one, within 1 %
+    (measured 1.2504 in MuJoCo and 1.2462 in Drake at D = 0.25 m)."""
+    s, w = worlds
+    d = 0.25
+    v = coulomb_speed(s, d)
+    a, b = (slide_distance(slide(w[k], TASK, release_m=d, speed_m_s=v), TASK)
+            + v * s.time_step_s / 2 for k in ("nominal", "friction x0.8"))
+    assert b / a == pytest.approx(1 / 0.8, rel=0.01)
+
+
+def test_the_cube_mass_leaves_the_slide_unchanged(worlds):
+    """Coulomb's deceleration does not depend on the mass; the mass factors 0.8 and 1.2 move
+    the stop by less than 1 mm (measured: 0.5 mm in Drake, 0.0 mm in MuJoCo). MuJoCo's
+    world kept the constants the compiler derived from the nominal mass until it called
+    mj_setConst: these slid 30 mm farther and 21 mm shorter at D = 0.12 m."""
+    s, w = worlds
+    d = 0.12
+    v = coulomb_speed(s, d)
+    base = slide_distance(slide(w["nominal"], TASK, release_m=d, speed_m_s=v), TASK)
+    for k in ("mass x0.8", "mass x1.2"):
+        got = slide_distance(slide(w[k], TASK, release_m=d, speed_m_s=v), TASK)
+        assert got == pytest.approx(base, abs=1e-3), k
+
+
+def test_coulomb_rule_on_samples():
+    """The rule alone: a sample with the pair friction 1.25 times the nominal one stops
+    0.2 D short; at D = 0.05 m that is 1 cm (a success), at D = 0.25 m 5 cm (a miss)."""
+    s = Settings()
+    fast = Sample(friction_factor=[1.0, 1.25, 1.25])
+    assert coulomb_success(TASK, s, [fast], release_m=0.05)["friction_only"] == 1.0
+    assert coulomb_success(TASK, s, [fast], release_m=0.25)["friction_only"] == 0.0
+    # a 0.06 rad turn is outside the 0.05 rad tolerance whatever the friction
+    turned = Sample(cube_yaw_rad=0.06)
+    assert coulomb_success(TASK, s, [turned], release_m=0.05) == {
+        "friction_only": 1.0, "with_pose": 0.0}
+
+
+def _script(*args):
+    return subprocess.run([sys.executable, str(SCRIPT), "--quiet", *args],
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_script_json_on_two_samples(tmp_path):
+    out = tmp_path / "ceiling.json"
+    r = _script("--samples", "2", "--releases", "0.12", "--json", str(out))
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    assert res["samples"] == 2 and res["seed"] == 0 and res["calibrated"] is True
+    assert res["engines"] == ["drake", "mujoco"]
+    (row,) = res["rows"]
+    assert row["release_m"] == 0.12
+    assert set(row["coulomb"]) == {"friction_only", "with_pose"}
+    for e in ("drake", "mujoco"):
+        got = row[e]
+        for k in ("launch_speed_m_s", "nominal_slide_error_at_coulomb_speed_m",
+                  "success_rate", "within_position", "median_error_m", "worst_error_m",
+                  "median_orientation_error_rad", "max_hop_m", "arm_touched", "per_sample"):
+            assert k in got, (e, k)
+        assert 0.0 <= got["success_rate"] <= 1.0 and got["arm_touched"] == 0
+        assert len(got["per_sample"]) == 2
+        # the calibrated launch is faster than Coulomb's: the step's v h / 2 is made up
+        assert got["launch_speed_m_s"] > row["coulomb_speed_m_s"]
+    assert "| 0.12 |" in r.stdout
+
+
+@pytest.mark.parametrize("args, word", [
+    (["--releases", "0.3"], "release distance"),
+    (["--releases", "-0.1"], "release distance"),
+    (["--samples", "0"], "samples"),
+    (["--seed", "-1"], "seed"),
+    (["--engine", "bullet"], "engine"),
+    (["--samples", "two"], "samples"),
+])
+def test_script_bad_input_is_one_line_and_exit_2(args, word):
+    r = _script(*args)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and word in lines[0], r.stderr
+    assert r.stdout == ""
