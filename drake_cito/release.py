@@ -18,7 +18,7 @@ short. The speed is the same for every sample: a perfect launch for the nominal 
 
 The launch is from rest contact: the cube's velocity is set, its contact forces are those
 of a cube at rest. Both engines then let it hop (the friction's moment tips it forward in
-the first step, the front corners dig in; up to about 2 cm at 1.6 m/s), which ``max_hop_m``
+the first step, the front corners dig in; up to 27 mm at 1.6 m/s), which ``max_hop_m``
 records. The mean deceleration stays mu g while the cube slides (the friction impulse is mu
 times the normal one, and that averages to m g).
 
