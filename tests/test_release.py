@@ -143,3 +143,20 @@ def test_script_bad_input_is_one_line_and_exit_2(args, word):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and word in lines[0], r.stderr
     assert r.stdout == ""
+
+
+@pytest.mark.slow
+def test_a_perfect_release_at_the_braking_limit_stays_below_90_percent():
+    """The README's conclusion for issue 16: launched perfectly for the nominal world
+    0.179 m before the goal (where the plate can still brake), the cube ends within the
+    tolerances in fewer than 90 % of the standard samples in both engines (measured 81 %
+    with seed 0), while from 0.12 m it does in at least 90 % (measured 97 %)."""
+    from drake_cito.perturbation import Perturbations, sample_perturbations
+    from drake_cito.release import ceiling
+
+    samples = sample_perturbations(Perturbations(), samples=32, seed=0)
+    res = ceiling(task=TASK, settings=Settings(), samples=samples, releases=(0.179, 0.12))
+    far, near = res["rows"]
+    for e in ("drake", "mujoco"):
+        assert far[e]["success_rate"] < 0.9, e
+        assert near[e]["success_rate"] >= 0.9, e

@@ -259,7 +259,7 @@ def test_mpc_brings_a_perturbed_cube_closer_than_open_loop_in_mujoco(case):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="issue 16's targets need plans that keep contact "
-                   "(item 3); measured on today's strikes: open loop 6 %, MPC 9-12 % (README)")
+                   "(item 3); measured on today's strikes: open loop 6-9 %, MPC 9-31 % (README)")
 @pytest.mark.parametrize("engine", ["mujoco", "drake"])
 @pytest.mark.parametrize("beta", [5, 6, 7])
 def test_the_six_physical_cases_meet_the_robustness_targets(tmp_path, engine, beta):
