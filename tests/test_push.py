@@ -18,6 +18,7 @@ from drake_cito.control.push import (
     PushPath,
     release_speed,
 )
+from drake_cito.control.push_path import EXIT_LATERAL_M, EXIT_S, RELEASE_REACH_M
 from drake_cito.control.world import contact_share, make_world, summarize
 from drake_cito.engines import make_engine
 from drake_cito.perturbation import Sample
@@ -116,3 +117,48 @@ def test_the_same_controller_pushes_in_a_drake_world(settings):
     assert err <= SHORT.success_tolerance_m / 2
     assert ori <= SHORT.orientation_tolerance_rad / 2
     assert share >= 0.25
+
+
+PAPER = Task(beta=7.0)   # the paper's 0.25 m push: the goal's face beyond reach
+
+
+def test_path_beyond_reach_lets_go_at_the_release_point_and_then_leaves_the_line():
+    d = np.array([1.0, 0.0, 0.0])
+    path = PushPath(s0=0.82, cross0=np.zeros(3), d=d, p_O0=np.array([0.979, 0, 0.097]),
+                    goal=np.array([1.229, 0, 0.097]), half_edge_m=0.05, mu=0.5)
+    assert not path.reachable
+    # Launched at sqrt(2 mu g D), D = 1.179 - RELEASE_REACH_M.
+    assert path.v_r == pytest.approx(np.sqrt(2 * 0.5 * GRAVITY_M_S2 * (1.179 - RELEASE_REACH_M)))
+    h, t = 0.01, 0.0
+    while path.t_exit is None:
+        assert path.exit_offset(t) == (0.0, 0.0, 0.0)   # on the line while it carries
+        s, v, a = path.advance(t, h)
+        t += h
+        assert t < 1.0
+    # Let go (the brake's first step) at the release point, at the launch speed (within
+    # the one step of the carry the check comes late by).
+    assert s == pytest.approx(RELEASE_REACH_M, abs=0.015) and a < 0
+    assert v == pytest.approx(path.v_r, abs=path.a_carry * h + 1e-9)
+    # The brake restarts from the plate's measured state, not from the reference.
+    s, v, a = path.release(s=1.05, v=0.8, h=h)
+    assert (s, v) == (1.05, 0.8) and a < 0
+    assert path.exit_offset(path.t_exit + EXIT_S)[0] == 1.0
+    assert EXIT_LATERAL_M > 0.035 + 0.05   # the plate's radius plus half the face: clear
+
+
+@pytest.mark.parametrize("world", ["mujoco", "drake"])
+def test_the_launch_for_the_paper_goal_does_not_tumble_the_cube(settings, world):
+    # The launch that braked at 1.0 m tumbled the cube (nominal MuJoCo: 0.13 m, 2.3 rad,
+    # pitch 1.57; Drake: 0.13 m, 2.2 rad). The carry to 1.06 m and the exit: measured
+    # MuJoCo 16.7 mm, yaw 0.208 rad; Drake 13.9 mm, yaw 0.079 rad. Within the position
+    # tolerance and flat on the table, but turned beyond 0.05 rad: not a success.
+    from drake_cito.engines.base import object_pose_series
+
+    w = make_world(world, task=PAPER, settings=settings, sample=Sample())
+    run = w.execute(make_controller("push", task=PAPER, settings=settings),
+                    np.zeros((PAPER.num_control_steps, 7)))
+    s = summarize(run, task=PAPER)
+    roll, pitch, yaw = object_pose_series(run["x"][-1:])["rpy_WO"][0]
+    assert s["final_error_m"] <= PAPER.success_tolerance_m
+    assert abs(roll) <= 0.01 and abs(pitch) <= 0.01
+    assert abs(yaw) <= 0.3
