@@ -167,6 +167,14 @@ class Engine(ABC):
         return {"phi": phi, "v_WE": v_WE, "p_WE": p_WE, "v_WO": v_WO, "w_WO": w_WO,
                 "stray_contacts": stray, "p_WO": obs.p_WO, "rpy_WO": obs.rpy_WO}
 
+    def final_pose(self, u: np.ndarray, *, steps_per_control: int,
+                   x0: np.ndarray | None = None, data=None) -> dict:
+        """``execute``'s final p_WO (3,) [m] and rpy_WO (3,) [rad] (NaN if it diverged),
+        for a planner that scores only the end state; an engine may compute them without
+        execute's records of each control step."""
+        r = self.execute(u, steps_per_control=steps_per_control, x0=x0, data=data)
+        return {"p_WO": r["p_WO"], "rpy_WO": r["rpy_WO"]}
+
     def _no_force_step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The state after one step of tau = u + C_hat with the virtual force off; an
         engine may write it out faster (the same numbers as ``step`` with gamma = 0)."""

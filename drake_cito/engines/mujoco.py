@@ -275,6 +275,31 @@ class MujocoEngine(Derivatives, Engine):
         out["p_WO"], out["rpy_WO"] = d.xpos[self.cube_body].copy(), rpy_from_matrix(R)
         return out
 
+    def final_pose(self, u: np.ndarray, *, steps_per_control: int,
+                   x0: np.ndarray | None = None, data=None) -> dict:
+        """``execute``'s final p_WO (3,) [m] and rpy_WO (3,) [rad] alone, for a planner
+        that scores only the end state: execute's mj_step1 / mj_step2 calls on the same
+        controls from the same reset data, without its records of each control step
+        (which read the data and never write it), so the same final state bit for bit.
+        NaN if the rollout diverged (checked after each control step, as execute does)."""
+        m = self.model
+        d = mujoco.MjData(m) if data is None else data
+        mujoco.mj_resetData(m, d)
+        self._set(d, self.initial_state() if x0 is None else x0)
+        ctrl, bias, warned = d.ctrl[:7], d.qfrc_bias[:7], d.warning.number
+        d.ctrl[7] = 0.0
+        step1, step2, add, unstable = mujoco.mj_step1, mujoco.mj_step2, np.add, self._unstable
+        for u_l in u:
+            for _ in range(steps_per_control):
+                step1(m, d)
+                add(u_l, bias, out=ctrl)
+                step2(m, d)
+            if warned[unstable].any():
+                return {"p_WO": np.full(3, np.nan), "rpy_WO": np.full(3, np.nan)}
+        mujoco.mj_kinematics(m, d)
+        R = d.xmat[self.cube_body].reshape(3, 3)
+        return {"p_WO": d.xpos[self.cube_body].copy(), "rpy_WO": rpy_from_matrix(R)}
+
     def _record(self, d, out: dict, l: int, vel: np.ndarray) -> None:
         """Writes row l of execute's outputs from d (kinematics, velocities, contacts
         current)."""

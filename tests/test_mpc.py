@@ -1,0 +1,69 @@
+"""The MPC planner's fast paths against the code they replace: the MuJoCo engine's
+final_pose against execute's end pose."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drake_cito.control.open_loop import OpenLoop
+from drake_cito.control.world import make_world
+from drake_cito.perturbation import Perturbations, sample_perturbations
+from drake_cito.settings import Settings
+from drake_cito.task import TORQUE_LIMITS_NM, Task
+
+DATA = Path(__file__).parent / "data"
+
+
+def _plan() -> np.ndarray:
+    """The physical method's VSCM beta = 7 plan solved on MuJoCo (tests/data/README.md)."""
+    return np.array(json.loads((DATA / "vscm_b7_mujoco_u.json").read_text())["u"])
+
+
+@pytest.fixture(scope="module")
+def case():
+    return Task(beta=7.0), Settings()
+
+
+@pytest.fixture(scope="module")
+def world(case):
+    task, settings = case
+    (s,) = sample_perturbations(Perturbations(), samples=1, seed=2)
+    return make_world("mujoco", task=task, settings=settings, sample=s)
+
+
+def test_final_pose_is_the_end_pose_of_execute_bit_for_bit(case, world):
+    """From states the plan reaches in a perturbed world (the arm moving, the cube pushed),
+    random remaining plans: final_pose's p_WO and rpy_WO equal execute's to the last bit,
+    with a fresh MjData and with one a previous rollout left dirty."""
+    import mujoco
+
+    task, settings = case
+    e = world.engine  # a perturbed model: the planner's physics is not special here
+    u = _plan()
+    xs = world.execute(OpenLoop(), u)["x"]
+    rng = np.random.default_rng(5)
+    data = mujoco.MjData(e.model)
+    moved = []
+    for l in (0, 4, 9, 15, 19):
+        x0 = e.from_canonical(xs[l * 5])
+        U = np.clip(u[l:] + rng.normal(size=u[l:].shape) * 0.1 * TORQUE_LIMITS_NM,
+                    -TORQUE_LIMITS_NM, TORQUE_LIMITS_NM)
+        ref = e.execute(U, steps_per_control=5, x0=x0)
+        for d in (None, data):
+            fast = e.final_pose(U, steps_per_control=5, x0=x0, data=d)
+            assert fast.keys() == {"p_WO", "rpy_WO"}
+            np.testing.assert_array_equal(fast["p_WO"], ref["p_WO"])
+            np.testing.assert_array_equal(fast["rpy_WO"], ref["rpy_WO"])
+        moved.append(np.linalg.norm(ref["p_WO"] - xs[l * 5, 11:14]))
+    assert np.isfinite(moved).all() and max(moved) > 0.01  # the cube pushed: not trivial
+
+
+def test_final_pose_of_a_diverging_plan_is_nan_like_execute(engines):
+    e = engines["mujoco"]
+    U = np.full((4, 7), 1e12)
+    ref = e.execute(U, steps_per_control=5)
+    fast = e.final_pose(U, steps_per_control=5)
+    assert np.isnan(ref["p_WO"]).all() and np.isnan(fast["p_WO"]).all()
+    assert np.isnan(fast["rpy_WO"]).all()
