@@ -1,5 +1,6 @@
 """The MPC planner's fast paths against the code they replace: the MuJoCo engine's
-final_pose against execute's end pose."""
+final_pose against execute's end pose, the vectorised variations against the loop of
+np.interp."""
 
 import json
 from pathlib import Path
@@ -7,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from drake_cito.control.mpc import PredictiveSampling
 from drake_cito.control.open_loop import OpenLoop
 from drake_cito.control.world import make_world
 from drake_cito.perturbation import Perturbations, sample_perturbations
@@ -31,6 +33,22 @@ def world(case):
     task, settings = case
     (s,) = sample_perturbations(Perturbations(), samples=1, seed=2)
     return make_world("mujoco", task=task, settings=settings, sample=s)
+
+
+def _variations_by_loop(mpc: PredictiveSampling, nominal: np.ndarray) -> np.ndarray:
+    """PredictiveSampling.variations as it was written first: np.interp per sample and
+    joint (the reference the vectorised one must equal)."""
+    M = nominal.shape[0]
+    knots = np.arange(0, M + mpc.knot_steps - 1, mpc.knot_steps)
+    knots = np.append(knots[knots < M - 1], M - 1) if M > 1 else np.array([0])
+    sigma = mpc.noise_fraction * TORQUE_LIMITS_NM
+    z = mpc.rng.normal(size=(mpc.samples, len(knots), 7)) * sigma
+    steps = np.arange(M)
+    dU = np.empty((mpc.samples, M, 7))
+    for j in range(7):
+        for s in range(mpc.samples):
+            dU[s, :, j] = np.interp(steps, knots, z[s, :, j])
+    return np.clip(nominal + dU, -TORQUE_LIMITS_NM, TORQUE_LIMITS_NM)
 
 
 def test_final_pose_is_the_end_pose_of_execute_bit_for_bit(case, world):
@@ -67,3 +85,22 @@ def test_final_pose_of_a_diverging_plan_is_nan_like_execute(engines):
     fast = e.final_pose(U, steps_per_control=5)
     assert np.isnan(ref["p_WO"]).all() and np.isnan(fast["p_WO"]).all()
     assert np.isnan(fast["rpy_WO"]).all()
+
+
+@pytest.mark.parametrize("knot_steps", [1, 2, 3, 5])
+def test_variations_are_the_loop_of_np_interp_bit_for_bit(case, knot_steps):
+    task, settings = case
+    a = PredictiveSampling(task=task, settings=settings, knot_steps=knot_steps,
+                           noise_fraction=0.3)
+    b = PredictiveSampling(task=task, settings=settings, knot_steps=knot_steps,
+                           noise_fraction=0.3)
+    u = _plan()
+    a.reset(task=task, settings=settings, plan_u=u)
+    b.reset(task=task, settings=settings, plan_u=u)
+    clipped = 0
+    for M in range(1, u.shape[0] + 1):
+        fast, ref = a.variations(u[-M:]), _variations_by_loop(b, u[-M:])
+        np.testing.assert_array_equal(fast, ref, err_msg=f"M = {M}")
+        clipped += int(np.sum(np.abs(ref) == TORQUE_LIMITS_NM))
+    assert fast.shape == (a.samples, u.shape[0], 7) and np.ptp(fast[:, :, 0], axis=0).min() > 0
+    assert clipped > 0  # large offsets: the clipping is part of what is compared

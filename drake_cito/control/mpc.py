@@ -117,12 +117,8 @@ class PredictiveSampling(Controller):
         knots = np.append(knots[knots < M - 1], M - 1) if M > 1 else np.array([0])
         sigma = self.noise_fraction * TORQUE_LIMITS_NM
         z = self.rng.normal(size=(self.samples, len(knots), 7)) * sigma
-        steps = np.arange(M)
-        dU = np.empty((self.samples, M, 7))
-        for j in range(7):
-            for s in range(self.samples):
-                dU[s, :, j] = np.interp(steps, knots, z[s, :, j])
-        return np.clip(nominal + dU, -TORQUE_LIMITS_NM, TORQUE_LIMITS_NM)
+        return np.clip(nominal + _interp_knots(knots, z, M), -TORQUE_LIMITS_NM,
+                       TORQUE_LIMITS_NM)
 
     def _replan(self, l: int, x_observed: np.ndarray) -> None:
         nominal = self.plan[l:]
@@ -139,3 +135,19 @@ class PredictiveSampling(Controller):
         if best is not None:
             self.plan[l:] = best
             self.improvements += 1
+
+
+def _interp_knots(knots: np.ndarray, z: np.ndarray, M: int) -> np.ndarray:
+    """z (S, K, 7) at the K knots (increasing, the first 0, the last M - 1) linearly
+    interpolated at the steps 0 ... M - 1: (S, M, 7), np.interp(steps, knots, z[s, :, j])
+    for every s and j to the last bit (its slope (z[k + 1] - z[k]) / (knots[k + 1] -
+    knots[k]) times the step's offset from knot k, plus z[k]; the last knot's value at the
+    last step), in one pass."""
+    if len(knots) == 1:
+        return np.repeat(z[:, :1], M, axis=1)
+    steps = np.arange(M)
+    k = np.minimum(np.searchsorted(knots, steps, side="right") - 1, len(knots) - 2)
+    slope = np.diff(z, axis=1) / np.diff(knots).astype(float)[None, :, None]
+    out = slope[:, k] * (steps - knots[k]).astype(float)[None, :, None] + z[:, k]
+    out[:, -1] = z[:, -1]
+    return out
