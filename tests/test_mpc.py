@@ -1,8 +1,9 @@
 """The MPC planner's fast paths against the code they replace: the MuJoCo engine's
 final_pose against execute's end pose, the vectorised variations against the loop of
-np.interp."""
+np.interp, and a whole MPC execution against one planned through execute and that loop."""
 
 import json
+import types
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,7 @@ import pytest
 from drake_cito.control.mpc import PredictiveSampling
 from drake_cito.control.open_loop import OpenLoop
 from drake_cito.control.world import make_world
+from drake_cito.engines.base import Engine
 from drake_cito.perturbation import Perturbations, sample_perturbations
 from drake_cito.settings import Settings
 from drake_cito.task import TORQUE_LIMITS_NM, Task
@@ -104,3 +106,19 @@ def test_variations_are_the_loop_of_np_interp_bit_for_bit(case, knot_steps):
         clipped += int(np.sum(np.abs(ref) == TORQUE_LIMITS_NM))
     assert fast.shape == (a.samples, u.shape[0], 7) and np.ptp(fast[:, :, 0], axis=0).min() > 0
     assert clipped > 0  # large offsets: the clipping is part of what is compared
+
+
+def test_mpc_execution_is_the_one_planned_through_execute(case, world):
+    """The whole closed loop with the fast paths against the same controller planning
+    through Engine.final_pose's generic form (execute, then its end pose) and the np.interp
+    loop: the same states to the last bit, and the planner did replace its plan."""
+    task, settings = case
+    u = _plan()
+    fast = PredictiveSampling(task=task, settings=settings, seed=3)
+    a = world.execute(fast, u)
+    slow = PredictiveSampling(task=task, settings=settings, seed=3)
+    slow.planner.final_pose = types.MethodType(Engine.final_pose, slow.planner)
+    slow.variations = types.MethodType(_variations_by_loop, slow)
+    b = world.execute(slow, u)
+    assert np.array_equal(a["x"], b["x"]) and np.array_equal(a["touching"], b["touching"])
+    assert fast.improvements == slow.improvements > 0

@@ -9,8 +9,9 @@ remaining controls u[l:] (N - l, 7) N m from the observed state:
    `knot_steps` control steps (standard deviation noise_fraction times each joint's torque
    limit), linearly interpolated between knots and clipped to the limits;
 3. it rolls each out on the planner model (a nominal engine, MuJoCo by default) from the
-   observed state with the virtual force off (Engine.execute(..., x0=...), which starts
-   anywhere: the rollout covers the remaining steps and ends at t = horizon);
+   observed state with the virtual force off (Engine.final_pose(..., x0=...): the end
+   pose of Engine.execute, which starts anywhere, without its per-step records; the
+   rollout covers the remaining steps and ends at t = horizon);
 4. it keeps the cheapest; the nominal is replaced only by a strictly cheaper sample.
 
 The cost is the paper's task cost at the end of the horizon (as in
@@ -125,7 +126,7 @@ class PredictiveSampling(Controller):
         if self.samples == 0:
             return
         x0 = self.planner.from_canonical(x_observed)
-        run = self.planner.execute
+        run = self.planner.final_pose  # execute's end pose, all the cost reads
         best_cost = self.cost(run(nominal, steps_per_control=self.spc, x0=x0, data=self._data))
         best = None
         for U in self.variations(nominal):
