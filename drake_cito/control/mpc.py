@@ -9,8 +9,9 @@ remaining controls u[l:] (N - l, 7) N m from the observed state:
    `knot_steps` control steps (standard deviation noise_fraction times each joint's torque
    limit), linearly interpolated between knots and clipped to the limits;
 3. it rolls each out on the planner model (a nominal engine, MuJoCo by default) from the
-   observed state with the virtual force off (Engine.execute(..., x0=...), which starts
-   anywhere: the rollout covers the remaining steps and ends at t = horizon);
+   observed state with the virtual force off (Engine.final_pose(..., x0=...): the end
+   pose of Engine.execute, which starts anywhere, without its per-step records; the
+   rollout covers the remaining steps and ends at t = horizon);
 4. it keeps the cheapest; the nominal is replaced only by a strictly cheaper sample.
 
 The cost is the paper's task cost at the end of the horizon (as in
@@ -117,19 +118,15 @@ class PredictiveSampling(Controller):
         knots = np.append(knots[knots < M - 1], M - 1) if M > 1 else np.array([0])
         sigma = self.noise_fraction * TORQUE_LIMITS_NM
         z = self.rng.normal(size=(self.samples, len(knots), 7)) * sigma
-        steps = np.arange(M)
-        dU = np.empty((self.samples, M, 7))
-        for j in range(7):
-            for s in range(self.samples):
-                dU[s, :, j] = np.interp(steps, knots, z[s, :, j])
-        return np.clip(nominal + dU, -TORQUE_LIMITS_NM, TORQUE_LIMITS_NM)
+        return np.clip(nominal + _interp_knots(knots, z, M), -TORQUE_LIMITS_NM,
+                       TORQUE_LIMITS_NM)
 
     def _replan(self, l: int, x_observed: np.ndarray) -> None:
         nominal = self.plan[l:]
         if self.samples == 0:
             return
         x0 = self.planner.from_canonical(x_observed)
-        run = self.planner.execute
+        run = self.planner.final_pose  # execute's end pose, all the cost reads
         best_cost = self.cost(run(nominal, steps_per_control=self.spc, x0=x0, data=self._data))
         best = None
         for U in self.variations(nominal):
@@ -139,3 +136,19 @@ class PredictiveSampling(Controller):
         if best is not None:
             self.plan[l:] = best
             self.improvements += 1
+
+
+def _interp_knots(knots: np.ndarray, z: np.ndarray, M: int) -> np.ndarray:
+    """z (S, K, 7) at the K knots (increasing, the first 0, the last M - 1) linearly
+    interpolated at the steps 0 ... M - 1: (S, M, 7), np.interp(steps, knots, z[s, :, j])
+    for every s and j to the last bit (its slope (z[k + 1] - z[k]) / (knots[k + 1] -
+    knots[k]) times the step's offset from knot k, plus z[k]; the last knot's value at the
+    last step), in one pass."""
+    if len(knots) == 1:
+        return np.repeat(z[:, :1], M, axis=1)
+    steps = np.arange(M)
+    k = np.minimum(np.searchsorted(knots, steps, side="right") - 1, len(knots) - 2)
+    slope = np.diff(z, axis=1) / np.diff(knots).astype(float)[None, :, None]
+    out = slope[:, k] * (steps - knots[k]).astype(float)[None, :, None] + z[:, k]
+    out[:, -1] = z[:, -1]
+    return out

@@ -1,0 +1,124 @@
+"""The MPC planner's fast paths against the code they replace: the MuJoCo engine's
+final_pose against execute's end pose, the vectorised variations against the loop of
+np.interp, and a whole MPC execution against one planned through execute and that loop."""
+
+import json
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drake_cito.control.mpc import PredictiveSampling
+from drake_cito.control.open_loop import OpenLoop
+from drake_cito.control.world import make_world
+from drake_cito.engines.base import Engine
+from drake_cito.perturbation import Perturbations, sample_perturbations
+from drake_cito.settings import Settings
+from drake_cito.task import TORQUE_LIMITS_NM, Task
+
+DATA = Path(__file__).parent / "data"
+
+
+def _plan() -> np.ndarray:
+    """The physical method's VSCM beta = 7 plan solved on MuJoCo (tests/data/README.md)."""
+    return np.array(json.loads((DATA / "vscm_b7_mujoco_u.json").read_text())["u"])
+
+
+@pytest.fixture(scope="module")
+def case():
+    return Task(beta=7.0), Settings()
+
+
+@pytest.fixture(scope="module")
+def world(case):
+    task, settings = case
+    (s,) = sample_perturbations(Perturbations(), samples=1, seed=2)
+    return make_world("mujoco", task=task, settings=settings, sample=s)
+
+
+def _variations_by_loop(mpc: PredictiveSampling, nominal: np.ndarray) -> np.ndarray:
+    """PredictiveSampling.variations as it was written first: np.interp per sample and
+    joint (the reference the vectorised one must equal)."""
+    M = nominal.shape[0]
+    knots = np.arange(0, M + mpc.knot_steps - 1, mpc.knot_steps)
+    knots = np.append(knots[knots < M - 1], M - 1) if M > 1 else np.array([0])
+    sigma = mpc.noise_fraction * TORQUE_LIMITS_NM
+    z = mpc.rng.normal(size=(mpc.samples, len(knots), 7)) * sigma
+    steps = np.arange(M)
+    dU = np.empty((mpc.samples, M, 7))
+    for j in range(7):
+        for s in range(mpc.samples):
+            dU[s, :, j] = np.interp(steps, knots, z[s, :, j])
+    return np.clip(nominal + dU, -TORQUE_LIMITS_NM, TORQUE_LIMITS_NM)
+
+
+def test_final_pose_is_the_end_pose_of_execute_bit_for_bit(case, world):
+    """From states the plan reaches in a perturbed world (the arm moving, the cube pushed),
+    random remaining plans: final_pose's p_WO and rpy_WO equal execute's to the last bit,
+    with a fresh MjData and with one a previous rollout left dirty."""
+    import mujoco
+
+    task, settings = case
+    e = world.engine  # a perturbed model: the planner's physics is not special here
+    u = _plan()
+    xs = world.execute(OpenLoop(), u)["x"]
+    rng = np.random.default_rng(5)
+    data = mujoco.MjData(e.model)
+    moved = []
+    for l in (0, 4, 9, 15, 19):
+        x0 = e.from_canonical(xs[l * 5])
+        U = np.clip(u[l:] + rng.normal(size=u[l:].shape) * 0.1 * TORQUE_LIMITS_NM,
+                    -TORQUE_LIMITS_NM, TORQUE_LIMITS_NM)
+        ref = e.execute(U, steps_per_control=5, x0=x0)
+        for d in (None, data):
+            fast = e.final_pose(U, steps_per_control=5, x0=x0, data=d)
+            assert fast.keys() == {"p_WO", "rpy_WO"}
+            np.testing.assert_array_equal(fast["p_WO"], ref["p_WO"])
+            np.testing.assert_array_equal(fast["rpy_WO"], ref["rpy_WO"])
+        moved.append(np.linalg.norm(ref["p_WO"] - xs[l * 5, 11:14]))
+    assert np.isfinite(moved).all() and max(moved) > 0.01  # the cube pushed: not trivial
+
+
+def test_final_pose_of_a_diverging_plan_is_nan_like_execute(engines):
+    e = engines["mujoco"]
+    U = np.full((4, 7), 1e12)
+    ref = e.execute(U, steps_per_control=5)
+    fast = e.final_pose(U, steps_per_control=5)
+    assert np.isnan(ref["p_WO"]).all() and np.isnan(fast["p_WO"]).all()
+    assert np.isnan(fast["rpy_WO"]).all()
+
+
+@pytest.mark.parametrize("knot_steps", [1, 2, 3, 5])
+def test_variations_are_the_loop_of_np_interp_bit_for_bit(case, knot_steps):
+    task, settings = case
+    a = PredictiveSampling(task=task, settings=settings, knot_steps=knot_steps,
+                           noise_fraction=0.3)
+    b = PredictiveSampling(task=task, settings=settings, knot_steps=knot_steps,
+                           noise_fraction=0.3)
+    u = _plan()
+    a.reset(task=task, settings=settings, plan_u=u)
+    b.reset(task=task, settings=settings, plan_u=u)
+    clipped = 0
+    for M in range(1, u.shape[0] + 1):
+        fast, ref = a.variations(u[-M:]), _variations_by_loop(b, u[-M:])
+        np.testing.assert_array_equal(fast, ref, err_msg=f"M = {M}")
+        clipped += int(np.sum(np.abs(ref) == TORQUE_LIMITS_NM))
+    assert fast.shape == (a.samples, u.shape[0], 7) and np.ptp(fast[:, :, 0], axis=0).min() > 0
+    assert clipped > 0  # large offsets: the clipping is part of what is compared
+
+
+def test_mpc_execution_is_the_one_planned_through_execute(case, world):
+    """The whole closed loop with the fast paths against the same controller planning
+    through Engine.final_pose's generic form (execute, then its end pose) and the np.interp
+    loop: the same states to the last bit, and the planner did replace its plan."""
+    task, settings = case
+    u = _plan()
+    fast = PredictiveSampling(task=task, settings=settings, seed=3)
+    a = world.execute(fast, u)
+    slow = PredictiveSampling(task=task, settings=settings, seed=3)
+    slow.planner.final_pose = types.MethodType(Engine.final_pose, slow.planner)
+    slow.variations = types.MethodType(_variations_by_loop, slow)
+    b = world.execute(slow, u)
+    assert np.array_equal(a["x"], b["x"]) and np.array_equal(a["touching"], b["touching"])
+    assert fast.improvements == slow.improvements > 0
