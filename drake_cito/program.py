@@ -46,7 +46,7 @@ class Evaluation:
     x: np.ndarray
     rollout: Rollout
     cost: float
-    grad: np.ndarray      # d cost / d x
+    grad: np.ndarray | None  # d cost / d x (None: evaluated without derivatives)
     violation: float      # max violation of the CCCM constraints (0 otherwise)
 
 
@@ -137,19 +137,27 @@ class Problem:
         p = x[7 * N:self.nz] if self.contact.has_parameter else None
         return u, p, x[self.nz:]
 
-    def evaluate(self, x: np.ndarray) -> Evaluation:
-        """Rolls out x once; later calls with the same x reuse the result."""
+    def evaluate(self, x: np.ndarray, *, derivatives: bool = True) -> Evaluation:
+        """Rolls out x once; later calls with the same x reuse the result.
+
+        derivatives: False for a plain rollout (grad None), for a solver that needs the
+        plan's metrics and not its gradient (DDP's last iterate): the same states and
+        outputs as with derivatives, without the derivative pass."""
         x = np.asarray(x, dtype=float)
-        if self._cache is not None and np.array_equal(self._cache.x, x):
+        if (self._cache is not None and np.array_equal(self._cache.x, x)
+                and (self._cache.grad is not None or not derivatives)):
             return self._cache
         u, p, s = self.split(x)
         t0 = time.perf_counter()
         r = rollout(self.engine, self.contact, u, p, steps_per_control=self.spc,
-                    derivatives=True, pool=self.pool)
+                    derivatives=derivatives, pool=self.pool if derivatives else None)
         self.stats.rollout_time_s += time.perf_counter() - t0
         if not r.finite:
             self.stats.unstable_rollouts += 1
-        cost, grad = self._cost_and_gradient(r, s)
+        if derivatives:
+            cost, grad = self._cost_and_gradient(r, s)
+        else:
+            cost, grad = self._cost_only(r, s), None
         violation = 0.0
         if self.ns and r.finite:
             violation = float(max(0.0, -r.phi.min(), (r.phi * r.gamma - s).max()))
@@ -157,6 +165,19 @@ class Problem:
         self._cache = ev
         self._record(ev)
         return ev
+
+    def _cost_only(self, r: Rollout, s: np.ndarray) -> float:
+        """The cost alone, term for term as _cost_and_gradient's."""
+        w = self.w
+        if not r.finite:
+            return float("nan")
+        e = (r.p_WO - self.p_goal) / self.p0_norm
+        cost = w.w1 * e @ e + w.w2 * r.rpy_WO @ r.rpy_WO
+        a = self.task.control_period_s / self.N
+        cost += a * (w.w3 * np.sum(r.v_WE ** 2) + w.w4 * np.sum(r.gamma ** 2))
+        if self.ns:
+            cost += w.w5 * float(s @ s)
+        return float(cost)
 
     def _cost_and_gradient(self, r: Rollout, s: np.ndarray):
         w, nz = self.w, self.nz

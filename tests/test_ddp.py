@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from drake_cito.solvers import ddp
-from drake_cito.task import TORQUE_LIMITS_NM
+from drake_cito.task import TORQUE_LIMITS_NM, Task
 
 
 def _lq_problem(seed=0, N=12, n=4, nw=2, bound=0.6):
@@ -184,10 +184,10 @@ def test_ddp_solves_vscm_on_mujoco_to_the_papers_criterion(tmp_path):
     assert res["success"] and res["paper_success"]
     assert res["position_error_m"] < PAPER_SUCCESS_POSITION_ERROR_M
     assert res["cost"] < 0.0175
-    # What it cost: one derivative pass per accepted iterate and the final evaluation;
-    # every plain rollout and the final evaluation in the history.
-    assert 2 <= res["derivative_passes"] <= res["iterations"] + 1
-    assert res["evaluations"] == res["plain_rollouts"] + 1
+    # What it cost: at most one derivative pass per iteration (none for the final
+    # evaluation, a plain rollout counted with the others); every rollout in the history.
+    assert 2 <= res["derivative_passes"] <= res["iterations"]
+    assert res["evaluations"] == res["plain_rollouts"]
     info, arrays, _, _ = load_result(tmp_path)
     assert info["cost"] == res["cost"]
     hist = arrays["discovery_cost_history"]
@@ -227,3 +227,25 @@ def test_ddp_refuses_cccm(tmp_path):
 
     with pytest.raises(ValueError, match="cccm"):
         solve(_program("cccm"))
+
+
+@pytest.mark.parametrize("engine", ["mujoco", "drake"])
+def test_an_evaluation_without_derivatives_is_the_same_plan(engine):
+    """Problem.evaluate(x, derivatives=False) (DDP's report of its last iterate): the
+    cost and every output of the evaluation with derivatives, to rounding, no gradient;
+    and a later evaluate(x) that needs the gradient rolls out again instead of taking
+    the gradient-free one from the cache."""
+    problem = _program("vscm", beta=7.0, engine=engine)
+    rng = np.random.default_rng(1)
+    N = problem.N
+    u = rng.uniform(-0.2, 0.2, size=(N, 7)) * TORQUE_LIMITS_NM
+    x = np.concatenate([u.ravel(), np.full(N, 0.5 * Task().stiffness_N)])
+    plain = problem.evaluate(x, derivatives=False)
+    assert plain.grad is None and np.isfinite(plain.cost)
+    full = problem.evaluate(x)
+    assert full is not plain and full.grad is not None and np.all(np.isfinite(full.grad))
+    assert plain.cost == pytest.approx(full.cost, rel=1e-12)
+    for name in ("p_WO", "rpy_WO", "phi", "gamma", "v_WE", "x"):
+        np.testing.assert_allclose(getattr(plain.rollout, name), getattr(full.rollout, name),
+                                   rtol=1e-12, atol=1e-12, err_msg=name)
+    assert problem.evaluate(x, derivatives=False) is full  # the cache serves both now

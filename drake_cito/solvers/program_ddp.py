@@ -156,9 +156,10 @@ class ProgramDdp:
 def solve_ddp(problem, *, log_file=None):
     """Solves the Problem by DDP from its initial guess; a Solution like SNOPT's.
 
-    The reported evaluation is Problem.evaluate of the last accepted plan (so the
-    metrics and the files downstream are computed as for SNOPT); the iterations'
-    rollouts are problem.stats' evaluations, their costs its history.
+    The reported evaluation is Problem.evaluate of the last accepted plan without
+    derivatives (a plain rollout: the metrics and the files downstream are computed as
+    for SNOPT, and no gradient is needed); the iterations' rollouts are problem.stats'
+    evaluations, their costs its history.
     """
     check_solver_takes("ddp", problem.contact.name)
     cfg = problem.settings.solver
@@ -173,11 +174,13 @@ def solve_ddp(problem, *, log_file=None):
                     max_iterations=cfg.max_iterations,
                     cost_tolerance=cfg.ddp.cost_tolerance, time_limit_s=cfg.time_limit_s,
                     progress=progress)
+    # The plan's metrics need no gradient: a plain rollout (the forward pass' states).
     if res.trajectory is None:  # the initial guess diverged
-        ev = problem.evaluate(problem.initial_guess)
+        ev = problem.evaluate(problem.initial_guess, derivatives=False)
     else:
         u, p = adapter.controls(res.trajectory.w)
-        ev = problem.evaluate(np.concatenate([u.ravel()] + ([p] if p is not None else [])))
+        ev = problem.evaluate(np.concatenate([u.ravel()] + ([p] if p is not None else [])),
+                              derivatives=False)
     elapsed = time.perf_counter() - t0
     status = res.status if np.isfinite(ev.cost) else "numerical_error"
     message = (f"DDP {status}: {res.iterations} iterations, {res.derivative_passes} "
@@ -194,7 +197,7 @@ def solve_ddp(problem, *, log_file=None):
                                       initial_cost=problem.stats.history[0][2],
                                       tolerance=cfg.feasibility_tolerance),
                     solve_time_s=elapsed, iterations=res.iterations, evaluation=ev,
-                    derivative_passes=res.derivative_passes + 1, plain_rollouts=res.rollouts)
+                    derivative_passes=res.derivative_passes, plain_rollouts=res.rollouts + 1)
 
 
 def _log_lines(res) -> list[str]:
