@@ -97,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cli.cmd_sweep)
     p = sub.add_parser("execute", help="play a result's controls with the virtual force off")
     p.add_argument("--result", required=True)
-    p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="both")
+    p.add_argument("--engine", choices=(*ENGINES, "both"), default="both")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=cli.cmd_execute)
     # Commands that read one result directory.
@@ -108,7 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=helptext)
         p.add_argument("--result", required=True)
         if name == "record":
-            p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="drake")
+            p.add_argument("--engine", choices=(*ENGINES, "both"), default="drake")
             p.add_argument("--controller", choices=("open-loop", "mpc"), default="open-loop",
                            help="mpc: show the plan executed by the MPC (nominal worlds)")
             p.add_argument("--output", required=True, help="the .html file to write")
@@ -124,8 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, default=32, help="perturbed worlds per engine")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbations' draws")
     p.add_argument("--perturbations", default=None, help="YAML file overriding the ranges")
-    p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="both")
-    p.add_argument("--planner-engine", choices=("mujoco", "drake"), default="mujoco",
+    p.add_argument("--engine", choices=(*ENGINES, "both"), default="both")
+    p.add_argument("--planner-engine", choices=ENGINES, default="mujoco",
                    help="the MPC's planner model (nominal parameters)")
     p.add_argument("--scales", nargs="+", type=robustness_scale, default=[1.0],
                    help="perturbation scales; the first is the main test, all make the "

@@ -31,6 +31,7 @@ from drake_cito.engines.drake import DrakeEngine
 from drake_cito.engines.drake_scene import add_scene
 from drake_cito.replay import drake_replay, mujoco_replay
 from drake_cito.result import decision_parameter, load_result, plan_contact_model, write_text
+from drake_cito.settings import ENGINES
 
 ARROW_M_PER_N = 0.1     # arrow length per newton [m/N]
 SIDE_BY_SIDE_M = 1.0    # offset of the MuJoCo copy along +y [m]
@@ -73,7 +74,7 @@ def record(result_dir: Path, output: Path, engine: str = "drake",
     in the nominal world of each engine, virtual force off, instead of the replay as
     solved; the contact-force arrow is then left out.
     """
-    if engine not in ("drake", "mujoco", "both"):
+    if engine not in (*ENGINES, "both"):
         raise ValueError(f"engine must be drake, mujoco or both, got {engine!r}")
     if controller not in ("open-loop", "mpc"):
         raise ValueError(f"controller must be open-loop or mpc, got {controller!r}")

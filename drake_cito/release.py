@@ -34,6 +34,7 @@ from drake_cito.control.open_loop import OpenLoop
 from drake_cito.control.world import make_world, summarize
 from drake_cito.perturbation import NOMINAL, perturbed_settings
 from drake_cito.robustness import aggregate
+from drake_cito.settings import ENGINES
 
 #: Gravity of both engines' scenes [m/s^2] (MuJoCo's opt.gravity and Drake's default field).
 GRAVITY_M_S2 = 9.81
@@ -147,7 +148,7 @@ def coulomb_success(task, settings, samples, *, release_m: float) -> dict:
     return {"friction_only": float(np.mean(friction)), "with_pose": float(np.mean(pose))}
 
 
-def ceiling(*, task, settings, samples, engines=("drake", "mujoco"), releases=RELEASES_M,
+def ceiling(*, task, settings, samples, engines=ENGINES, releases=RELEASES_M,
             calibrate: bool = True, say=None) -> dict:
     """Per release distance and engine: the launch speed used, the nominal world's error
     at Coulomb's speed, the success rate, median and worst error (``robustness.aggregate``),

@@ -16,11 +16,15 @@ from drake_cito.result import atomic_write  # noqa: E402
 def placed(xy: np.ndarray, r: float):
     """Where the final positions xy (n, 2) [cm] go on a panel with a tolerance circle of
     radius r [cm]: the half-width lim [cm] of the square axes (at least 3 r, else 1.2 x
-    the 90th percentile of |xy|), the points to draw (n, 2) (those beyond lim on the
-    edge) and which are beyond (n,) bool, so that no miss is left off the figure."""
+    the 90th percentile of |xy|), the points to draw (n, 2) and which are beyond lim (n,)
+    bool: a point inside is drawn where it is, one beyond on the edge (at 0.97 lim) in its
+    own direction from the goal, so that no miss is left off the figure."""
     lim = max(3 * r, float(np.percentile(np.abs(xy), 90)) * 1.2)
-    out = np.abs(xy).max(axis=1) > lim
-    return np.clip(xy, -0.97 * lim, 0.97 * lim), out, lim
+    reach = np.abs(xy).max(axis=1)
+    out = reach > lim
+    shown = np.array(xy, dtype=float)
+    shown[out] *= (0.97 * lim / reach[out])[:, None]
+    return shown, out, lim
 
 
 def plot_robustness(res: dict, path: Path, *, goal_W=None, tolerance_m: float = 0.02) -> Path:

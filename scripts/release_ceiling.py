@@ -29,6 +29,7 @@ from pathlib import Path
 from drake_cito.errors import InputError, checking_input
 from drake_cito.perturbation import Perturbations, sample_perturbations
 from drake_cito.release import RELEASES_M, ceiling, check_release, table
+from drake_cito.settings import ENGINES
 from drake_cito.settings import load_settings
 from drake_cito.task import load_task
 
@@ -47,7 +48,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="release distances before the goal [m]")
     p.add_argument("--samples", type=int, default=32)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--engine", choices=("drake", "mujoco", "both"), default="both")
+    p.add_argument("--engine", choices=(*ENGINES, "both"), default="both")
     p.add_argument("--coulomb-speed", action="store_true",
                    help="launch at sqrt(2 mu g D) instead of the nominal world's speed")
     p.add_argument("--beta", type=float, default=7.0, help="the arm's q0 parameter")
@@ -67,10 +68,12 @@ def main(argv=None) -> int:
                                            seed=args.seed)
             if args.json and not Path(args.json).resolve().parent.is_dir():
                 raise ValueError(f"--json: no directory {Path(args.json).parent}")
+            if args.json and Path(args.json).is_dir():
+                raise ValueError(f"--json: {args.json} is a directory, not a file")
     except InputError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
-    engines = ("drake", "mujoco") if args.engine == "both" else (args.engine,)
+    engines = ENGINES if args.engine == "both" else (args.engine,)
     say = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     res = ceiling(task=task, settings=settings, samples=samples, engines=engines,
                   releases=releases, calibrate=not args.coulomb_speed, say=say)

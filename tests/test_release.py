@@ -136,6 +136,7 @@ def test_script_json_on_two_samples(tmp_path):
     (["--seed", "-1"], "seed"),
     (["--engine", "bullet"], "engine"),
     (["--samples", "two"], "samples"),
+    (["--json", "."], "directory"),
 ])
 def test_script_bad_input_is_one_line_and_exit_2(args, word):
     r = _script(*args)

@@ -291,4 +291,10 @@ def test_the_figure_keeps_far_misses_on_its_panels():
     assert 6.0 <= lim < 20.0
     assert np.abs(shown).max() < lim
     np.testing.assert_array_equal(shown[:9], xy[:9])
-    np.testing.assert_allclose(shown[9], [0.97 * lim, -0.97 * lim])
+    # on the edge, in its own direction (150, -20) from the goal
+    np.testing.assert_allclose(shown[9], 0.97 * lim * np.array([1.0, -20.0 / 150.0]))
+    # a point just inside the axes stays where it is
+    near = np.vstack([xy[:9], [[0.99 * lim, 0.0]]])
+    shown2, out2, lim2 = placed(near, 2.0)
+    assert not out2.any() and lim2 == lim
+    np.testing.assert_array_equal(shown2, near)

@@ -28,6 +28,7 @@ import time
 import numpy as np
 
 from drake_cito.control.base import Controller, control_index
+from drake_cito.settings import ENGINES
 from drake_cito.task import TORQUE_LIMITS_NM
 
 #: Samples per replan besides the nominal.
@@ -51,7 +52,7 @@ class PredictiveSampling(Controller):
         knot_steps >= 1."""
         from drake_cito.engines import make_engine
 
-        if planner_engine not in ("mujoco", "drake"):
+        if planner_engine not in ENGINES:
             raise ValueError(f"planner engine must be mujoco or drake, got {planner_engine!r}")
         if isinstance(samples, bool) or not isinstance(samples, int) or samples < 0:
             raise ValueError(f"samples must be an integer >= 0, got {samples!r}")

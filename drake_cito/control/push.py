@@ -42,7 +42,6 @@ from drake_cito.control.base import Controller
 from drake_cito.control.push_path import (  # noqa: F401 (the path's names, re-exported)
     CONTACT_SPEED_M_S,
     EXIT_LATERAL_M,
-    EXIT_UP_M,
     GRAVITY_M_S2,
     RELEASE_REACH_M,
     PushPath,
@@ -81,15 +80,13 @@ class PushController(Controller):
 
     feedback: re-aim the carry from each observed cube pose (False: the path laid
     out from the first observation only, the arm still under its own feedback).
-    exit_side: the side the plate leaves to after the release, +1 or -1 along
-    z x d (the push direction d turned 90 degrees to the left).
     """
 
     #: Its name among the controllers.
     name = "push"
 
-    def __init__(self, *, feedback: bool = True, exit_side: float = 1.0):
-        self.feedback, self.exit_side = feedback, exit_side
+    def __init__(self, *, feedback: bool = True):
+        self.feedback = feedback
         self.model = None
 
     def reset(self, *, task, settings, plan_u: np.ndarray) -> None:
@@ -176,7 +173,7 @@ class PushController(Controller):
         a_ref = dds * dvec + ddb * (line - path.cross0)
         e, de, dde = path.exit_offset(t)
         if e or de:
-            off = self.exit_side * EXIT_LATERAL_M * side + np.array([0.0, 0.0, EXIT_UP_M])
+            off = EXIT_LATERAL_M * side   # to the left of the push
             p_ref, v_ref, a_ref = p_ref + e * off, v_ref + de * off, a_ref + dde * off
         self.last_ref = p_ref
         mujoco.mj_jacSite(m, d, self._jp, self._jr, self.site)

@@ -6,8 +6,10 @@ cube go (README, "Pushes that keep contact": the arm decelerates the plate along
 push faster than friction decelerates the cube only up to about 1.00 m; the cube has to
 be let go within about 0.13 m of its goal). So the plate carries the cube at a moderate
 acceleration to the launch speed v_r = sqrt(2 mu g D) at the release point s_r and
-then moves out of the cube's way, sideways and up (``exit_offset``), while its motion
-along the push brakes as far as the arm can.
+then moves sideways out of the cube's way (``exit_offset``), while its motion along the
+push brakes as far as the arm can. (Measured: near full extension the carry saturates
+the joints and the cube leaves the plate before the exit starts, so the exit changes
+nothing in the runs of the README; it keeps the plate off a cube it would catch up with.)
 """
 
 from __future__ import annotations
@@ -29,10 +31,11 @@ RELEASE_REACH_M = 1.06
 #: After the release the plate's motion along the push brakes at BRAKE_M_S2 [m/s^2]
 #: (what the arm does of it is less, near full extension), then backs away by RETREAT_M
 #: [m] in RETREAT_S [s]; at the same time it moves out of the cube's way by
-#: EXIT_LATERAL_M [m] sideways and EXIT_UP_M [m] up along a min-jerk curve of EXIT_S [s].
+#: EXIT_LATERAL_M [m] sideways (the plate's radius, 0.035 m, plus half the face, 0.05 m,
+#: and a margin) along a min-jerk curve of EXIT_S [s].
 BRAKE_M_S2 = 12.0
 RETREAT_M, RETREAT_S = 0.10, 0.3
-EXIT_LATERAL_M, EXIT_UP_M, EXIT_S = 0.12, 0.0, 0.12
+EXIT_LATERAL_M, EXIT_S = 0.12, 0.12
 GRAVITY_M_S2 = 9.81
 
 
@@ -120,8 +123,8 @@ class PushPath:
 
     def exit_offset(self, t: float) -> tuple[float, float, float]:
         """The exit's progress e(t) in [0, 1] (0 until the release, then min-jerk over
-        EXIT_S) with e' and e''; the plate moves by e times (EXIT_LATERAL_M sideways,
-        EXIT_UP_M up) off the push's line."""
+        EXIT_S) with e' and e''; the plate moves by e times EXIT_LATERAL_M sideways off
+        the push's line."""
         if self.t_exit is None:
             return 0.0, 0.0, 0.0
         return min_jerk(t - self.t_exit, EXIT_S)

@@ -138,7 +138,8 @@ class Engine(ABC):
               count: int) -> np.ndarray:
         """``count`` plain steps (no derivatives) from x under the same u (7,) [N m]:
         the states after each, shape (count, nx), the same numbers as ``step``'s
-        x_next one step at a time; once a step diverges its row and the rest are NaN."""
+        x_next one step at a time. A step that diverges (a non-finite state) ends the
+        loop: its row holds that state, the rows after it NaN."""
         out = np.full((count, len(x)), np.nan)
         for i in range(count):
             x = self.step(x, u, gamma_of_phi).x_next

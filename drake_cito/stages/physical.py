@@ -18,6 +18,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from drake_cito.settings import ENGINES
 from drake_cito.stages.base import Plan, Stage, StageContext, StageRecord
 from drake_cito.stages.objective import ExecutionObjective
 from drake_cito.stages.search import elitist_search
@@ -172,7 +173,7 @@ def assess(plan: Plan, ctx: StageContext) -> dict:
 
 def robust_stage(settings) -> SearchStage:
     """The worse of both engines' costs, each by its tolerances."""
-    return SearchStage("robust", engines=["solving", "drake", "mujoco"],
+    return SearchStage("robust", engines=["solving", *ENGINES],
                        search=settings.physical.robust_search,
                        target_margin=settings.physical.target_margin,
                        by_tolerances=True)
