@@ -54,7 +54,7 @@ def plot_robustness(res: dict, path: Path, *, goal_W=None, tolerance_m: float = 
                 far = float(np.linalg.norm(xy[out], axis=1).max())
                 ax.scatter(shown[out, 0], shown[out, 1], s=22, marker="x", c="tab:red",
                            label="miss beyond the axes")
-                ax.text(0.98, 0.02, f"{int(out.sum())} beyond, farthest {far:.0f} cm",
+                ax.text(0.98, 0.02, f"{int(out.sum())} beyond, farthest {far:.0f} cm in x-y",
                         transform=ax.transAxes, ha="right", va="bottom", fontsize=7)
             ax.set_xlim(-lim, lim)
             ax.set_ylim(-lim, lim)
