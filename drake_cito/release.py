@@ -31,13 +31,12 @@ from __future__ import annotations
 import numpy as np
 
 from drake_cito.control.open_loop import OpenLoop
+from drake_cito.control.push_path import GRAVITY_M_S2, release_speed
 from drake_cito.control.world import make_world, summarize
 from drake_cito.perturbation import NOMINAL, perturbed_settings
 from drake_cito.robustness import aggregate
 from drake_cito.settings import ENGINES
 
-#: Gravity of both engines' scenes [m/s^2] (MuJoCo's opt.gravity and Drake's default field).
-GRAVITY_M_S2 = 9.81
 
 #: The release distances the script measures by default [m before the goal].
 RELEASES_M = (0.25, 0.179, 0.15, 0.12, 0.08)
@@ -64,9 +63,10 @@ def check_release(task, release_m: float) -> float:
 
 
 def coulomb_speed(settings, release_m: float) -> float:
-    """v = sqrt(2 mu g D) [m/s], mu the nominal pair friction of cube and table."""
-    return float(np.sqrt(2 * settings.pair_friction("object", "table") * GRAVITY_M_S2
-                         * release_m))
+    """v = sqrt(2 mu g D) [m/s], mu the nominal pair friction of cube and table
+    (``push_path.release_speed``'s rule)."""
+    return release_speed(s_release=0.0, s_goal_face=release_m,
+                         mu=settings.pair_friction("object", "table"))
 
 
 def launch_state(world, task, *, release_m: float, speed_m_s: float) -> np.ndarray:
