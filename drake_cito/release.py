@@ -37,7 +37,6 @@ from drake_cito.perturbation import NOMINAL, perturbed_settings
 from drake_cito.robustness import aggregate
 from drake_cito.settings import ENGINES
 
-
 #: The release distances the script measures by default [m before the goal].
 RELEASES_M = (0.25, 0.179, 0.15, 0.12, 0.08)
 
