@@ -133,8 +133,9 @@ def _physical(ctx: StageContext, out: MethodOutcome, plan: Plan) -> None:
     if not starts:
         return
     best_cost = starts[0][0]
-    if not cfg.robust or out.interrupted or _good_enough(starts[0][3], ctx, cfg,
-                                                         margin=cfg.target_margin):
+    # With perturbed scenes the nominal errors do not say the plan is robust: it runs.
+    if not cfg.robust or out.interrupted or (not cfg.robust_scenes and _good_enough(
+            starts[0][3], ctx, cfg, margin=cfg.target_margin)):
         return
     # Robust from the best start; while its plan misses the tolerances, from the next.
     for _, start_plan, name, _, seed in starts[:cfg.robust_starts]:

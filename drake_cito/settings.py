@@ -138,6 +138,12 @@ class PhysicalSettings:
     robust_starts: int = 3
     robust_search: SearchSettings = field(default_factory=lambda: SearchSettings(
         iterations=60, stall_iterations=20))
+    # Perturbed scenes per engine the robust stage also scores a plan in (stages/scenes.py:
+    # the robustness test's default perturbations, drawn with a seed of their own; each
+    # engine's cost is the mean over the nominal scene and these). 0: the nominal scene
+    # only. With scenes robust always runs, and ends early only once the plan is within
+    # target_margin of the tolerances in every scene.
+    robust_scenes: int = 0
 
 
 @dataclass
@@ -284,6 +290,10 @@ def validate_settings(settings: Settings) -> Settings:
         if not isinstance(value, int) or isinstance(value, bool) or value < -1:
             raise ValueError(f"physical.{key} must be an integer >= -1 (a start, or -1 for "
                              f"none), got {value!r}")
+    if (isinstance(ph.robust_scenes, bool) or not isinstance(ph.robust_scenes, int)
+            or ph.robust_scenes < 0):
+        raise ValueError(f"physical.robust_scenes must be an integer >= 0, "
+                         f"got {ph.robust_scenes!r}")
     if not isinstance(ph.robust_starts, int) or ph.robust_starts < 1:
         raise ValueError(f"physical.robust_starts must be an integer >= 1, "
                          f"got {ph.robust_starts!r}")

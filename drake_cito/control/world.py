@@ -57,6 +57,16 @@ class _World:
         out["stats"] = controller.stats()
         return out
 
+    def final_state(self, plan_u: np.ndarray) -> np.ndarray:
+        """The canonical state (27,) at the horizon when plan_u (N, 7) N m is executed
+        open loop from the world's start: the last state of ``execute(OpenLoop(),
+        plan_u)``, bit for bit, without its per-step records; NaN if it diverged."""
+        from drake_cito.control.open_loop import OpenLoop
+
+        controller = OpenLoop()
+        controller.reset(task=self.task, settings=self.settings, plan_u=plan_u)
+        return self._final(controller)
+
 
 class MujocoWorld(_World):
     """The perturbed scene in MuJoCo, stepped with mj_step1 / mj_step2."""
@@ -115,6 +125,25 @@ class MujocoWorld(_World):
             xs[k + 1] = e.to_canonical(x_next)
         return _trajectory(xs, touching, self.h)
 
+    def _final(self, controller) -> np.ndarray:
+        """_run's last state for a controller that ignores what it observes (no noise
+        drawn, no contacts recorded; the warnings of every step are checked at the end)."""
+        mj, e = self._mj, self.engine
+        m, d = e.model, e.data
+        mj.mj_resetData(m, d)
+        x = e.from_canonical(self.x0)
+        d.qpos[:], d.qvel[:] = x[:m.nq], x[m.nq:]
+        factor = np.asarray(self.sample.torque_factor, dtype=float)
+        d.ctrl[7] = 0.0
+        e._clear_warnings(d)
+        for k in range(self.K):
+            mj.mj_step1(m, d)
+            u = controller.control(t=k * self.h, x_observed=None)
+            d.ctrl[:7] = factor * (np.asarray(u, dtype=float) + d.qfrc_bias[:7])
+            mj.mj_step2(m, d)
+        x_next = e._next_state(d)
+        return e.to_canonical(x_next) if np.all(np.isfinite(x_next)) else np.full(27, np.nan)
+
 
 class DrakeWorld(_World):
     """The perturbed scene in a Drake Simulator, the controller a LeafSystem."""
@@ -166,7 +195,8 @@ class DrakeWorld(_World):
         ctx.SetTime(0.0)
         return pc
 
-    def _simulate(self, controller, noise, x0, K) -> dict:
+    def _simulate(self, controller, noise, x0, K, *, records: bool = True) -> dict:
+        """records False: the contacts are not looked up (the states are the same)."""
         pc = self._reset(x0)
         self.system.start(controller=controller, noise=noise,
                           torque_factor=self.sample.torque_factor)
@@ -176,8 +206,8 @@ class DrakeWorld(_World):
         touching = np.zeros(K, dtype=bool)
         port = self.plant.get_contact_results_output_port()
         for k in range(1, K + 1):
-            results = port.Eval(pc)
-            for i in range(results.num_point_pair_contacts()):
+            results = port.Eval(pc) if records else None
+            for i in range(results.num_point_pair_contacts() if records else 0):
                 info = results.point_pair_contact_info(i)
                 pair = {int(info.bodyA_index()), int(info.bodyB_index())}
                 if self._cube in pair and pair & self._robot:
@@ -192,6 +222,10 @@ class DrakeWorld(_World):
 
     def _run(self, controller, noise, x0, K) -> dict:
         return self._simulate(controller, noise, x0, K)
+
+    def _final(self, controller) -> np.ndarray:
+        x = self._simulate(controller, lambda xc: xc, self.x0, self.K, records=False)["x"][-1]
+        return x if np.all(np.isfinite(x)) else np.full(27, np.nan)
 
 
 def _trajectory(xs: np.ndarray, touching: np.ndarray, h: float) -> dict:

@@ -48,6 +48,10 @@ class StageRecord:
     start: int | None = None  # which start (sampler seed) of the physical method, if any
     # For a start's last stage: its plan executed in both engines (cost, errors)
     assessment: dict = field(default_factory=dict)
+    # A stage scored on perturbed scenes (stages/scenes.py): their count and seed, and
+    # per engine the plan it returned executed open loop in them: the share within the
+    # task's tolerances, the median and worst position error [m]
+    scenes: dict = field(default_factory=dict)
 
 
 class StageContext:

@@ -18,22 +18,35 @@ candidate toward the cube's (a stage that must bring the arm into contact uses i
 divided by (p_tol / t_s)^2 (t_s = Task.success_tolerance_m: J grows like the square
 of the errors, so this asks for errors within p_tol there). Over several engines the
 worse J counts.
+
+Given perturbed scenes (``scenes.py``: n samples of the robustness test's worlds), an
+engine's J is the mean over its nominal scene and the n perturbed ones,
+
+    J = (J_nominal + sum_s E_s) / (1 + n),
+
+E_s the task cost of the cube's final pose in scene s (divided like J_nominal); the
+running terms, which say how the arm moves rather than where the cube ends, come from the
+nominal scene.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from drake_cito.stages.scenes import SceneSet
+
 
 class ExecutionObjective:
     """J(u) on one or more engines; callable on a batch U (S, N, 7)."""
 
     def __init__(self, task, settings, engines, *, reach_weight: float = 0.0,
-                 tolerances=None, pool=None):
+                 tolerances=None, pool=None, scenes=()):
         """engines: Engine objects; tolerances: (position [m], orientation [rad]) per
         engine, the position one dividing that engine's cost (module notes; default:
         the paper's task cost, alike in every engine);
-        pool: a RolloutPool that runs batches in worker processes (default: here)."""
+        pool: a RolloutPool that runs batches in worker processes (default: here);
+        scenes: perturbation Samples, each a perturbed scene in every engine (module
+        notes; default: the nominal scene only)."""
         cfg = settings.physical
         self.ee_speed_weight = cfg.ee_speed_weight
         self.stray_weight = cfg.stray_contact_weight
@@ -55,6 +68,10 @@ class ExecutionObjective:
         self.rollouts = 0
         # Position [m] and orientation [rad] errors of the last batch, (engines, S).
         self.last_position_error_m = self.last_orientation_error_rad = None
+        self.scenes = [SceneSet(e.name, list(scenes), task=task, settings=settings,
+                                pool=pool) for e in self.engines] if len(scenes) else []
+        # The same in the perturbed scenes, (engines, S, n); NaN where not run.
+        self.last_scene_position_error_m = self.last_scene_orientation_error_rad = None
 
     def terms(self, u: np.ndarray, i: int = 0) -> dict:
         """The cost's parts for one plan u (N, 7) on engine i (errors included)."""
@@ -100,6 +117,9 @@ class ExecutionObjective:
         U = np.asarray(U, dtype=float)
         costs = np.full((len(self.engines), len(U)), -np.inf)
         pos, ori = np.full(costs.shape, np.nan), np.full(costs.shape, np.nan)
+        n = len(self.scenes[0]) if self.scenes else 0
+        scene_pos = np.full((len(self.engines), len(U), n), np.nan)
+        scene_ori = np.full(scene_pos.shape, np.nan)
         order = sorted(range(len(self.engines)), key=lambda i: self.engines[i].execute_cost)
         worst = np.full(len(U), -np.inf)
         for i in order:
@@ -117,6 +137,23 @@ class ExecutionObjective:
             costs[i, run] = [t["cost"] for t in terms]
             pos[i, run] = [t["position_error_m"] for t in terms]
             ori[i, run] = [t["orientation_error_rad"] for t in terms]
+            if n:
+                p, rpy = self.scenes[i].errors(U[run])
+                self.rollouts += p.size
+                scene_pos[i, run], scene_ori[i, run] = p, np.linalg.norm(rpy, axis=2)
+                costs[i, run] = (costs[i, run]
+                                 + self._scene_costs(p, rpy, i).sum(axis=1)) / (1 + n)
             worst = np.max(costs, axis=0)
         self.last_position_error_m, self.last_orientation_error_rad = pos, ori
+        self.last_scene_position_error_m = scene_pos if n else None
+        self.last_scene_orientation_error_rad = scene_ori if n else None
         return worst
+
+    def _scene_costs(self, pos: np.ndarray, rpy: np.ndarray, i: int) -> np.ndarray:
+        """E_s (S, n) of final errors pos (S, n) m and rpy (S, n, 3) rad in engine i,
+        divided as J_nominal is; inf where a run diverged."""
+        w = self.w
+        E = w.w1 * (pos / self.p0_norm) ** 2 + w.w2 * np.sum(rpy ** 2, axis=2)
+        if self.tolerances is not None:
+            E = E / (self.tolerances[i][0] / self.task.success_tolerance_m) ** 2
+        return np.where(np.isfinite(E), E, np.inf)

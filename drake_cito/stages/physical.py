@@ -9,7 +9,10 @@ Each is a sampling search over u (``search.py``) with the virtual force off
 * robust: the worse of both engines' costs, each divided by the square of its
   position tolerance over success_tolerance_m (success_tolerance_m in the solving
   engine, cross_engine_tolerance_m in the other); it stops once its plan is within a
-  fraction of those and of orientation_tolerance_rad in both.
+  fraction of those and of orientation_tolerance_rad in both. With
+  PhysicalSettings.robust_scenes = n > 0 each engine's cost is the mean over the nominal
+  scene and n perturbed ones (``scenes.py``), and it stops only once the plan is within
+  that fraction in every scene of both engines.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ import numpy as np
 from drake_cito.settings import ENGINES
 from drake_cito.stages.base import Plan, Stage, StageContext, StageRecord
 from drake_cito.stages.objective import ExecutionObjective
+from drake_cito.stages.scenes import SCENE_SEED, scene_samples
 from drake_cito.stages.search import elitist_search
 from drake_cito.task import TORQUE_LIMITS_NM
 
@@ -62,8 +66,31 @@ def _target(objective: ExecutionObjective, names: list[str], ctx: StageContext,
     def stop(j: int) -> bool:
         pos = dict(zip(names, objective.last_position_error_m[:, j]))
         ori = dict(zip(names, objective.last_orientation_error_rad[:, j]))
-        return within_tolerances(pos, ori, ctx, margin)
+        if not within_tolerances(pos, ori, ctx, margin):
+            return False
+        if objective.last_scene_position_error_m is None:
+            return True
+        sp = objective.last_scene_position_error_m[:, j]
+        so = objective.last_scene_orientation_error_rad[:, j]
+        return all(within_tolerances(dict(zip(names, sp[:, s])), dict(zip(names, so[:, s])),
+                                     ctx, margin) for s in range(sp.shape[1]))
     return stop
+
+
+def scene_record(objective: ExecutionObjective, u: np.ndarray, names: list[str],
+                 task) -> dict:
+    """The scenes' entry of a StageRecord for plan u (N, 7): count, seed and per engine
+    the share of scenes within the task's tolerances (success as the robustness test
+    counts it), the median and worst position error [m] (a diverged run: infinitely
+    far)."""
+    objective(np.asarray(u, dtype=float)[None])
+    pos = np.nan_to_num(objective.last_scene_position_error_m[:, 0], nan=np.inf)
+    ori = np.nan_to_num(objective.last_scene_orientation_error_rad[:, 0], nan=np.inf)
+    ok = (pos <= task.success_tolerance_m) & (ori <= task.orientation_tolerance_rad)
+    return {"count": int(pos.shape[1]), "seed": SCENE_SEED,
+            "success_rate": {n: float(np.mean(ok[i])) for i, n in enumerate(names)},
+            "median_error_m": {n: float(np.median(pos[i])) for i, n in enumerate(names)},
+            "worst_error_m": {n: float(np.max(pos[i])) for i, n in enumerate(names)}}
 
 
 class SearchStage(Stage):
@@ -73,14 +100,25 @@ class SearchStage(Stage):
     of the tolerances (``_target``)."""
 
     def __init__(self, name: str, *, engines, search, reach_weight: float = 0.0,
-                 target_margin: float = 0.0, by_tolerances: bool = False):
+                 target_margin: float = 0.0, by_tolerances: bool = False, scenes=()):
         """by_tolerances: each engine's cost divided by (its position tolerance
         (``_tolerances``) / success_tolerance_m)^2 (``objective.py``); False: the
-        paper's task cost alike in every engine."""
+        paper's task cost alike in every engine. scenes: perturbation Samples, the
+        perturbed scenes each engine's cost also averages over (``objective.py``)."""
         self.name, self._engines, self.search = name, list(engines), search
         self.reach_weight = float(reach_weight)
         self.by_tolerances = by_tolerances
         self.target_margin = float(target_margin)
+        self.scenes = list(scenes)
+
+    def objective(self, ctx: StageContext, pool=None) -> ExecutionObjective:
+        """The stage's cost on its engines (``objective.py``)."""
+        names = self.engine_names(ctx)
+        return ExecutionObjective(ctx.task, ctx.settings, [ctx.engine(n) for n in names],
+                                  reach_weight=self.reach_weight,
+                                  tolerances=_tolerances(names, ctx)
+                                  if self.by_tolerances else None,
+                                  pool=pool, scenes=self.scenes)
 
     def engine_names(self, ctx: StageContext) -> list[str]:
         names = [ctx.engine_name if e == "solving" else e for e in self._engines]
@@ -96,11 +134,7 @@ class SearchStage(Stage):
         if reason:
             return plan, StageRecord(name=self.name, status="skipped", engines=names,
                                      note=reason)
-        objective = ExecutionObjective(ctx.task, ctx.settings, [ctx.engine(n) for n in names],
-                                       reach_weight=self.reach_weight,
-                                       tolerances=_tolerances(names, ctx)
-                                       if self.by_tolerances else None,
-                                       pool=ctx.pool())
+        objective = self.objective(ctx, ctx.pool())
 
         def progress(it, elapsed, best):
             if it % 10 == 0:
@@ -116,7 +150,8 @@ class SearchStage(Stage):
             iterations=res.iterations, engines=names, cost_before=res.initial_cost,
             cost_after=res.cost,
             position_error_m=err["position_error_m"],
-            orientation_error_rad=err["orientation_error_rad"])
+            orientation_error_rad=err["orientation_error_rad"],
+            scenes=scene_record(objective, res.u, names, ctx.task) if self.scenes else {})
         return Plan(u=res.u, p=None, virtual_force=False), record
 
 
@@ -162,18 +197,25 @@ def search_stages(settings, seed: int) -> list[SearchStage]:
 
 
 def assess(plan: Plan, ctx: StageContext) -> dict:
-    """The robust stage's objective at a plan, with each engine's execution errors: the
-    yardstick that picks among the starts (one rollout per engine)."""
-    names = robust_stage(ctx.settings).engine_names(ctx)
-    objective = ExecutionObjective(ctx.task, ctx.settings, [ctx.engine(n) for n in names],
-                                   tolerances=_tolerances(names, ctx))
-    err = _errors(objective, plan.u, names)
-    return {"cost": max(t["cost"] for t in err.pop("terms")), **err}
+    """The robust stage's objective at a plan (with its scenes, if any), with each
+    engine's nominal execution errors: the yardstick that picks among the starts and
+    that the robust stage's cost is compared with (one rollout per engine and scene)."""
+    stage = robust_stage(ctx.settings)
+    names = stage.engine_names(ctx)
+    objective = stage.objective(ctx, ctx.pool() if stage.scenes else None)
+    cost = float(objective(np.asarray(plan.u, dtype=float)[None])[0])
+    return {"cost": cost,
+            "position_error_m": {n: float(v) for n, v in
+                                 zip(names, objective.last_position_error_m[:, 0])},
+            "orientation_error_rad": {n: float(v) for n, v in
+                                      zip(names, objective.last_orientation_error_rad[:, 0])}}
 
 
 def robust_stage(settings) -> SearchStage:
-    """The worse of both engines' costs, each by its tolerances."""
+    """The worse of both engines' costs, each by its tolerances; averaged over
+    PhysicalSettings.robust_scenes perturbed scenes besides the nominal one."""
+    n = settings.physical.robust_scenes
     return SearchStage("robust", engines=["solving", *ENGINES],
                        search=settings.physical.robust_search,
                        target_margin=settings.physical.target_margin,
-                       by_tolerances=True)
+                       by_tolerances=True, scenes=scene_samples(n) if n else ())

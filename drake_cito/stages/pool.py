@@ -15,6 +15,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 _ENGINES: dict = {}
+_WORLDS: dict = {}
 _SCENE: tuple = ()
 
 
@@ -64,6 +65,20 @@ def _execute(args):
     return [e.execute(u, steps_per_control=spc, x0=x0) for u in U]
 
 
+def _final_states(args):
+    name, samples, U = args
+    from drake_cito.control.world import make_world
+
+    worlds = []
+    for s in samples:
+        key = (name, repr(s))
+        if key not in _WORLDS:
+            _WORLDS[key] = make_world(name, task=_SCENE[0], settings=_SCENE[1], sample=s)
+        worlds.append(_WORLDS[key])
+    return np.array([[w.final_state(u) for w in worlds] for u in U]).reshape(
+        len(U), len(worlds), -1)
+
+
 def _linearize(args):
     name, contact, xs, us, ps, ends = args
     return _linearize_on(_engine(name), contact, xs, us, ps, ends)
@@ -99,6 +114,15 @@ class RolloutPool:
         for part in self._pool.map(_execute, [(engine, c, steps_per_control) for c in chunks]):
             out += part
         return out
+
+    def final_states(self, engine: str, samples: list, U: np.ndarray) -> np.ndarray:
+        """``World.final_state`` of each plan in U (S, N, 7) in the perturbed world of each
+        sample, shape (S, len(samples), 27). The samples are split among the workers, each
+        of which builds its worlds once and keeps them."""
+        U = np.asarray(U, dtype=float)
+        bounds = np.linspace(0, len(samples), self.workers + 1).astype(int)
+        jobs = [(engine, samples[a:b], U) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        return np.concatenate(list(self._pool.map(_final_states, jobs)), axis=1)
 
     def linearize(self, engine: str, contact, xs, us, ps, *, ends=None, local=None) -> list:
         """StepResults with Jacobians (x_next left out) of the steps from states xs with
