@@ -134,11 +134,13 @@ def perturbed_settings(settings, sample: Sample):
         for b, f in zip(FRICTION_BODIES, sample.friction_factor)})
 
 
-def _yaw_quat(yaw: float) -> np.ndarray:
+def yaw_quat(yaw: float) -> np.ndarray:
+    """The unit quaternion (w, x, y, z) of a turn by yaw [rad] about the vertical."""
     return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
 
 
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The Hamilton product a b of quaternions (w, x, y, z)."""
     w1, x1, y1, z1 = a
     w2, x2, y2, z2 = b
     return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
@@ -153,7 +155,7 @@ def shifted_start(xc: np.ndarray, sample: Sample) -> np.ndarray:
     x = np.array(xc, dtype=float)
     if sample.cube_yaw_rad == 0.0 and not any(sample.cube_shift_W):
         return x
-    x[7:11] = _quat_mul(_yaw_quat(sample.cube_yaw_rad), x[7:11])
+    x[7:11] = quat_mul(yaw_quat(sample.cube_yaw_rad), x[7:11])
     x[11:13] += np.asarray(sample.cube_shift_W, dtype=float)
     return x
 
@@ -180,7 +182,7 @@ class ObservationNoise:
         dp = self._rng.normal(0.0, self._sp, 2) if self._sp > 0 else np.zeros(2)
         dyaw = self._rng.normal(0.0, self._so) if self._so > 0 else 0.0
         x[11:13] += dp
-        x[7:11] = _quat_mul(_yaw_quat(dyaw), x[7:11])
+        x[7:11] = quat_mul(yaw_quat(dyaw), x[7:11])
         return x
 
 

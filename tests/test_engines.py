@@ -290,3 +290,22 @@ def test_steps_are_step_bit_for_bit(engines, name):
     c = eng.to_canonical(together[-1])
     assert c[11] - 0.979 > 0.05
     assert np.array_equal(together, np.asarray(one_by_one))
+
+
+def test_mujocos_touch_check_is_the_constraint_solves_flag(engines):
+    """robot_touches_cube (collision stage only) against robot_cube_contact's flag (a full
+    mj_forward) along the beta = 7 MuJoCo plan's execution, which strikes the cube: the same
+    answer in every state, and both answers occur."""
+    import json
+    from pathlib import Path
+
+    from drake_cito.contact import NoForce
+    from drake_cito.rollout import rollout
+
+    e = engines["mujoco"]
+    u = np.array(json.loads((Path(__file__).parent / "data" / "vscm_b7_mujoco_u.json")
+                            .read_text())["u"])
+    r = rollout(e, NoForce(), u, steps_per_control=5)
+    flags = [e.robot_touches_cube(e.from_canonical(x)) for x in r.x]
+    assert flags == [e.robot_cube_contact(e.from_canonical(x))[0] for x in r.x]
+    assert any(flags) and not all(flags)

@@ -122,3 +122,93 @@ def test_mpc_execution_is_the_one_planned_through_execute(case, world):
     b = world.execute(slow, u)
     assert np.array_equal(a["x"], b["x"]) and np.array_equal(a["touching"], b["touching"])
     assert fast.improvements == slow.improvements > 0
+
+
+def test_the_torque_factor_is_estimated_from_the_arm_apart_from_the_cube(case):
+    """A MuJoCo world whose only perturbation is each joint's torque factor (the planner's
+    arm is the world's): after the control steps the plan spends apart from the cube the
+    estimate is within 2e-3 of the world's factors, which lie up to 3e-2 from 1."""
+    from drake_cito.perturbation import Sample
+
+    task, settings = case
+    f_true = [1.03, 0.97, 1.02, 0.975, 1.01, 0.99, 1.025]
+    world = make_world("mujoco", task=task, settings=settings,
+                       sample=Sample(torque_factor=f_true))
+    mpc = PredictiveSampling(task=task, settings=settings, seed=0)
+    world.execute(mpc, _plan())
+    est = mpc.stats()
+    assert mpc.estimator.updates >= 2  # the steps before the arm came near the cube
+    assert np.max(np.abs(np.array(est["torque_factor_estimate"]) - f_true)) < 2e-3
+
+
+def test_the_rest_filter_averages_until_the_arm_comes_near():
+    """Noisy observations of a cube at rest: the filtered x, y and yaw approach the truth as
+    1 / sqrt(n); once the arm is near, the observations pass unchanged, for good."""
+    from drake_cito.control.estimation import RestFilter
+    from drake_cito.engines.base import quat_to_matrix, rpy_from_matrix
+    from drake_cito.perturbation import ObservationNoise, Sample
+
+    x_true = np.zeros(27)
+    x_true[7:11] = [1.0, 0.0, 0.0, 0.0]
+    x_true[11:14] = [0.979, 0.0, 0.097]
+    noise = ObservationNoise(Sample(observation_position_noise_m=1e-3,
+                                    observation_orientation_noise_rad=1e-2,
+                                    observation_seed=4))
+    filt = RestFilter()
+    for _ in range(400):
+        obs = noise(x_true)
+        est = filt.update(obs, is_near=False)
+    assert filt.count == 400
+    assert np.max(np.abs(est[11:13] - x_true[11:13])) < 3 * 1e-3 / np.sqrt(400)
+    yaw = rpy_from_matrix(quat_to_matrix(est[7:11]))[2]
+    assert abs(yaw) < 3 * 1e-2 / np.sqrt(400)
+    assert np.max(np.abs(obs[11:13] - x_true[11:13])) > 3 * 1e-3 / np.sqrt(400)  # raw: not
+    np.testing.assert_array_equal(est[13:], obs[13:])  # height and the rest as observed
+    assert np.array_equal(filt.update(obs, is_near=True), obs)
+    later = noise(x_true)  # the arm has been near: for good, whatever it says now
+    assert np.array_equal(filt.update(later, is_near=False), later)
+    assert not filt.active and filt.count == 400
+
+
+def test_an_engine_without_torque_factors_refuses_one(engines):
+    assert engines["mujoco"].takes_torque_factor and not engines["drake"].takes_torque_factor
+    with pytest.raises(ValueError, match="torque_factor"):
+        engines["drake"].execute(np.zeros((2, 7)), steps_per_control=5,
+                                 torque_factor=np.ones(7))
+
+
+def test_torque_factor_in_the_planner_is_the_worlds(case):
+    """MuJoCo's final_pose and final_state with a torque factor end where the perturbed
+    world's open-loop execution ends (the same operations), and without it elsewhere."""
+    from drake_cito.perturbation import Sample
+
+    task, settings = case
+    f = [1.03, 0.97, 1.02, 0.975, 1.01, 0.99, 1.025]
+    world = make_world("mujoco", task=task, settings=settings, sample=Sample(torque_factor=f))
+    planner = PredictiveSampling(task=task, settings=settings).planner
+    u = _plan()
+    xc = world.execute(OpenLoop(), u)["x"][-1]
+    x0 = planner.from_canonical(world.x0)
+    end = planner.final_state(u, steps_per_control=5, x0=x0, torque_factor=np.array(f))
+    np.testing.assert_array_equal(planner.to_canonical(end), xc)
+    pose = planner.final_pose(u, steps_per_control=5, x0=x0, torque_factor=np.array(f))
+    np.testing.assert_array_equal(pose["p_WO"], xc[11:14])
+    plain = planner.final_pose(u, steps_per_control=5, x0=x0)
+    assert np.linalg.norm(plain["p_WO"] - xc[11:14]) > 1e-3
+
+
+def test_the_robustness_record_holds_the_estimate_of_each_samples_torques(case):
+    """robustness.json's MPC row carries the torque factor the controller estimated; in a
+    MuJoCo world with every default perturbation (friction, mass, start too) it is within
+    5e-3 of the sample's own factors, which the open-loop row has no estimate of."""
+    from drake_cito.robustness import robustness
+
+    task, settings = case
+    res = robustness(task=task, settings=settings, plan_u=_plan(),
+                     controllers=("open-loop", "mpc"), engines=("mujoco",), samples=2, seed=5)
+    for row in res["per_sample"]:
+        est = row["mujoco"]["mpc"]["torque_factor_estimate"]
+        true = row["perturbation"]["torque_factor"]
+        assert len(est) == 7 and np.max(np.abs(np.subtract(est, true))) < 5e-3
+        assert np.max(np.abs(np.subtract(true, 1.0))) > 5e-3  # the factors are not 1
+        assert "torque_factor_estimate" not in row["mujoco"]["open-loop"]

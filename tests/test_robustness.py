@@ -241,7 +241,8 @@ def test_mpc_brings_a_perturbed_cube_closer_than_open_loop_in_mujoco(case):
     seed 7 with the beta = 7 MuJoCo plan (found in a search on 16 samples of that seed,
     README, robustness) is one since the MuJoCo world recomputes the model's derived
     constants after changing the cube's mass (mj_setConst): open loop 0.96 cm and 0.335 rad
-    from the goal, MPC 0.75 cm and 0.004 rad. (Before, with the constants of the nominal
+    from the goal, MPC 0.75 cm and 0.004 rad (with the MPC's estimates,
+    control/estimation.py: 0.72 cm and 0.033 rad). (Before, with the constants of the nominal
     mass, open loop ended 3.25 cm and 0.204 rad away and MPC 0.24 cm and 0.052 rad, just
     outside the orientation tolerance; the test then checked those 3 cm and 5 mm.)"""
     task, settings = case

@@ -14,6 +14,14 @@ remaining controls u[l:] (N - l, 7) N m from the observed state:
    rollout covers the remaining steps and ends at t = horizon);
 4. it keeps the cheapest; the nominal is replaced only by a strictly cheaper sample.
 
+Before planning, the observed state passes through the estimates of
+``control/estimation.py``: the cube's pose averaged while it still rests where it settled
+(``RestFilter``), and, on a planner whose rollouts take one (MuJoCo), each joint's torque
+factor estimated from the control steps the arm spends apart from the cube
+(``TorqueFactorEstimator``); the planner's rollouts then apply it. Without them (measured
+in the README, "MPC with estimates") the replans chase the observation noise, and the
+torque error of the world goes uncorrected.
+
 The cost is the paper's task cost at the end of the horizon (as in
 ``stages/objective.py``): w1 ||p_err|| ^2 / ||p_err,0||^2 + w2 ||theta_err||^2 with the
 task's weights, p_err the cube centre to the goal and theta_err its roll-pitch-yaw. The
@@ -28,6 +36,7 @@ import time
 import numpy as np
 
 from drake_cito.control.base import Controller, control_index
+from drake_cito.control.estimation import RestFilter, TorqueFactorEstimator, near
 from drake_cito.settings import ENGINES
 from drake_cito.task import TORQUE_LIMITS_NM
 
@@ -88,20 +97,44 @@ class PredictiveSampling(Controller):
         self._planned = -1
         self.planning_time_s: list[float] = []
         self.improvements = 0
+        self.filter = RestFilter()
+        self.estimator = (TorqueFactorEstimator(self.planner, steps_per_control=self.spc,
+                                                data=self._data)
+                          if self.planner.takes_torque_factor else None)
+        self._last = None  # (estimated state, u) at the last replan
+        self._between = 0.0  # time spent estimating since the last replan [s]
 
     def control(self, *, t: float, x_observed: np.ndarray) -> np.ndarray:
         N = self.plan.shape[0]
         l = control_index(t, self.tc, N)
+        t0 = time.perf_counter()
+        estimating = self.samples > 0  # (the plan as it is: nothing to estimate for)
+        x = self.filter.update(x_observed, is_near=self.filter.active and near(
+            self.planner, x_observed)) if estimating else x_observed
         if l != self._planned:
+            # A control step spent wholly apart from the cube (the filter still active
+            # at its end): what the arm did tells the torque factor.
+            if (estimating and self.estimator is not None and self._last is not None
+                    and self.filter.active):
+                self.estimator.update(self._last[0], self._last[1], x)
             self._planned = l
-            t0 = time.perf_counter()
-            self._replan(l, x_observed)
-            self.planning_time_s.append(time.perf_counter() - t0)
+            self._replan(l, x)
+            self.planning_time_s.append(time.perf_counter() - t0 + self._between)
+            self._between = 0.0
+            self._last = (x, self.plan[l].copy())
+        else:
+            self._between += time.perf_counter() - t0
         return self.plan[l]
 
     def stats(self) -> dict:
+        """Each replan's planning time [s] (with the estimates' time since the one
+        before), the replans that changed the plan, the torque factor estimated (7,) [-]
+        (None: the planner takes none) and the observations the rest filter averaged."""
+        est = self.estimator
         return {"planning_time_s": list(self.planning_time_s),
-                "improvements": self.improvements}
+                "improvements": self.improvements,
+                "torque_factor_estimate": None if est is None else [float(v) for v in est.f],
+                "rest_observations": self.filter.count if self.samples else 0}
 
     def cost(self, r: dict) -> float:
         """The paper's task cost of a rollout's end state (module notes); inf if it
@@ -127,11 +160,16 @@ class PredictiveSampling(Controller):
         if self.samples == 0:
             return
         x0 = self.planner.from_canonical(x_observed)
-        run = self.planner.final_pose  # execute's end pose, all the cost reads
-        best_cost = self.cost(run(nominal, steps_per_control=self.spc, x0=x0, data=self._data))
+        final_pose = self.planner.final_pose  # execute's end pose, all the cost reads
+        f = {} if self.estimator is None else {"torque_factor": self.estimator.f}
+
+        def run(U):
+            return final_pose(U, steps_per_control=self.spc, x0=x0, data=self._data, **f)
+
+        best_cost = self.cost(run(nominal))
         best = None
         for U in self.variations(nominal):
-            c = self.cost(run(U, steps_per_control=self.spc, x0=x0, data=self._data))
+            c = self.cost(run(U))
             if c < best_cost:
                 best_cost, best = c, U
         if best is not None:

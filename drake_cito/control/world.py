@@ -265,7 +265,8 @@ def summarize(run: dict, *, task) -> dict:
     """The robustness numbers of one execution: final_error_m (cube centre to the goal),
     final_orientation_error_rad (norm of its roll-pitch-yaw), success (both within the
     task's tolerances), the final position (3,) m, first_contact_time_s, contact_time_s
-    (time the arm touched the cube), contact_share and, for an MPC, its planning times."""
+    (time the arm touched the cube), contact_share and, for an MPC, its planning times and
+    its torque factor estimate."""
     x, h = run["x"], float(run["t"][1] - run["t"][0])
     out = {"first_contact_time_s": run["first_contact_time_s"],
            "contact_time_s": round(float(np.count_nonzero(run["touching"]) * h), 6)}
@@ -283,8 +284,12 @@ def summarize(run: dict, *, task) -> dict:
                                 and ori <= task.orientation_tolerance_rad),
                    final_object_position_W=[float(v) for v in p],
                    contact_share=contact_share(p_WO=x[:, 11:14], touching=run["touching"]))
-    times = run.get("stats", {}).get("planning_time_s")
+    stats = run.get("stats", {})
+    times = stats.get("planning_time_s")
     if times:
         out["planning_time_median_s"] = float(np.median(times))
         out["planning_time_max_s"] = float(np.max(times))
+    if stats.get("torque_factor_estimate") is not None:
+        # the MPC's estimate of the sample's torque_factor (7,) [-] at the end
+        out["torque_factor_estimate"] = list(stats["torque_factor_estimate"])
     return out

@@ -93,6 +93,9 @@ class Engine(ABC):
     #: Rough cost of one ``execute`` against MuJoCo's (about 4 ms); batches over several
     #: engines run the cheapest first (``stages/objective.py``).
     execute_cost: float = 1.0
+    #: Whether execute and final_pose take a torque_factor (MuJoCo's do; Drake's plant
+    #: leaves gravity off the arm, which a factor on u + C_hat would need back).
+    takes_torque_factor: bool = False
 
     #: Time the cube is left to settle on the table before t = 0 [s].
     settle_time_s: float = 0.3
@@ -149,7 +152,7 @@ class Engine(ABC):
         return out
 
     def execute(self, u: np.ndarray, *, steps_per_control: int,
-                x0: np.ndarray | None = None, data=None) -> dict:
+                x0: np.ndarray | None = None, data=None, torque_factor=None) -> dict:
         """The plan u (N, 7) [N m] with the virtual force off (tau = u + C_hat).
 
         Returns phi (N,) [m], p_WE (N, 3) [m], v_WE (N, 3) [m/s], the cube's velocity
@@ -157,8 +160,12 @@ class Engine(ABC):
         stray_contacts (N,) (``stray_contacts``) at the end of each control step,
         the final p_WO (3,) [m] and rpy_WO (3,) [rad]; NaN if the rollout diverged.
         Engines may override this with a faster path of the same physics; data is
-        the override's per-thread scratch and is ignored here.
+        the override's per-thread scratch and is ignored here. torque_factor (7,) [-]:
+        tau = torque_factor (u + C_hat), for the engines that take it
+        (``takes_torque_factor``; here: None only).
         """
+        if torque_factor is not None:
+            raise ValueError(f"torque_factor: the {self.name} engine's rollouts take none")
         self.reset()
         x = self.initial_state() if x0 is None else np.array(x0, dtype=float)
         N = u.shape[0]
@@ -182,11 +189,12 @@ class Engine(ABC):
                 "stray_contacts": stray, "p_WO": obs.p_WO, "rpy_WO": obs.rpy_WO}
 
     def final_pose(self, u: np.ndarray, *, steps_per_control: int,
-                   x0: np.ndarray | None = None, data=None) -> dict:
+                   x0: np.ndarray | None = None, data=None, torque_factor=None) -> dict:
         """``execute``'s final p_WO (3,) [m] and rpy_WO (3,) [rad] (NaN if it diverged),
         for a planner that scores only the end state; an engine may compute them without
         execute's records of each control step."""
-        r = self.execute(u, steps_per_control=steps_per_control, x0=x0, data=data)
+        r = self.execute(u, steps_per_control=steps_per_control, x0=x0, data=data,
+                         torque_factor=torque_factor)
         return {"p_WO": r["p_WO"], "rpy_WO": r["rpy_WO"]}
 
     def _no_force_step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -45,6 +45,8 @@ def _route_warnings() -> None:
 class MujocoEngine(Derivatives, Rollouts, Engine):
     """The scene of one task in MuJoCo."""
 
+    takes_torque_factor = True
+
     name = "mujoco"
 
     def __init__(self, task: Task, settings: Settings):
@@ -87,6 +89,10 @@ class MujocoEngine(Derivatives, Rollouts, Engine):
         self._cube_box = {i for i in range(self.model.ngeom)
                           if self.model.geom_bodyid[i] == self.cube_body
                           and self.model.geom_type[i] == mujoco.mjtGeom.mjGEOM_BOX}
+        # _touch_pair[g1, g2]: a robot geometry and the cube's box.
+        box = np.zeros(self.model.ngeom, dtype=bool)
+        box[list(self._cube_box)] = True
+        self._touch_pair = (robot[:, None] & box[None, :]) | (box[:, None] & robot[None, :])
         self._jac_p = np.zeros((3, self.nv))
         self._jac_p2 = np.zeros((3, self.nv))
         self._bias_buffer = np.empty(self.nv)
@@ -279,8 +285,18 @@ class MujocoEngine(Derivatives, Rollouts, Engine):
         return touching, f_W
 
     def robot_touches_cube(self, x) -> bool:
-        """Whether a robot geometry penetrates the cube at x (actual contact)."""
-        return self.robot_cube_contact(x)[0]
+        """Whether a robot geometry penetrates the cube at x (actual contact): the flag of
+        ``robot_cube_contact`` from the collision stage alone (the contacts depend on the
+        geometries' poses only; no constraint solve)."""
+        m, d = self.model, self._scratch
+        self._set(d, x)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        n = d.ncon
+        if n == 0:
+            return False
+        g = d.contact.geom[:n]
+        return bool(np.any(self._touch_pair[g[:, 0], g[:, 1]] & (d.contact.dist[:n] < 0)))
 
     def _stray(self, d) -> int:
         """Robot contacts in d's contact list other than end effector on the cube."""

@@ -10,6 +10,8 @@ against it bit for bit.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import mujoco
 import numpy as np
 
@@ -52,7 +54,11 @@ class Rollouts:
         return out
 
     def execute(self, u: np.ndarray, *, steps_per_control: int,
-                x0: np.ndarray | None = None, data=None) -> dict:
+                x0: np.ndarray | None = None, data=None, torque_factor=None) -> dict:
+        with self._torque_factor(torque_factor):
+            return self._execute(u, steps_per_control, x0, data)
+
+    def _execute(self, u, steps_per_control, x0, data) -> dict:
         """The plan u (N, 7) [N m] with the virtual force off, tau = u + C_hat: the
         same physics as ``rollout`` with ``NoForce`` (the bias comes from MuJoCo's own
         mj_step1, the torques are applied in mj_step2), without its Python per step.
@@ -62,6 +68,8 @@ class Rollouts:
         stray_contacts (N,) (``stray_contacts``) at the end of each control step,
         the final p_WO (3,) [m] and rpy_WO (3,) [rad], all NaN if the rollout diverged.
         data: an MjData of this model to work in (for threads); default: the engine's.
+        torque_factor: (7,) [-] or None: tau = torque_factor (u + C_hat), as a perturbed
+        world applies it (``_torque_factor``).
         """
         m = self.model
         d = mujoco.MjData(m) if data is None else data
@@ -99,7 +107,7 @@ class Rollouts:
         return out
 
     def final_pose(self, u: np.ndarray, *, steps_per_control: int,
-                   x0: np.ndarray | None = None, data=None) -> dict:
+                   x0: np.ndarray | None = None, data=None, torque_factor=None) -> dict:
         """``execute``'s final p_WO (3,) [m] and rpy_WO (3,) [rad] alone, for a planner
         that scores only the end state: execute's mj_step1 / mj_step2 calls on the same
         controls from the same reset data, without its records of each control step
@@ -107,21 +115,57 @@ class Rollouts:
         NaN if the rollout diverged (checked after each control step, as execute does)."""
         m = self.model
         d = mujoco.MjData(m) if data is None else data
+        if not self._final(d, u, steps_per_control, x0, torque_factor):
+            return {"p_WO": np.full(3, np.nan), "rpy_WO": np.full(3, np.nan)}
+        mujoco.mj_kinematics(m, d)
+        R = d.xmat[self.cube_body].reshape(3, 3)
+        return {"p_WO": d.xpos[self.cube_body].copy(), "rpy_WO": rpy_from_matrix(R)}
+
+    def final_state(self, u: np.ndarray, *, steps_per_control: int,
+                    x0: np.ndarray | None = None, data=None, torque_factor=None) -> np.ndarray:
+        """The engine state (nx,) at the end of ``execute``'s rollout (the same steps);
+        NaN if it diverged."""
+        m = self.model
+        d = mujoco.MjData(m) if data is None else data
+        if not self._final(d, u, steps_per_control, x0, torque_factor):
+            return np.full(m.nq + m.nv, np.nan)
+        return np.concatenate([d.qpos, d.qvel])
+
+    def _final(self, d, u, steps_per_control, x0, torque_factor) -> bool:
+        """Runs execute's steps of u in d from x0 (None: the initial state) without its
+        records; False if the rollout diverged (checked after each control step)."""
+        m = self.model
         mujoco.mj_resetData(m, d)
         self._set(d, self.initial_state() if x0 is None else x0)
         ctrl, bias, warned = d.ctrl[:7], d.qfrc_bias[:7], d.warning.number
         d.ctrl[7] = 0.0
         step1, step2, add, unstable = mujoco.mj_step1, mujoco.mj_step2, np.add, self._unstable
-        for u_l in u:
-            for _ in range(steps_per_control):
-                step1(m, d)
-                add(u_l, bias, out=ctrl)
-                step2(m, d)
-            if warned[unstable].any():
-                return {"p_WO": np.full(3, np.nan), "rpy_WO": np.full(3, np.nan)}
-        mujoco.mj_kinematics(m, d)
-        R = d.xmat[self.cube_body].reshape(3, 3)
-        return {"p_WO": d.xpos[self.cube_body].copy(), "rpy_WO": rpy_from_matrix(R)}
+        with self._torque_factor(torque_factor):
+            for u_l in u:
+                for _ in range(steps_per_control):
+                    step1(m, d)
+                    add(u_l, bias, out=ctrl)
+                    step2(m, d)
+                if warned[unstable].any():
+                    return False
+        return True
+
+    @contextmanager
+    def _torque_factor(self, f):
+        """The arm's motors' gains set to f (7,) [-] for the duration (None: left at 1).
+        The motors have gear 1 and no control limits, so MuJoCo's force gain * ctrl is
+        f (u + C_hat), the product a perturbed world forms itself (``control/world.py``),
+        to the bit, without a Python operation per step."""
+        if f is None:
+            yield
+            return
+        gains = self.model.actuator_gainprm
+        saved = gains[:7, 0].copy()
+        gains[:7, 0] = np.asarray(f, dtype=float)
+        try:
+            yield
+        finally:
+            gains[:7, 0] = saved
 
     def _record(self, d, out: dict, l: int, vel: np.ndarray) -> None:
         """Writes row l of execute's outputs from d (kinematics, velocities, contacts

@@ -1,0 +1,118 @@
+"""What a closed-loop controller can learn of its world before the arm reaches the cube.
+
+Two estimates, both from what the controller observes (``control/base.py``: the arm's
+state exact, the cube's pose in the table's plane noisy):
+
+* ``RestFilter``: until the arm first comes near the cube, the cube lies where it settled,
+  so the mean of its observed x, y and yaw since the start is a better estimate than the
+  latest observation (the noise's standard deviation falls as 1 / sqrt(n) over n
+  simulation steps). From the first approach on, the observations pass as they are.
+* ``TorqueFactorEstimator``: the world applies tau = f (u + C_hat) with an unknown factor
+  f (7,) per joint. While the arm is apart from the cube, each control step's end state is
+  compared with the planner's prediction from the step's start under the current estimate;
+  recursive least squares on the linearised prediction (forward differences in f) updates
+  f. The arm's state is observed exactly, so a few control steps pin f down when the
+  planner's arm is the world's (MuJoCo planner, MuJoCo world); across engines f also
+  absorbs their difference in the arm's dynamics.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drake_cito.engines.base import quat_to_matrix, rpy_from_matrix
+from drake_cito.perturbation import quat_mul, yaw_quat
+
+#: The arm is near the cube once the candidates' distance phi is below this [m] (or a robot
+#: geometry touches the cube).
+NEAR_M = 0.01
+#: Prior standard deviation of each torque factor about 1 [-].
+PRIOR_STD = 0.05
+#: Standard deviations of the arm's predicted end state, joint positions [rad] and
+#: velocities [rad/s]: what weighs the two in the least squares.
+POSITION_STD_RAD, VELOCITY_STD_RAD_S = 1e-4, 1e-3
+#: Forward-difference step in f [-].
+FD_STEP = 1e-4
+
+_ARM = np.r_[0:7, 14:21]  # the arm's positions and velocities in a canonical state
+
+
+def near(planner, x_observed: np.ndarray) -> bool:
+    """Whether the arm is near the cube in canonical state x_observed (27,), judged on the
+    planner engine (phi < NEAR_M or a robot geometry on the cube)."""
+    x = planner.from_canonical(x_observed)
+    return planner.observe(x).phi < NEAR_M or planner.robot_touches_cube(x)
+
+
+class RestFilter:
+    """The cube's observed x, y and yaw averaged while the arm has not come near it."""
+
+    def __init__(self):
+        self.reset()
+
+    def reset(self) -> None:
+        self.active = True  # no approach yet
+        self._sum, self.count = np.zeros(3), 0
+
+    def update(self, x_observed: np.ndarray, *, is_near: bool) -> np.ndarray:
+        """The estimate of the canonical state (27,): x_observed with the cube's x, y and
+        yaw replaced by their means so far while the filter is active (a copy)."""
+        x = np.array(x_observed, dtype=float)
+        if self.active and is_near:
+            self.active = False
+        if not self.active:
+            return x
+        yaw = rpy_from_matrix(quat_to_matrix(x[7:11]))[2]
+        self._sum += [x[11], x[12], yaw]
+        self.count += 1
+        mx, my, myaw = self._sum / self.count
+        x[7:11] = quat_mul(yaw_quat(myaw - yaw), x[7:11])
+        x[11], x[12] = mx, my
+        return x
+
+
+class TorqueFactorEstimator:
+    """f (7,) [-] by recursive least squares on the control steps spent apart from the cube.
+
+    planner: an Engine whose rollouts take a torque factor (``takes_torque_factor``);
+    steps_per_control: simulation steps per control step; data: the planner's scratch
+    (MuJoCo: an MjData) or None.
+    """
+
+    def __init__(self, planner, *, steps_per_control: int, data=None):
+        if not planner.takes_torque_factor:
+            raise ValueError(f"planner: the {planner.name} engine's rollouts take no "
+                             f"torque factor")
+        self.planner, self.spc, self.data = planner, int(steps_per_control), data
+        self._w = np.r_[np.full(7, 1 / POSITION_STD_RAD), np.full(7, 1 / VELOCITY_STD_RAD_S)]
+        self.reset()
+
+    def reset(self) -> None:
+        self.f = np.ones(7)
+        self._H = np.eye(7) / PRIOR_STD ** 2  # information matrix of f - 1
+        self._g = np.zeros(7)
+        self.updates = 0
+
+    def _arm_after(self, x_start: np.ndarray, u: np.ndarray, f: np.ndarray) -> np.ndarray:
+        e = self.planner
+        x = e.final_state(np.asarray(u, dtype=float)[None], steps_per_control=self.spc,
+                          x0=e.from_canonical(x_start), data=self.data, torque_factor=f)
+        return e.to_canonical(x)[_ARM] if np.all(np.isfinite(x)) else np.full(14, np.nan)
+
+    def update(self, x_start: np.ndarray, u: np.ndarray, x_end: np.ndarray) -> None:
+        """One control step: from canonical state x_start (27,) under u (7,) N m the world
+        reached x_end (27,); both apart from the cube."""
+        base = self._arm_after(x_start, u, self.f)
+        J = np.empty((14, 7))
+        for i in range(7):
+            fi = self.f.copy()
+            fi[i] += FD_STEP
+            J[:, i] = (self._arm_after(x_start, u, fi) - base) / FD_STEP
+        r = np.asarray(x_end, dtype=float)[_ARM] - base
+        if not (np.all(np.isfinite(J)) and np.all(np.isfinite(r))):
+            return
+        Jw, rw = J * self._w[:, None], r * self._w
+        self._H += Jw.T @ Jw
+        self._g += Jw.T @ (rw + Jw @ (self.f - 1.0))
+        self.f = 1.0 + np.linalg.solve(self._H, self._g)
+        self.updates += 1
