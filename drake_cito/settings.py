@@ -294,6 +294,9 @@ def validate_settings(settings: Settings) -> Settings:
             or ph.robust_scenes < 0):
         raise ValueError(f"physical.robust_scenes must be an integer >= 0, "
                          f"got {ph.robust_scenes!r}")
+    if ph.robust_scenes and not ph.robust:
+        raise ValueError("physical.robust_scenes: the scenes are the robust stage's, "
+                         "which physical.robust = false leaves out")
     if not isinstance(ph.robust_starts, int) or ph.robust_starts < 1:
         raise ValueError(f"physical.robust_starts must be an integer >= 1, "
                          f"got {ph.robust_starts!r}")

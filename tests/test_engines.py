@@ -309,3 +309,19 @@ def test_mujocos_touch_check_is_the_constraint_solves_flag(engines):
     flags = [e.robot_touches_cube(e.from_canonical(x)) for x in r.x]
     assert flags == [e.robot_cube_contact(e.from_canonical(x))[0] for x in r.x]
     assert any(flags) and not all(flags)
+
+
+@pytest.mark.parametrize("name", ["mujoco", "drake"])
+def test_final_state_ends_where_execute_does(engines, name):
+    """Engine.final_state (Drake: the generic loop; MuJoCo: its own) is execute's end: the
+    cube's final position to the bit, for a plan that strikes it."""
+    import json
+    from pathlib import Path
+
+    e = engines[name]
+    u = np.array(json.loads((Path(__file__).parent / "data" / "vscm_b7_mujoco_u.json")
+                            .read_text())["u"])
+    ref = e.execute(u, steps_per_control=5)
+    xc = e.to_canonical(e.final_state(u, steps_per_control=5))
+    np.testing.assert_array_equal(xc[11:14], ref["p_WO"])
+    assert np.linalg.norm(ref["p_WO"] - e.to_canonical(e.initial_state())[11:14]) > 0.05

@@ -137,19 +137,27 @@ def test_the_torque_factor_is_estimated_from_the_arm_apart_from_the_cube(case):
     mpc = PredictiveSampling(task=task, settings=settings, seed=0)
     world.execute(mpc, _plan())
     est = mpc.stats()
-    assert mpc.estimator.updates >= 2  # the steps before the arm came near the cube
+    assert est["torque_factor_updates"] >= 2  # the steps before the arm came near the cube
     assert np.max(np.abs(np.array(est["torque_factor_estimate"]) - f_true)) < 2e-3
 
 
-def test_the_rest_filter_averages_until_the_arm_comes_near():
-    """Noisy observations of a cube at rest: the filtered x, y and yaw approach the truth as
-    1 / sqrt(n); once the arm is near, the observations pass unchanged, for good."""
+def test_the_rest_filter_averages_until_the_cube_is_disturbed():
+    """Noisy observations of a cube at rest, tipped and turned (roll 0.1, pitch -0.2, yaw
+    3.1 rad: the yaw near the wrap-around): the filtered x, y and yaw approach the truth as
+    1 / sqrt(n), roll and pitch stay; once disturbed, the observations pass unchanged, for
+    good."""
     from drake_cito.control.estimation import RestFilter
     from drake_cito.engines.base import quat_to_matrix, rpy_from_matrix
     from drake_cito.perturbation import ObservationNoise, Sample
 
+    def quat(roll, pitch, yaw):  # R = Rz(yaw) Ry(pitch) Rx(roll), as rpy_from_matrix reads
+        cr, sr, cp, sp = np.cos(roll / 2), np.sin(roll / 2), np.cos(pitch / 2), np.sin(pitch / 2)
+        cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
+        return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                         cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+
     x_true = np.zeros(27)
-    x_true[7:11] = [1.0, 0.0, 0.0, 0.0]
+    x_true[7:11] = quat(0.1, -0.2, 3.1)
     x_true[11:14] = [0.979, 0.0, 0.097]
     noise = ObservationNoise(Sample(observation_position_noise_m=1e-3,
                                     observation_orientation_noise_rad=1e-2,
@@ -157,17 +165,41 @@ def test_the_rest_filter_averages_until_the_arm_comes_near():
     filt = RestFilter()
     for _ in range(400):
         obs = noise(x_true)
-        est = filt.update(obs, is_near=False)
+        est = filt.update(obs, is_disturbed=False)
     assert filt.count == 400
-    assert np.max(np.abs(est[11:13] - x_true[11:13])) < 3 * 1e-3 / np.sqrt(400)
-    yaw = rpy_from_matrix(quat_to_matrix(est[7:11]))[2]
-    assert abs(yaw) < 3 * 1e-2 / np.sqrt(400)
-    assert np.max(np.abs(obs[11:13] - x_true[11:13])) > 3 * 1e-3 / np.sqrt(400)  # raw: not
+    bound = 3 / np.sqrt(400)  # three standard deviations of the mean
+    assert np.max(np.abs(est[11:13] - x_true[11:13])) < bound * 1e-3
+    rpy = rpy_from_matrix(quat_to_matrix(est[7:11]))
+    np.testing.assert_allclose(rpy[:2], [0.1, -0.2], atol=1e-9)
+    assert abs(np.angle(np.exp(1j * (rpy[2] - 3.1)))) < bound * 1e-2
+    raw = rpy_from_matrix(quat_to_matrix(obs[7:11]))[2]
+    assert abs(np.angle(np.exp(1j * (raw - 3.1)))) > bound * 1e-2  # the last raw one: not
     np.testing.assert_array_equal(est[13:], obs[13:])  # height and the rest as observed
-    assert np.array_equal(filt.update(obs, is_near=True), obs)
-    later = noise(x_true)  # the arm has been near: for good, whatever it says now
-    assert np.array_equal(filt.update(later, is_near=False), later)
+    assert np.array_equal(filt.update(obs, is_disturbed=True), obs)
+    later = noise(x_true)  # disturbed once: for good, whatever it says now
+    assert np.array_equal(filt.update(later, is_disturbed=False), later)
     assert not filt.active and filt.count == 400
+
+
+def test_a_moving_cube_or_a_near_arm_disturbs_the_rest(case):
+    from drake_cito.control.estimation import disturbed
+
+    task, settings = case
+    planner = PredictiveSampling(task=task, settings=settings).planner
+    xc = planner.to_canonical(planner.initial_state())
+    assert not disturbed(planner, xc)
+    moving = xc.copy()
+    moving[24] = 0.01  # 1 cm/s along x
+    assert disturbed(planner, moving)
+
+
+def test_a_repeat_only_mpc_reports_no_estimate(case, world):
+    task, settings = case
+    mpc = PredictiveSampling(task=task, settings=settings, samples=0)
+    world.execute(mpc, _plan())
+    st = mpc.stats()
+    assert st["torque_factor_estimate"] is None and st["torque_factor_updates"] == 0
+    assert st["rest_observations"] == 0
 
 
 def test_an_engine_without_torque_factors_refuses_one(engines):

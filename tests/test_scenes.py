@@ -14,7 +14,7 @@ from drake_cito.perturbation import Perturbations, sample_perturbations
 from drake_cito.settings import Settings, load_settings
 from drake_cito.stages.base import Plan, StageContext
 from drake_cito.stages.objective import ExecutionObjective
-from drake_cito.stages.physical import SearchStage
+from drake_cito.stages.physical import _target, assess, robust_stage
 from drake_cito.stages.scenes import SCENE_SEED, scene_samples
 from drake_cito.task import Task
 
@@ -47,9 +47,10 @@ def test_final_state_is_the_open_loop_execution_bit_for_bit(case, engine):
 
 
 def test_scenes_are_drawn_apart_from_the_robustness_tests_seeds():
+    """The scenes are none of the robustness test's default or held-out samples, and a
+    smaller ensemble is a prefix of a larger one."""
     scenes = scene_samples(4)
-    assert scenes == sample_perturbations(Perturbations(), samples=4, seed=SCENE_SEED)
-    assert scenes[:2] == scene_samples(2)  # a smaller ensemble is a prefix
+    assert SCENE_SEED not in (0, 1) and scenes[:2] == scene_samples(2)
     for seed in (0, 1):
         assert all(s not in sample_perturbations(Perturbations(), samples=32, seed=seed)
                    for s in scenes)
@@ -65,8 +66,10 @@ def test_objective_over_scenes_is_the_mean_of_the_robustness_tests_errors(case):
     scenes = scene_samples(2)
     u = _plan()
     U = np.stack([u, 0.98 * u])
-    nominal = ExecutionObjective(task, settings, engines)
-    ens = ExecutionObjective(task, settings, engines, scenes=scenes)
+    # the robust stage's tolerances: each engine's costs divided by (p_tol / 0.02 m)^2
+    tol = [(0.02, 0.05), (0.03, 0.05)]
+    nominal = ExecutionObjective(task, settings, engines, tolerances=tol)
+    ens = ExecutionObjective(task, settings, engines, scenes=scenes, tolerances=tol)
     got = ens(U)
     w = task.weights()
     p0 = float(np.linalg.norm(task.goal_position_W() - np.asarray(task.object_position_W)))
@@ -77,8 +80,8 @@ def test_objective_over_scenes_is_the_mean_of_the_robustness_tests_errors(case):
             for s, sample in enumerate(scenes):
                 world = make_world(name, task=task, settings=settings, sample=sample)
                 r = summarize(world.execute(OpenLoop(), U[j]), task=task)
-                c += w.w1 * (r["final_error_m"] / p0) ** 2 + w.w2 * r[
-                    "final_orientation_error_rad"] ** 2
+                c += (w.w1 * (r["final_error_m"] / p0) ** 2 + w.w2 * r[
+                    "final_orientation_error_rad"] ** 2) / (tol[i][0] / 0.02) ** 2
                 assert ens.last_scene_position_error_m[i, j, s] == pytest.approx(
                     r["final_error_m"], abs=1e-12)
             per_engine.append(c / (1 + len(scenes)))
@@ -88,17 +91,24 @@ def test_objective_over_scenes_is_the_mean_of_the_robustness_tests_errors(case):
 
 
 def test_the_robust_stage_records_its_plan_in_the_scenes(case):
-    """A short robust search on two scenes: its record's success rate and errors are those
-    of the plan it returns, executed open loop in the same perturbed worlds."""
+    """A short robust search on two scenes (the settings' robust_scenes): it moves the plan,
+    its cost before is the starts' yardstick (assess) at the plan it was given, and its
+    record's success rate and errors are those of the plan it returns, executed open loop
+    in the same perturbed worlds through the robustness test's path."""
     task, settings = case
+    ph = settings.physical
+    settings = replace(settings, physical=replace(
+        ph, robust_scenes=2, robust_search=replace(ph.robust_search, iterations=4, samples=8,
+                                                   sigma_fraction=0.01)))
     ctx = StageContext(task=task, settings=settings, engine="mujoco", progress=False)
-    search = replace(settings.physical.robust_search, iterations=2, samples=4)
-    stage = SearchStage("robust", engines=["solving", "drake"], search=search,
-                        by_tolerances=True, scenes=scene_samples(2))
+    start = Plan(u=_plan(), virtual_force=False)
     try:
-        plan, record = stage.run(Plan(u=_plan(), virtual_force=False), ctx)
+        plan, record = robust_stage(settings).run(start, ctx)
+        yardstick = assess(start, ctx)["cost"]
     finally:
         ctx.close()
+    assert not np.array_equal(plan.u, start.u) and record.cost_after < record.cost_before
+    assert record.cost_before == pytest.approx(yardstick, rel=1e-12)
     assert record.scenes["count"] == 2 and record.scenes["seed"] == SCENE_SEED
     for name in ("mujoco", "drake"):
         runs = [summarize(make_world(name, task=task, settings=settings, sample=s).execute(
@@ -107,7 +117,28 @@ def test_the_robust_stage_records_its_plan_in_the_scenes(case):
         errs = [r["final_error_m"] for r in runs]
         assert record.scenes["median_error_m"][name] == pytest.approx(np.median(errs))
         assert record.scenes["worst_error_m"][name] == pytest.approx(max(errs))
-    assert record.cost_after <= record.cost_before
+
+
+def test_with_scenes_the_search_stops_only_when_every_scene_is_within(case):
+    """The stop rule: a margin that the nominal executions meet but a scene misses does not
+    stop; one that every scene meets does."""
+    task, settings = case
+    ctx = StageContext(task=task, settings=settings, engine="mujoco", progress=False)
+    names = ["mujoco", "drake"]
+    objective = ExecutionObjective(task, settings, [ctx.engine(n) for n in names],
+                                   scenes=scene_samples(2))
+    objective(_plan()[None])
+    tol = np.array([task.tolerances(n, "mujoco") for n in names])  # (engines, 2)
+    ratio = lambda p, o: max(np.max(p / tol[:, :1]), np.max(o / tol[:, 1:]))  # noqa: E731
+    nominal = ratio(objective.last_position_error_m, objective.last_orientation_error_rad)
+    scenes = ratio(objective.last_scene_position_error_m[:, 0],
+                   objective.last_scene_orientation_error_rad[:, 0])
+    assert scenes > nominal  # the perturbed scenes miss by more: the case to tell apart
+    margin = (nominal + scenes) / 2
+    assert not _target(objective, names, ctx, margin)(0)
+    assert _target(objective, names, ctx, 1.01 * scenes)(0)
+    objective.last_scene_position_error_m = None  # the same margin without scenes: stops
+    assert _target(objective, names, ctx, margin)(0)
 
 
 @pytest.mark.parametrize("value", [-1, 1.5, True])
@@ -118,3 +149,6 @@ def test_robust_scenes_must_be_a_count(tmp_path, value):
         load_settings(path)
     path.write_text("physical:\n  robust_scenes: 3\n")
     assert load_settings(path).physical.robust_scenes == 3
+    path.write_text("physical:\n  robust_scenes: 3\n  robust: false\n")
+    with pytest.raises(ValueError, match="robust_scenes"):
+        load_settings(path)

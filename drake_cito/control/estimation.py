@@ -3,10 +3,10 @@
 Two estimates, both from what the controller observes (``control/base.py``: the arm's
 state exact, the cube's pose in the table's plane noisy):
 
-* ``RestFilter``: until the arm first comes near the cube, the cube lies where it settled,
-  so the mean of its observed x, y and yaw since the start is a better estimate than the
-  latest observation (the noise's standard deviation falls as 1 / sqrt(n) over n
-  simulation steps). From the first approach on, the observations pass as they are.
+* ``RestFilter``: until the arm first comes near the cube (or the cube is seen moving), the
+  cube lies where it settled, so the mean of its observed x, y and yaw since the start is
+  a better estimate than the latest observation (the noise's standard deviation falls as
+  1 / sqrt(n) over n simulation steps). From then on the observations pass as they are.
 * ``TorqueFactorEstimator``: the world applies tau = f (u + C_hat) with an unknown factor
   f (7,) per joint. While the arm is apart from the cube, each control step's end state is
   compared with the planner's prediction from the step's start under the current estimate;
@@ -26,6 +26,9 @@ from drake_cito.perturbation import quat_mul, yaw_quat
 #: The arm is near the cube once the candidates' distance phi is below this [m] (or a robot
 #: geometry touches the cube).
 NEAR_M = 0.01
+#: A cube observed moving faster than this [m/s] is not at rest (its velocity is observed
+#: without noise; a settled cube's is ~1e-5 m/s).
+RESTING_M_S = 1e-3
 #: Prior standard deviation of each torque factor about 1 [-].
 PRIOR_STD = 0.05
 #: Standard deviations of the arm's predicted end state, joint positions [rad] and
@@ -37,36 +40,42 @@ FD_STEP = 1e-4
 _ARM = np.r_[0:7, 14:21]  # the arm's positions and velocities in a canonical state
 
 
-def near(planner, x_observed: np.ndarray) -> bool:
-    """Whether the arm is near the cube in canonical state x_observed (27,), judged on the
+def disturbed(planner, x_observed: np.ndarray) -> bool:
+    """Whether the cube of canonical state x_observed (27,) may no longer be at rest where
+    it settled: it moves faster than RESTING_M_S, or the arm is near it, judged on the
     planner engine (phi < NEAR_M or a robot geometry on the cube)."""
+    if np.linalg.norm(np.asarray(x_observed)[24:27]) > RESTING_M_S:
+        return True
     x = planner.from_canonical(x_observed)
     return planner.observe(x).phi < NEAR_M or planner.robot_touches_cube(x)
 
 
 class RestFilter:
-    """The cube's observed x, y and yaw averaged while the arm has not come near it."""
+    """The cube's observed x, y and yaw averaged while it has not been disturbed."""
 
     def __init__(self):
         self.reset()
 
     def reset(self) -> None:
-        self.active = True  # no approach yet
-        self._sum, self.count = np.zeros(3), 0
+        self.active = True  # not disturbed yet
+        self._sum, self.count = np.zeros(4), 0  # x, y, sin and cos of the yaw
 
-    def update(self, x_observed: np.ndarray, *, is_near: bool) -> np.ndarray:
+    def update(self, x_observed: np.ndarray, *, is_disturbed: bool) -> np.ndarray:
         """The estimate of the canonical state (27,): x_observed with the cube's x, y and
-        yaw replaced by their means so far while the filter is active (a copy)."""
+        yaw (the circular mean) replaced by their means over the observations so far, and
+        its roll and pitch kept, while the filter is active (a copy). The first disturbed
+        observation (``disturbed``) ends the filter for good."""
         x = np.array(x_observed, dtype=float)
-        if self.active and is_near:
+        if self.active and is_disturbed:
             self.active = False
         if not self.active:
             return x
         yaw = rpy_from_matrix(quat_to_matrix(x[7:11]))[2]
-        self._sum += [x[11], x[12], yaw]
+        self._sum += [x[11], x[12], np.sin(yaw), np.cos(yaw)]
         self.count += 1
-        mx, my, myaw = self._sum / self.count
-        x[7:11] = quat_mul(yaw_quat(myaw - yaw), x[7:11])
+        mx, my = self._sum[:2] / self.count
+        # a turn about the world's vertical, applied on the left, changes the yaw alone
+        x[7:11] = quat_mul(yaw_quat(np.arctan2(self._sum[2], self._sum[3]) - yaw), x[7:11])
         x[11], x[12] = mx, my
         return x
 
@@ -94,6 +103,9 @@ class TorqueFactorEstimator:
         self.updates = 0
 
     def _arm_after(self, x_start: np.ndarray, u: np.ndarray, f: np.ndarray) -> np.ndarray:
+        """The arm's positions and velocities (14,) [rad, rad/s] the planner predicts at the
+        end of one control step from canonical state x_start (27,) under u (7,) N m and
+        torque factor f (7,); NaN if the step diverged."""
         e = self.planner
         x = e.final_state(np.asarray(u, dtype=float)[None], steps_per_control=self.spc,
                           x0=e.from_canonical(x_start), data=self.data, torque_factor=f)

@@ -36,7 +36,7 @@ import time
 import numpy as np
 
 from drake_cito.control.base import Controller, control_index
-from drake_cito.control.estimation import RestFilter, TorqueFactorEstimator, near
+from drake_cito.control.estimation import RestFilter, TorqueFactorEstimator, disturbed
 from drake_cito.settings import ENGINES
 from drake_cito.task import TORQUE_LIMITS_NM
 
@@ -109,7 +109,7 @@ class PredictiveSampling(Controller):
         l = control_index(t, self.tc, N)
         t0 = time.perf_counter()
         estimating = self.samples > 0  # (the plan as it is: nothing to estimate for)
-        x = self.filter.update(x_observed, is_near=self.filter.active and near(
+        x = self.filter.update(x_observed, is_disturbed=self.filter.active and disturbed(
             self.planner, x_observed)) if estimating else x_observed
         if l != self._planned:
             # A control step spent wholly apart from the cube (the filter still active
@@ -129,11 +129,15 @@ class PredictiveSampling(Controller):
     def stats(self) -> dict:
         """Each replan's planning time [s] (with the estimates' time since the one
         before), the replans that changed the plan, the torque factor estimated (7,) [-]
-        (None: the planner takes none) and the observations the rest filter averaged."""
+        and the control steps it was estimated from (None and 0: nothing estimated, the
+        planner takes no factor or the plan is only repeated) and the observations the
+        rest filter averaged."""
         est = self.estimator
+        updates = est.updates if est is not None and self.samples else 0
         return {"planning_time_s": list(self.planning_time_s),
                 "improvements": self.improvements,
-                "torque_factor_estimate": None if est is None else [float(v) for v in est.f],
+                "torque_factor_estimate": [float(v) for v in est.f] if updates else None,
+                "torque_factor_updates": updates,
                 "rest_observations": self.filter.count if self.samples else 0}
 
     def cost(self, r: dict) -> float:

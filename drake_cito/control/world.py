@@ -224,6 +224,7 @@ class DrakeWorld(_World):
         return self._simulate(controller, noise, x0, K)
 
     def _final(self, controller) -> np.ndarray:
+        """_simulate's last state (27,) without looking up contacts; NaN if it diverged."""
         x = self._simulate(controller, lambda xc: xc, self.x0, self.K, records=False)["x"][-1]
         return x if np.all(np.isfinite(x)) else np.full(27, np.nan)
 
@@ -290,6 +291,7 @@ def summarize(run: dict, *, task) -> dict:
         out["planning_time_median_s"] = float(np.median(times))
         out["planning_time_max_s"] = float(np.max(times))
     if stats.get("torque_factor_estimate") is not None:
-        # the MPC's estimate of the sample's torque_factor (7,) [-] at the end
+        # the MPC's torque factor (7,) [-] at the end: the sample's, as the planner's arm
+        # sees it (across engines it takes up their difference in the arm's dynamics too)
         out["torque_factor_estimate"] = list(stats["torque_factor_estimate"])
     return out

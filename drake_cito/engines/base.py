@@ -197,6 +197,22 @@ class Engine(ABC):
                          torque_factor=torque_factor)
         return {"p_WO": r["p_WO"], "rpy_WO": r["rpy_WO"]}
 
+    def final_state(self, u: np.ndarray, *, steps_per_control: int,
+                    x0: np.ndarray | None = None, data=None, torque_factor=None) -> np.ndarray:
+        """The engine state (nx,) at the end of ``execute``'s rollout of u (N, 7) [N m]
+        (the same steps; NaN if it diverged); an engine may run it without execute's
+        records. torque_factor as for ``execute``."""
+        if torque_factor is not None:
+            raise ValueError(f"torque_factor: the {self.name} engine's rollouts take none")
+        self.reset()
+        x = self.initial_state() if x0 is None else np.array(x0, dtype=float)
+        for u_l in u:
+            for _ in range(steps_per_control):
+                x = self._no_force_step(x, u_l)
+            if not np.all(np.isfinite(x)):
+                return np.full(len(x), np.nan)
+        return x
+
     def _no_force_step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The state after one step of tau = u + C_hat with the virtual force off; an
         engine may write it out faster (the same numbers as ``step`` with gamma = 0)."""

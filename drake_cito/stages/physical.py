@@ -79,7 +79,8 @@ def _target(objective: ExecutionObjective, names: list[str], ctx: StageContext,
 
 def scene_record(objective: ExecutionObjective, u: np.ndarray, names: list[str],
                  task) -> dict:
-    """The scenes' entry of a StageRecord for plan u (N, 7): count, seed and per engine
+    """The scenes' entry of a StageRecord for plan u (N, 7) (the objective's scenes are
+    ``scene_samples``' first ones: SCENE_SEED): count, seed and per engine
     the share of scenes within the task's tolerances (success as the robustness test
     counts it), the median and worst position error [m] (a diverged run: infinitely
     far)."""
@@ -100,16 +101,16 @@ class SearchStage(Stage):
     of the tolerances (``_target``)."""
 
     def __init__(self, name: str, *, engines, search, reach_weight: float = 0.0,
-                 target_margin: float = 0.0, by_tolerances: bool = False, scenes=()):
+                 target_margin: float = 0.0, by_tolerances: bool = False, scenes: int = 0):
         """by_tolerances: each engine's cost divided by (its position tolerance
         (``_tolerances``) / success_tolerance_m)^2 (``objective.py``); False: the
-        paper's task cost alike in every engine. scenes: perturbation Samples, the
-        perturbed scenes each engine's cost also averages over (``objective.py``)."""
+        paper's task cost alike in every engine. scenes: how many perturbed scenes
+        (``scenes.scene_samples``) each engine's cost also averages over (0: none)."""
         self.name, self._engines, self.search = name, list(engines), search
         self.reach_weight = float(reach_weight)
         self.by_tolerances = by_tolerances
         self.target_margin = float(target_margin)
-        self.scenes = list(scenes)
+        self.scenes = scene_samples(scenes) if scenes else []
 
     def objective(self, ctx: StageContext, pool=None) -> ExecutionObjective:
         """The stage's cost on its engines (``objective.py``)."""
@@ -218,4 +219,4 @@ def robust_stage(settings) -> SearchStage:
     return SearchStage("robust", engines=["solving", *ENGINES],
                        search=settings.physical.robust_search,
                        target_margin=settings.physical.target_margin,
-                       by_tolerances=True, scenes=scene_samples(n) if n else ())
+                       by_tolerances=True, scenes=n)

@@ -66,6 +66,8 @@ def _execute(args):
 
 
 def _final_states(args):
+    """World.final_state of the plans U (S, N, 7) in the worlds of `samples` (built on
+    this worker's first use of each, then kept): (S, len(samples), 27)."""
     name, samples, U = args
     from drake_cito.control.world import make_world
 
@@ -117,8 +119,10 @@ class RolloutPool:
 
     def final_states(self, engine: str, samples: list, U: np.ndarray) -> np.ndarray:
         """``World.final_state`` of each plan in U (S, N, 7) in the perturbed world of each
-        sample, shape (S, len(samples), 27). The samples are split among the workers, each
-        of which builds its worlds once and keeps them."""
+        sample, shape (S, len(samples), 27). The samples are split in contiguous chunks,
+        one job per chunk; a worker builds the world of a sample the first time a job
+        brings it one and keeps it (the executor may give a worker any chunk, so each
+        worker may build every world once)."""
         U = np.asarray(U, dtype=float)
         bounds = np.linspace(0, len(samples), self.workers + 1).astype(int)
         jobs = [(engine, samples[a:b], U) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
