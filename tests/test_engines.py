@@ -292,19 +292,15 @@ def test_steps_are_step_bit_for_bit(engines, name):
     assert np.array_equal(together, np.asarray(one_by_one))
 
 
-def test_mujocos_touch_check_is_the_constraint_solves_flag(engines):
+def test_mujocos_touch_check_is_the_constraint_solves_flag(engines, b7_plan):
     """robot_touches_cube (collision stage only) against robot_cube_contact's flag (a full
     mj_forward) along the beta = 7 MuJoCo plan's execution, which strikes the cube: the same
     answer in every state, and both answers occur."""
-    import json
-    from pathlib import Path
-
     from drake_cito.contact import NoForce
     from drake_cito.rollout import rollout
 
     e = engines["mujoco"]
-    u = np.array(json.loads((Path(__file__).parent / "data" / "vscm_b7_mujoco_u.json")
-                            .read_text())["u"])
+    u = b7_plan
     r = rollout(e, NoForce(), u, steps_per_control=5)
     flags = [e.robot_touches_cube(e.from_canonical(x)) for x in r.x]
     assert flags == [e.robot_cube_contact(e.from_canonical(x))[0] for x in r.x]
@@ -312,15 +308,11 @@ def test_mujocos_touch_check_is_the_constraint_solves_flag(engines):
 
 
 @pytest.mark.parametrize("name", ["mujoco", "drake"])
-def test_final_state_ends_where_execute_does(engines, name):
+def test_final_state_ends_where_execute_does(engines, name, b7_plan):
     """Engine.final_state (Drake: the generic loop; MuJoCo: its own) is execute's end: the
     cube's final position to the bit, for a plan that strikes it."""
-    import json
-    from pathlib import Path
-
     e = engines[name]
-    u = np.array(json.loads((Path(__file__).parent / "data" / "vscm_b7_mujoco_u.json")
-                            .read_text())["u"])
+    u = b7_plan
     ref = e.execute(u, steps_per_control=5)
     xc = e.to_canonical(e.final_state(u, steps_per_control=5))
     np.testing.assert_array_equal(xc[11:14], ref["p_WO"])

@@ -2,9 +2,7 @@
 final_pose against execute's end pose, the vectorised variations against the loop of
 np.interp, and a whole MPC execution against one planned through execute and that loop."""
 
-import json
 import types
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,20 +12,7 @@ from drake_cito.control.open_loop import OpenLoop
 from drake_cito.control.world import make_world
 from drake_cito.engines.base import Engine
 from drake_cito.perturbation import Perturbations, sample_perturbations
-from drake_cito.settings import Settings
-from drake_cito.task import TORQUE_LIMITS_NM, Task
-
-DATA = Path(__file__).parent / "data"
-
-
-def _plan() -> np.ndarray:
-    """The physical method's VSCM beta = 7 plan solved on MuJoCo (tests/data/README.md)."""
-    return np.array(json.loads((DATA / "vscm_b7_mujoco_u.json").read_text())["u"])
-
-
-@pytest.fixture(scope="module")
-def case():
-    return Task(beta=7.0), Settings()
+from drake_cito.task import TORQUE_LIMITS_NM
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +38,7 @@ def _variations_by_loop(mpc: PredictiveSampling, nominal: np.ndarray) -> np.ndar
     return np.clip(nominal + dU, -TORQUE_LIMITS_NM, TORQUE_LIMITS_NM)
 
 
-def test_final_pose_is_the_end_pose_of_execute_bit_for_bit(case, world):
+def test_final_pose_is_the_end_pose_of_execute_bit_for_bit(case, world, b7_plan):
     """From states the plan reaches in a perturbed world (the arm moving, the cube pushed),
     random remaining plans: final_pose's p_WO and rpy_WO equal execute's to the last bit,
     with a fresh MjData and with one a previous rollout left dirty."""
@@ -61,7 +46,7 @@ def test_final_pose_is_the_end_pose_of_execute_bit_for_bit(case, world):
 
     task, settings = case
     e = world.engine  # a perturbed model: the planner's physics is not special here
-    u = _plan()
+    u = b7_plan
     xs = world.execute(OpenLoop(), u)["x"]
     rng = np.random.default_rng(5)
     data = mujoco.MjData(e.model)
@@ -90,13 +75,13 @@ def test_final_pose_of_a_diverging_plan_is_nan_like_execute(engines):
 
 
 @pytest.mark.parametrize("knot_steps", [1, 2, 3, 5])
-def test_variations_are_the_loop_of_np_interp_bit_for_bit(case, knot_steps):
+def test_variations_are_the_loop_of_np_interp_bit_for_bit(case, knot_steps, b7_plan):
     task, settings = case
     a = PredictiveSampling(task=task, settings=settings, knot_steps=knot_steps,
                            noise_fraction=0.3)
     b = PredictiveSampling(task=task, settings=settings, knot_steps=knot_steps,
                            noise_fraction=0.3)
-    u = _plan()
+    u = b7_plan
     a.reset(task=task, settings=settings, plan_u=u)
     b.reset(task=task, settings=settings, plan_u=u)
     clipped = 0
@@ -108,12 +93,12 @@ def test_variations_are_the_loop_of_np_interp_bit_for_bit(case, knot_steps):
     assert clipped > 0  # large offsets: the clipping is part of what is compared
 
 
-def test_mpc_execution_is_the_one_planned_through_execute(case, world):
+def test_mpc_execution_is_the_one_planned_through_execute(case, world, b7_plan):
     """The whole closed loop with the fast paths against the same controller planning
     through Engine.final_pose's generic form (execute, then its end pose) and the np.interp
     loop: the same states to the last bit, and the planner did replace its plan."""
     task, settings = case
-    u = _plan()
+    u = b7_plan
     fast = PredictiveSampling(task=task, settings=settings, seed=3)
     a = world.execute(fast, u)
     slow = PredictiveSampling(task=task, settings=settings, seed=3)
@@ -124,7 +109,7 @@ def test_mpc_execution_is_the_one_planned_through_execute(case, world):
     assert fast.improvements == slow.improvements > 0
 
 
-def test_the_torque_factor_is_estimated_from_the_arm_apart_from_the_cube(case):
+def test_the_torque_factor_is_estimated_from_the_arm_apart_from_the_cube(case, b7_plan):
     """A MuJoCo world whose only perturbation is each joint's torque factor (the planner's
     arm is the world's): after the control steps the plan spends apart from the cube the
     estimate is within 2e-3 of the world's factors, which lie up to 3e-2 from 1."""
@@ -135,7 +120,7 @@ def test_the_torque_factor_is_estimated_from_the_arm_apart_from_the_cube(case):
     world = make_world("mujoco", task=task, settings=settings,
                        sample=Sample(torque_factor=f_true))
     mpc = PredictiveSampling(task=task, settings=settings, seed=0)
-    world.execute(mpc, _plan())
+    world.execute(mpc, b7_plan)
     est = mpc.stats()
     assert est["torque_factor_updates"] >= 2  # the steps before the arm came near the cube
     assert np.max(np.abs(np.array(est["torque_factor_estimate"]) - f_true)) < 2e-3
@@ -193,10 +178,10 @@ def test_a_moving_cube_or_a_near_arm_disturbs_the_rest(case):
     assert disturbed(planner, moving)
 
 
-def test_a_repeat_only_mpc_reports_no_estimate(case, world):
+def test_a_repeat_only_mpc_reports_no_estimate(case, world, b7_plan):
     task, settings = case
     mpc = PredictiveSampling(task=task, settings=settings, samples=0)
-    world.execute(mpc, _plan())
+    world.execute(mpc, b7_plan)
     st = mpc.stats()
     assert st["torque_factor_estimate"] is None and st["torque_factor_updates"] == 0
     assert st["rest_observations"] == 0
@@ -209,7 +194,7 @@ def test_an_engine_without_torque_factors_refuses_one(engines):
                                  torque_factor=np.ones(7))
 
 
-def test_torque_factor_in_the_planner_is_the_worlds(case):
+def test_torque_factor_in_the_planner_is_the_worlds(case, b7_plan):
     """MuJoCo's final_pose and final_state with a torque factor end where the perturbed
     world's open-loop execution ends (the same operations), and without it elsewhere."""
     from drake_cito.perturbation import Sample
@@ -218,7 +203,7 @@ def test_torque_factor_in_the_planner_is_the_worlds(case):
     f = [1.03, 0.97, 1.02, 0.975, 1.01, 0.99, 1.025]
     world = make_world("mujoco", task=task, settings=settings, sample=Sample(torque_factor=f))
     planner = PredictiveSampling(task=task, settings=settings).planner
-    u = _plan()
+    u = b7_plan
     xc = world.execute(OpenLoop(), u)["x"][-1]
     x0 = planner.from_canonical(world.x0)
     end = planner.final_state(u, steps_per_control=5, x0=x0, torque_factor=np.array(f))
@@ -229,14 +214,14 @@ def test_torque_factor_in_the_planner_is_the_worlds(case):
     assert np.linalg.norm(plain["p_WO"] - xc[11:14]) > 1e-3
 
 
-def test_the_robustness_record_holds_the_estimate_of_each_samples_torques(case):
+def test_the_robustness_record_holds_the_estimate_of_each_samples_torques(case, b7_plan):
     """robustness.json's MPC row carries the torque factor the controller estimated; in a
     MuJoCo world with every default perturbation (friction, mass, start too) it is within
     5e-3 of the sample's own factors, which the open-loop row has no estimate of."""
     from drake_cito.robustness import robustness
 
     task, settings = case
-    res = robustness(task=task, settings=settings, plan_u=_plan(),
+    res = robustness(task=task, settings=settings, plan_u=b7_plan,
                      controllers=("open-loop", "mpc"), engines=("mujoco",), samples=2, seed=5)
     for row in res["per_sample"]:
         est = row["mujoco"]["mpc"]["torque_factor_estimate"]

@@ -24,18 +24,6 @@ from drake_cito.settings import Settings
 from drake_cito.task import Task
 from drake_cito.yaml_io import dump_yaml
 
-DATA = Path(__file__).parent / "data"
-
-
-def _plan() -> np.ndarray:
-    """The physical method's VSCM beta = 7 plan solved on MuJoCo (tests/data/README.md)."""
-    return np.array(json.loads((DATA / "vscm_b7_mujoco_u.json").read_text())["u"])
-
-
-@pytest.fixture(scope="module")
-def case():
-    return Task(beta=7.0), Settings()
-
 
 def test_samples_are_seeded_independent_and_within_their_ranges():
     p = Perturbations()
@@ -91,12 +79,12 @@ def test_contact_share_is_the_touched_part_of_the_path():
 
 
 @pytest.mark.parametrize("engine", ["mujoco", "drake"])
-def test_open_loop_world_is_the_execution_of_execute_py(case, engine):
+def test_open_loop_world_is_the_execution_of_execute_py(case, engine, b7_plan):
     """The world executor against the established execution (execute.py), nominal world:
     the same start (execute's settled state of that engine, exactly) and the same physics
     by two code paths."""
     task, settings = case
-    u = _plan()
+    u = b7_plan
     world = make_world(engine, task=task, settings=settings, sample=NOMINAL)
     run = world.execute(OpenLoop(), u)
     x0 = settled_states(task, settings, engines=(engine,))[engine]
@@ -109,11 +97,11 @@ def test_open_loop_world_is_the_execution_of_execute_py(case, engine):
 
 
 @pytest.mark.parametrize("engine", ["mujoco", "drake"])
-def test_repeat_only_planner_is_open_loop_bit_for_bit(case, engine):
+def test_repeat_only_planner_is_open_loop_bit_for_bit(case, engine, b7_plan):
     task, settings = case
     (s,) = sample_perturbations(Perturbations(), samples=1, seed=1)
     world = make_world(engine, task=task, settings=settings, sample=s)
-    u = _plan()
+    u = b7_plan
     a = world.execute(OpenLoop(), u)
     b = world.execute(PredictiveSampling(task=task, settings=settings, samples=0), u)
     assert np.array_equal(a["x"], b["x"]) and np.array_equal(a["touching"], b["touching"])
@@ -131,8 +119,8 @@ def _result_dir(tmp_path, u) -> Path:
     return d
 
 
-def test_robustness_command_writes_json_and_figure(tmp_path, capsys):
-    d = _result_dir(tmp_path, _plan())
+def test_robustness_command_writes_json_and_figure(tmp_path, capsys, b7_plan):
+    d = _result_dir(tmp_path, b7_plan)
     code = main(["robustness", "--result", str(d), "--samples", "2", "--engine", "mujoco",
                  "--scales", "1", "0.5", "--quiet", "--json"])
     out = capsys.readouterr().out.strip().splitlines()
@@ -186,9 +174,9 @@ def _exit_code(argv) -> int:
 
 
 @pytest.mark.parametrize("case_name", sorted(_BAD))
-def test_robustness_rejects_bad_input_with_one_line(tmp_path, capsys, case_name):
+def test_robustness_rejects_bad_input_with_one_line(tmp_path, capsys, case_name, b7_plan):
     args, text, word = _BAD[case_name]
-    d = _result_dir(tmp_path, _plan())
+    d = _result_dir(tmp_path, b7_plan)
     if text is not None:
         (tmp_path / "p.yaml").write_text(text)
         args = [str(tmp_path / "p.yaml") if a == "P" else a for a in args]
@@ -210,13 +198,13 @@ def test_bad_perturbations_and_controllers_in_python():
 
 
 @pytest.mark.parametrize("flag", [[], ["--no-robustness"]])
-def test_solve_runs_a_small_robustness_set_unless_told_not_to(tmp_path, monkeypatch, flag):
+def test_solve_runs_a_small_robustness_set_unless_told_not_to(tmp_path, monkeypatch, flag, b7_plan):
     """cmd_solve's hook on its result (the solve itself replaced by a stored plan)."""
     import drake_cito.robustness
     import drake_cito.run
 
     def fake_run(*, task, settings, engine, output, method):
-        _result_dir(tmp_path, _plan())
+        _result_dir(tmp_path, b7_plan)
         return {"status": "met", "success": True, "solver_status": "target_met",
                 "produced_by": "polish[0]", "cost": 0.0,
                 "discovery": {"solver_status": "converged"}, "failed_stages": [],
@@ -236,7 +224,7 @@ def test_solve_runs_a_small_robustness_set_unless_told_not_to(tmp_path, monkeypa
         assert set(res["summary"]) == {"drake", "mujoco"}
 
 
-def test_mpc_brings_a_perturbed_cube_closer_than_open_loop_in_mujoco(case):
+def test_mpc_brings_a_perturbed_cube_closer_than_open_loop_in_mujoco(case, b7_plan):
     """The issue asks for a sample on which open loop misses and MPC succeeds. Sample 7 of
     seed 7 with the beta = 7 MuJoCo plan (found in a search on 16 samples of that seed,
     README, robustness) is one since the MuJoCo world recomputes the model's derived
@@ -248,7 +236,7 @@ def test_mpc_brings_a_perturbed_cube_closer_than_open_loop_in_mujoco(case):
     task, settings = case
     s = sample_perturbations(Perturbations(), samples=8, seed=7)[7]
     world = make_world("mujoco", task=task, settings=settings, sample=s)
-    u = _plan()
+    u = b7_plan
     a = summarize(world.execute(OpenLoop(), u), task=task)
     mpc = PredictiveSampling(task=task, settings=settings, seed=7)
     b = summarize(world.execute(mpc, u), task=task)

@@ -1,8 +1,6 @@
 """The robust stage's perturbed scenes: the robustness test's worlds, scored open loop."""
 
-import json
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,34 +9,21 @@ from drake_cito.control.open_loop import OpenLoop
 from drake_cito.control.world import make_world, summarize
 from drake_cito.engines import make_engine
 from drake_cito.perturbation import Perturbations, sample_perturbations
-from drake_cito.settings import Settings, load_settings
+from drake_cito.settings import load_settings
 from drake_cito.stages.base import Plan, StageContext
 from drake_cito.stages.objective import ExecutionObjective
 from drake_cito.stages.physical import _target, assess, robust_stage
 from drake_cito.stages.scenes import SCENE_SEED, scene_samples
-from drake_cito.task import Task
-
-DATA = Path(__file__).parent / "data"
-
-
-def _plan() -> np.ndarray:
-    """The physical method's VSCM beta = 7 plan solved on MuJoCo (tests/data/README.md)."""
-    return np.array(json.loads((DATA / "vscm_b7_mujoco_u.json").read_text())["u"])
-
-
-@pytest.fixture(scope="module")
-def case():
-    return Task(beta=7.0), Settings()
 
 
 @pytest.mark.parametrize("engine", ["mujoco", "drake"])
-def test_final_state_is_the_open_loop_execution_bit_for_bit(case, engine):
+def test_final_state_is_the_open_loop_execution_bit_for_bit(case, engine, b7_plan):
     """World.final_state (no records, no noise drawn) ends where execute(OpenLoop()) does,
     to the last bit, in a perturbed world (torque, friction, mass, start all changed)."""
     task, settings = case
     sample = sample_perturbations(Perturbations(), samples=2, seed=3)[1]
     world = make_world(engine, task=task, settings=settings, sample=sample)
-    u = _plan()
+    u = b7_plan
     full = world.execute(OpenLoop(), u)["x"][-1]
     assert np.all(np.isfinite(full))
     assert np.array_equal(world.final_state(u), full)
@@ -56,7 +41,7 @@ def test_scenes_are_drawn_apart_from_the_robustness_tests_seeds():
                    for s in scenes)
 
 
-def test_objective_over_scenes_is_the_mean_of_the_robustness_tests_errors(case):
+def test_objective_over_scenes_is_the_mean_of_the_robustness_tests_errors(case, b7_plan):
     """The ensemble cost, against an independent computation: each scene executed through
     World.execute and summarize (the robustness test's path), its task cost from the final
     error and orientation, averaged with the nominal cost."""
@@ -64,7 +49,7 @@ def test_objective_over_scenes_is_the_mean_of_the_robustness_tests_errors(case):
     names = ["mujoco", "drake"]
     engines = [make_engine(n, task, settings) for n in names]
     scenes = scene_samples(2)
-    u = _plan()
+    u = b7_plan
     U = np.stack([u, 0.98 * u])
     # the robust stage's tolerances: each engine's costs divided by (p_tol / 0.02 m)^2
     tol = [(0.02, 0.05), (0.03, 0.05)]
@@ -90,7 +75,7 @@ def test_objective_over_scenes_is_the_mean_of_the_robustness_tests_errors(case):
     assert not np.allclose(got, nominal(U))
 
 
-def test_the_robust_stage_records_its_plan_in_the_scenes(case):
+def test_the_robust_stage_records_its_plan_in_the_scenes(case, b7_plan):
     """A short robust search on two scenes (the settings' robust_scenes): it moves the plan,
     its cost before is the starts' yardstick (assess) at the plan it was given, and its
     record's success rate and errors are those of the plan it returns, executed open loop
@@ -101,7 +86,7 @@ def test_the_robust_stage_records_its_plan_in_the_scenes(case):
         ph, robust_scenes=2, robust_search=replace(ph.robust_search, iterations=4, samples=8,
                                                    sigma_fraction=0.01)))
     ctx = StageContext(task=task, settings=settings, engine="mujoco", progress=False)
-    start = Plan(u=_plan(), virtual_force=False)
+    start = Plan(u=b7_plan, virtual_force=False)
     try:
         plan, record = robust_stage(settings).run(start, ctx)
         yardstick = assess(start, ctx)["cost"]
@@ -119,7 +104,7 @@ def test_the_robust_stage_records_its_plan_in_the_scenes(case):
         assert record.scenes["worst_error_m"][name] == pytest.approx(max(errs))
 
 
-def test_with_scenes_the_search_stops_only_when_every_scene_is_within(case):
+def test_with_scenes_the_search_stops_only_when_every_scene_is_within(case, b7_plan):
     """The stop rule: a margin that the nominal executions meet but a scene misses does not
     stop; one that every scene meets does."""
     task, settings = case
@@ -127,7 +112,7 @@ def test_with_scenes_the_search_stops_only_when_every_scene_is_within(case):
     names = ["mujoco", "drake"]
     objective = ExecutionObjective(task, settings, [ctx.engine(n) for n in names],
                                    scenes=scene_samples(2))
-    objective(_plan()[None])
+    objective(b7_plan[None])
     tol = np.array([task.tolerances(n, "mujoco") for n in names])  # (engines, 2)
     ratio = lambda p, o: max(np.max(p / tol[:, :1]), np.max(o / tol[:, 1:]))  # noqa: E731
     nominal = ratio(objective.last_position_error_m, objective.last_orientation_error_rad)

@@ -20,7 +20,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_cito.engines.base import quat_to_matrix, rpy_from_matrix
+from drake_cito.engines.base import (
+    ARM_STATE,
+    P_WO,
+    QUAT_WO,
+    V_WO,
+    quat_to_matrix,
+    rpy_from_matrix,
+)
 from drake_cito.perturbation import quat_mul, yaw_quat
 
 #: The arm is near the cube once the candidates' distance phi is below this [m] (or a robot
@@ -37,14 +44,12 @@ POSITION_STD_RAD, VELOCITY_STD_RAD_S = 1e-4, 1e-3
 #: Forward-difference step in f [-].
 FD_STEP = 1e-4
 
-_ARM = np.r_[0:7, 14:21]  # the arm's positions and velocities in a canonical state
-
 
 def disturbed(planner, x_observed: np.ndarray) -> bool:
     """Whether the cube of canonical state x_observed (27,) may no longer be at rest where
     it settled: it moves faster than RESTING_M_S, or the arm is near it, judged on the
     planner engine (phi < NEAR_M or a robot geometry on the cube)."""
-    if np.linalg.norm(np.asarray(x_observed)[24:27]) > RESTING_M_S:
+    if np.linalg.norm(np.asarray(x_observed)[V_WO]) > RESTING_M_S:
         return True
     x = planner.from_canonical(x_observed)
     return planner.observe(x).phi < NEAR_M or planner.robot_touches_cube(x)
@@ -70,13 +75,15 @@ class RestFilter:
             self.active = False
         if not self.active:
             return x
-        yaw = rpy_from_matrix(quat_to_matrix(x[7:11]))[2]
-        self._sum += [x[11], x[12], np.sin(yaw), np.cos(yaw)]
+        yaw = rpy_from_matrix(quat_to_matrix(x[QUAT_WO]))[2]
+        p = x[P_WO]
+        self._sum += [p[0], p[1], np.sin(yaw), np.cos(yaw)]
         self.count += 1
         mx, my = self._sum[:2] / self.count
         # a turn about the world's vertical, applied on the left, changes the yaw alone
-        x[7:11] = quat_mul(yaw_quat(np.arctan2(self._sum[2], self._sum[3]) - yaw), x[7:11])
-        x[11], x[12] = mx, my
+        x[QUAT_WO] = quat_mul(yaw_quat(np.arctan2(self._sum[2], self._sum[3]) - yaw),
+                              x[QUAT_WO])
+        x[P_WO.start], x[P_WO.start + 1] = mx, my
         return x
 
 
@@ -109,7 +116,7 @@ class TorqueFactorEstimator:
         e = self.planner
         x = e.final_state(np.asarray(u, dtype=float)[None], steps_per_control=self.spc,
                           x0=e.from_canonical(x_start), data=self.data, torque_factor=f)
-        return e.to_canonical(x)[_ARM] if np.all(np.isfinite(x)) else np.full(14, np.nan)
+        return e.to_canonical(x)[ARM_STATE] if np.all(np.isfinite(x)) else np.full(14, np.nan)
 
     def update(self, x_start: np.ndarray, u: np.ndarray, x_end: np.ndarray) -> None:
         """One control step: from canonical state x_start (27,) under u (7,) N m the world
@@ -120,7 +127,7 @@ class TorqueFactorEstimator:
             fi = self.f.copy()
             fi[i] += FD_STEP
             J[:, i] = (self._arm_after(x_start, u, fi) - base) / FD_STEP
-        r = np.asarray(x_end, dtype=float)[_ARM] - base
+        r = np.asarray(x_end, dtype=float)[ARM_STATE] - base
         if not (np.all(np.isfinite(J)) and np.all(np.isfinite(r))):
             return
         Jw, rw = J * self._w[:, None], r * self._w

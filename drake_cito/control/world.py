@@ -21,18 +21,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_cito.engines.base import NQ_ROBOT, Engine, object_pose_series
+from drake_cito.engines.base import ARM_STATE, NQ_ROBOT, Engine, object_pose_series
 from drake_cito.perturbation import ObservationNoise, Sample, perturbed_settings, shifted_start
 from drake_cito.settings import ENGINES
 
 WORLDS = ENGINES
-_ARM = [*range(7), *range(14, 21)]
 
 
 def _settled(xc: np.ndarray, q0: np.ndarray) -> np.ndarray:
     """A settled canonical state with the arm back at q0, at rest, and the cube at rest."""
     x = np.array(xc, dtype=float)
-    x[_ARM] = np.concatenate([q0, np.zeros(NQ_ROBOT)])
+    x[ARM_STATE] = np.concatenate([q0, np.zeros(NQ_ROBOT)])
     x[21:27] = 0.0
     return x
 
@@ -63,9 +62,9 @@ class _World:
         plan_u)``, bit for bit, without its per-step records; NaN if it diverged."""
         from drake_cito.control.open_loop import OpenLoop
 
-        controller = OpenLoop()
+        controller = OpenLoop()  # it checks plan_u's shape
         controller.reset(task=self.task, settings=self.settings, plan_u=plan_u)
-        return self._final(controller)
+        return self._final(controller, np.asarray(plan_u, dtype=float))
 
 
 class MujocoWorld(_World):
@@ -90,12 +89,9 @@ class MujocoWorld(_World):
         self.engine = engine
         xc = _settled(engine.to_canonical(engine.initial_state()), task.q0())
         self.x0 = shifted_start(xc, sample)
-        body = np.asarray(m.geom_bodyid, dtype=int)
-        robot = np.isin(body, list(engine._robot_bodies))
-        box = np.zeros(m.ngeom, dtype=bool)
-        box[list(engine._cube_box)] = True
-        # _touch[g1, g2]: a contact of g1, g2 is a robot geometry on the cube's box.
-        self._touch = (robot[:, None] & box[None, :]) | (box[:, None] & robot[None, :])
+        # _touch[g1, g2]: a contact of g1, g2 is a robot geometry on the cube's box (the
+        # engine's own mask, which its robot_touches_cube reads).
+        self._touch = engine._touch_pair
 
     def _run(self, controller, noise, x0, K) -> dict:
         mj, e = self._mj, self.engine
@@ -125,24 +121,15 @@ class MujocoWorld(_World):
             xs[k + 1] = e.to_canonical(x_next)
         return _trajectory(xs, touching, self.h)
 
-    def _final(self, controller) -> np.ndarray:
-        """_run's last state for a controller that ignores what it observes (no noise
-        drawn, no contacts recorded; the warnings of every step are checked at the end)."""
-        mj, e = self._mj, self.engine
-        m, d = e.model, e.data
-        mj.mj_resetData(m, d)
-        x = e.from_canonical(self.x0)
-        d.qpos[:], d.qvel[:] = x[:m.nq], x[m.nq:]
-        factor = np.asarray(self.sample.torque_factor, dtype=float)
-        d.ctrl[7] = 0.0
-        e._clear_warnings(d)
-        for k in range(self.K):
-            mj.mj_step1(m, d)
-            u = controller.control(t=k * self.h, x_observed=None)
-            d.ctrl[:7] = factor * (np.asarray(u, dtype=float) + d.qfrc_bias[:7])
-            mj.mj_step2(m, d)
-        x_next = e._next_state(d)
-        return e.to_canonical(x_next) if np.all(np.isfinite(x_next)) else np.full(27, np.nan)
+    def _final(self, controller, plan_u: np.ndarray) -> np.ndarray:
+        """The engine's final_state of plan_u with the sample's torque factor: _run's
+        physics (MuJoCo's motor gains set to the factor form the product _run does,
+        ``Rollouts._torque_factor``), without the controller, the noise or the records."""
+        e = self.engine
+        x = e.final_state(plan_u, steps_per_control=self.K // plan_u.shape[0],
+                          x0=e.from_canonical(self.x0), data=e.data,
+                          torque_factor=self.sample.torque_factor)
+        return e.to_canonical(x) if np.all(np.isfinite(x)) else np.full(27, np.nan)
 
 
 class DrakeWorld(_World):
@@ -206,13 +193,8 @@ class DrakeWorld(_World):
         touching = np.zeros(K, dtype=bool)
         port = self.plant.get_contact_results_output_port()
         for k in range(1, K + 1):
-            results = port.Eval(pc) if records else None
-            for i in range(results.num_point_pair_contacts() if records else 0):
-                info = results.point_pair_contact_info(i)
-                pair = {int(info.bodyA_index()), int(info.bodyB_index())}
-                if self._cube in pair and pair & self._robot:
-                    touching[k - 1] = True
-                    break
+            if records:
+                touching[k - 1] = self._touching(port.Eval(pc))
             self.sim.AdvanceTo(k * self.h)
             xs[k] = self.plant.GetPositionsAndVelocities(pc)
             if not np.all(np.isfinite(xs[k])):
@@ -220,10 +202,19 @@ class DrakeWorld(_World):
                 break
         return _trajectory(xs, touching, self.h)
 
+    def _touching(self, results) -> bool:
+        """Whether the contact results hold a robot body on the cube."""
+        for i in range(results.num_point_pair_contacts()):
+            info = results.point_pair_contact_info(i)
+            pair = {int(info.bodyA_index()), int(info.bodyB_index())}
+            if self._cube in pair and pair & self._robot:
+                return True
+        return False
+
     def _run(self, controller, noise, x0, K) -> dict:
         return self._simulate(controller, noise, x0, K)
 
-    def _final(self, controller) -> np.ndarray:
+    def _final(self, controller, plan_u: np.ndarray) -> np.ndarray:
         """_simulate's last state (27,) without looking up contacts; NaN if it diverged."""
         x = self._simulate(controller, lambda xc: xc, self.x0, self.K, records=False)["x"][-1]
         return x if np.all(np.isfinite(x)) else np.full(27, np.nan)

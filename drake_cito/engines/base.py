@@ -32,6 +32,8 @@ P_WO = slice(11, 14)         # m
 V_ROBOT = slice(14, 21)      # rad/s
 W_WO = slice(21, 24)         # rad/s, world
 V_WO = slice(24, 27)         # m/s, world
+#: The arm's positions and velocities in a canonical state (14 indices).
+ARM_STATE = np.r_[Q_ROBOT, V_ROBOT]
 
 
 @dataclass

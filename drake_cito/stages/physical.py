@@ -35,13 +35,17 @@ def _tolerances(names: list[str], ctx: StageContext) -> list[tuple[float, float]
     return [ctx.task.tolerances(n, ctx.engine_name) for n in names]
 
 
-def _errors(objective: ExecutionObjective, u: np.ndarray, names: list[str]) -> dict:
-    """Each engine's execution terms of u, and its position and orientation errors."""
-    terms = [objective.terms(u, i) for i in range(len(names))]
-    return {"terms": terms,
-            "position_error_m": {n: t["position_error_m"] for n, t in zip(names, terms)},
-            "orientation_error_rad": {n: t["orientation_error_rad"]
-                                      for n, t in zip(names, terms)}}
+def _evaluate(objective: ExecutionObjective, u: np.ndarray, names: list[str], task) -> dict:
+    """One evaluation of the objective at plan u (N, 7): its cost, each engine's nominal
+    position and orientation errors (by name) and, with scenes, the StageRecord's scenes
+    entry (``scene_record``; else {})."""
+    cost = float(objective(np.asarray(u, dtype=float)[None])[0])
+    return {"cost": cost,
+            "position_error_m": {n: float(v) for n, v in
+                                 zip(names, objective.last_position_error_m[:, 0])},
+            "orientation_error_rad": {n: float(v) for n, v in
+                                      zip(names, objective.last_orientation_error_rad[:, 0])},
+            "scenes": scene_record(objective, names, task) if objective.scenes else {}}
 
 
 def within_tolerances(position_error_m: dict, orientation_error_rad: dict,
@@ -77,14 +81,12 @@ def _target(objective: ExecutionObjective, names: list[str], ctx: StageContext,
     return stop
 
 
-def scene_record(objective: ExecutionObjective, u: np.ndarray, names: list[str],
-                 task) -> dict:
-    """The scenes' entry of a StageRecord for plan u (N, 7) (the objective's scenes are
-    ``scene_samples``' first ones: SCENE_SEED): count, seed and per engine
+def scene_record(objective: ExecutionObjective, names: list[str], task) -> dict:
+    """The scenes' entry of a StageRecord for the plan the objective last evaluated alone
+    (its scenes are ``scene_samples``' first ones: SCENE_SEED): count, seed and per engine
     the share of scenes within the task's tolerances (success as the robustness test
     counts it), the median and worst position error [m] (a diverged run: infinitely
     far)."""
-    objective(np.asarray(u, dtype=float)[None])
     pos = np.nan_to_num(objective.last_scene_position_error_m[:, 0], nan=np.inf)
     ori = np.nan_to_num(objective.last_scene_orientation_error_rad[:, 0], nan=np.inf)
     ok = (pos <= task.success_tolerance_m) & (ori <= task.orientation_tolerance_rad)
@@ -145,14 +147,12 @@ class SearchStage(Stage):
         stop = _target(objective, names, ctx, self.target_margin)
         res = elitist_search(objective, plan.u, TORQUE_LIMITS_NM, settings=self.search,
                              progress=progress, stop=stop)
-        err = _errors(objective, res.u, names)
+        ev = _evaluate(objective, res.u, names, ctx.task)
         record = StageRecord(
             name=self.name, status=res.status, time_s=res.time_s, rollouts=res.rollouts,
             iterations=res.iterations, engines=names, cost_before=res.initial_cost,
-            cost_after=res.cost,
-            position_error_m=err["position_error_m"],
-            orientation_error_rad=err["orientation_error_rad"],
-            scenes=scene_record(objective, res.u, names, ctx.task) if self.scenes else {})
+            cost_after=res.cost, position_error_m=ev["position_error_m"],
+            orientation_error_rad=ev["orientation_error_rad"], scenes=ev["scenes"])
         return Plan(u=res.u, p=None, virtual_force=False), record
 
 
@@ -204,12 +204,8 @@ def assess(plan: Plan, ctx: StageContext) -> dict:
     stage = robust_stage(ctx.settings)
     names = stage.engine_names(ctx)
     objective = stage.objective(ctx, ctx.pool() if stage.scenes else None)
-    cost = float(objective(np.asarray(plan.u, dtype=float)[None])[0])
-    return {"cost": cost,
-            "position_error_m": {n: float(v) for n, v in
-                                 zip(names, objective.last_position_error_m[:, 0])},
-            "orientation_error_rad": {n: float(v) for n, v in
-                                      zip(names, objective.last_orientation_error_rad[:, 0])}}
+    ev = _evaluate(objective, plan.u, names, ctx.task)
+    return {k: ev[k] for k in ("cost", "position_error_m", "orientation_error_rad")}
 
 
 def robust_stage(settings) -> SearchStage:
