@@ -10,11 +10,15 @@ held where the worlds park it (q0, tau = torque_factor * C_hat, u = 0); the worl
 its horizon and the cube's end pose is judged by the robustness test's rule
 (``summarize``: within the task's 0.02 m and 0.05 rad of the goal at t = horizon).
 
-The launch speed is Coulomb's, v = sqrt(2 mu g D) with mu the settings' pair friction of
-cube and table, or (``calibrated``) the speed at which the NOMINAL world's cube stops at
-the goal, found by bisection on the slide distance, per engine: a 10 ms semi-implicit
-Euler step makes a slide at constant deceleration v^2 / (2 a) - v h / 2 long, a few mm
-short. The speed is the same for every sample: a perfect launch for the nominal world.
+The launch speed (``LAUNCHES``) is, with "nominal" (the default), the speed at which the
+NOMINAL world's cube stops at the goal, found by bisection on the slide distance, per
+engine (a 10 ms semi-implicit Euler step makes a slide at constant deceleration
+v^2 / (2 a) - v h / 2 long, a few mm short of Coulomb's); the same for every sample: a
+perfect launch for the nominal world. With "coulomb" it is v = sqrt(2 mu g D), mu the
+settings' pair friction of cube and table. With "sample" it is found the same way in each
+sample's own world, for the slide that ends at the goal along the push from that sample's
+shifted start: what a controller that knew the sample's friction and the cube's position
+exactly could launch at best (an oracle).
 
 The launch is from rest contact: the cube's velocity is set, its contact forces are those
 of a cube at rest. Both engines then let it hop (the friction's moment tips it forward in
@@ -39,6 +43,8 @@ from drake_cito.settings import ENGINES
 
 #: The release distances the script measures by default [m before the goal].
 RELEASES_M = (0.25, 0.179, 0.15, 0.12, 0.08)
+#: The launch speeds (module notes): tuned on the nominal world, Coulomb's, each sample's own.
+LAUNCHES = ("nominal", "coulomb", "sample")
 
 
 def push_direction(task) -> np.ndarray:
@@ -101,20 +107,22 @@ def max_hop_m(run: dict) -> float:
     return float(np.nanmax(z) - z[0])
 
 
-def calibrate_speed(world, task, *, release_m: float, iterations: int = 40,
-                    tolerance_m: float = 1e-5) -> float:
-    """The launch speed [m/s] at which `world`'s cube slides release_m, by bisection on
-    the slide distance in [0.7, 1.4] x Coulomb's speed (stops at tolerance_m)."""
+def calibrate_speed(world, task, *, release_m: float, slide_m: float | None = None,
+                    iterations: int = 40, tolerance_m: float = 1e-5) -> float:
+    """The launch speed [m/s] at which `world`'s cube, launched release_m before the goal,
+    slides slide_m (default release_m), by bisection on the slide distance in
+    [0.7, 1.4] x Coulomb's speed for the settings' friction (stops at tolerance_m)."""
+    target = release_m if slide_m is None else float(slide_m)
     v_c = coulomb_speed(world.settings, release_m)
     lo, hi = 0.7 * v_c, 1.4 * v_c
 
     def excess(v):
         return slide_distance(slide(world, task, release_m=release_m, speed_m_s=v), task) \
-            - release_m
+            - target
 
     if not (excess(lo) < 0 < excess(hi)):
         raise RuntimeError(f"{world.name}: no launch speed in [{lo:.3f}, {hi:.3f}] m/s "
-                           f"brackets a slide of {release_m} m")
+                           f"brackets a slide of {target} m")
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
         e = excess(mid)
@@ -147,13 +155,25 @@ def coulomb_success(task, settings, samples, *, release_m: float) -> dict:
     return {"friction_only": float(np.mean(friction)), "with_pose": float(np.mean(pose))}
 
 
+def sample_speed(world, task, *, release_m: float) -> float:
+    """The "sample" launch [m/s]: the speed at which this world's cube (its own friction
+    and mass), launched from where ``launch_state`` puts it (the sample's shift, and the
+    settling, included), stops at the goal along the push."""
+    x0 = launch_state(world, task, release_m=release_m, speed_m_s=0.0)
+    to_goal = float((task.goal_position_W()[:2] - x0[11:13]) @ push_direction(task))
+    return calibrate_speed(world, task, release_m=release_m, slide_m=to_goal)
+
+
 def ceiling(*, task, settings, samples, engines=ENGINES, releases=RELEASES_M,
-            calibrate: bool = True, say=None) -> dict:
-    """Per release distance and engine: the launch speed used, the nominal world's error
-    at Coulomb's speed, the success rate, median and worst error (``robustness.aggregate``),
-    the median orientation error, the highest hop, how many runs the arm touched the cube
-    in and per sample the error, orientation error, success and hop; and Coulomb's rule
-    on the same samples."""
+            launch: str = "nominal", say=None) -> dict:
+    """Per release distance and engine: the launch speed used (with launch="sample" the
+    samples' median, each sample's in per_sample), the nominal world's error at Coulomb's
+    speed, the success rate, median and worst error (``robustness.aggregate``), the median
+    orientation error, the highest hop, how many runs the arm touched the cube in and per
+    sample the error, orientation error, success and hop; and Coulomb's rule on the same
+    samples. launch: one of LAUNCHES (module notes)."""
+    if launch not in LAUNCHES:
+        raise ValueError(f"launch must be one of {', '.join(LAUNCHES)}, got {launch!r}")
     say = say or (lambda _msg: None)
     releases = [check_release(task, d) for d in releases]
     rows = [{"release_m": d, "coulomb_speed_m_s": coulomb_speed(settings, d),
@@ -164,19 +184,22 @@ def ceiling(*, task, settings, samples, engines=ENGINES, releases=RELEASES_M,
         for row in rows:
             d, v_c = row["release_m"], row["coulomb_speed_m_s"]
             err = slide_distance(slide(nominal, task, release_m=d, speed_m_s=v_c), task) - d
-            v = calibrate_speed(nominal, task, release_m=d) if calibrate else v_c
+            v = calibrate_speed(nominal, task, release_m=d) if launch == "nominal" else v_c
             row[engine] = {"launch_speed_m_s": v, "nominal_slide_error_at_coulomb_speed_m": err,
                            "_runs": []}
             say(f"[release] {engine} D = {d:g} m: at Coulomb's speed {v_c:.4f} m/s the "
-                f"nominal cube stops {err * 1e3:+.1f} mm from the goal along the push; "
-                f"launch speed {v:.4f} m/s")
+                f"nominal cube stops {err * 1e3:+.1f} mm from the goal along the push"
+                + ("; launch speed per sample" if launch == "sample"
+                   else f"; launch speed {v:.4f} m/s"))
         for i, s in enumerate(samples):
             world = make_world(engine, task=task, settings=settings, sample=s)
             for row in rows:
                 e = row[engine]
-                run = slide(world, task, release_m=row["release_m"],
-                            speed_m_s=e["launch_speed_m_s"])
+                v = (sample_speed(world, task, release_m=row["release_m"])
+                     if launch == "sample" else e["launch_speed_m_s"])
+                run = slide(world, task, release_m=row["release_m"], speed_m_s=v)
                 summ = summarize(run, task=task)
+                summ["launch_speed_m_s"] = v
                 summ["max_hop_m"] = max_hop_m(run)
                 summ["arm_touched"] = bool(np.any(run["touching"]))
                 e["_runs"].append(summ)
@@ -188,7 +211,11 @@ def ceiling(*, task, settings, samples, engines=ENGINES, releases=RELEASES_M,
             ori = [r["final_orientation_error_rad"] for r in runs]
             e["per_sample"] = [{k: r[k] for k in ("final_error_m",
                                                   "final_orientation_error_rad", "success",
-                                                  "max_hop_m")} for r in runs]
+                                                  "max_hop_m", "launch_speed_m_s")}
+                               for r in runs]
+            if launch == "sample":
+                e["launch_speed_m_s"] = float(np.median([r["launch_speed_m_s"]
+                                                         for r in runs]))
             e.update(success_rate=agg["success_rate"], median_error_m=agg["median_error_m"],
                      worst_error_m=agg["worst_error_m"],
                      median_orientation_error_rad=float(np.median(ori)),
@@ -197,7 +224,7 @@ def ceiling(*, task, settings, samples, engines=ENGINES, releases=RELEASES_M,
                                                     for r in runs])),
                      max_hop_m=float(np.max([r["max_hop_m"] for r in runs])),
                      arm_touched=int(sum(r["arm_touched"] for r in runs)))
-    return {"engines": list(engines), "samples": len(samples), "calibrated": calibrate,
+    return {"engines": list(engines), "samples": len(samples), "launch": launch,
             "tolerances": {"position_m": task.success_tolerance_m,
                            "orientation_rad": task.orientation_tolerance_rad},
             "rows": rows}
@@ -222,6 +249,6 @@ def table(res: dict) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["GRAVITY_M_S2", "RELEASES_M", "push_direction", "check_release", "coulomb_speed",
-           "launch_state", "slide", "slide_distance", "max_hop_m", "calibrate_speed",
+__all__ = ["GRAVITY_M_S2", "LAUNCHES", "RELEASES_M", "push_direction", "check_release", "coulomb_speed",
+           "launch_state", "slide", "slide_distance", "max_hop_m", "calibrate_speed", "sample_speed",
            "friction_ratio", "coulomb_success", "ceiling", "table"]

@@ -5,7 +5,8 @@ the cube of each perturbed world of the robustness test (the standard perturbati
 `--samples` draws with `--seed`: the same samples as ``drake-cito robustness``), settled
 and then shifted and turned by its sample, is placed D before the goal and launched along
 the push; the arm stays parked at q0. The launch speed is the one that stops the NOMINAL
-world's cube at the goal (bisection per engine; `--coulomb-speed`: sqrt(2 mu g D) instead).
+world's cube at the goal (bisection per engine; `--launch coulomb`: sqrt(2 mu g D) instead;
+`--launch sample`: each sample's own, found in its world: an oracle's launch).
 Prints per D and engine the success rate (0.02 m and 0.05 rad at t = 1 s, the robustness
 test's rule), the share within 0.02 m, the median and worst position error, the median
 orientation error and the highest hop, next to Coulomb's rule alone on the same samples
@@ -14,7 +15,8 @@ friction only and with the sample's shift and yaw. ``drake_cito/release.py`` has
 details.
 
     python scripts/release_ceiling.py [--releases 0.25 0.179 0.15 0.12 0.08]
-        [--samples 32] [--seed 0] [--engine drake|mujoco|both] [--coulomb-speed]
+        [--samples 32] [--seed 0] [--engine drake|mujoco|both]
+        [--launch nominal|coulomb|sample]
         [--beta 7] [--json FILE]
 """
 
@@ -28,7 +30,7 @@ from pathlib import Path
 
 from drake_cito.errors import InputError, checking_input
 from drake_cito.perturbation import Perturbations, sample_perturbations
-from drake_cito.release import RELEASES_M, ceiling, check_release, table
+from drake_cito.release import LAUNCHES, RELEASES_M, ceiling, check_release, table
 from drake_cito.settings import ENGINES
 from drake_cito.settings import load_settings
 from drake_cito.task import load_task
@@ -49,8 +51,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, default=32)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--engine", choices=(*ENGINES, "both"), default="both")
-    p.add_argument("--coulomb-speed", action="store_true",
-                   help="launch at sqrt(2 mu g D) instead of the nominal world's speed")
+    p.add_argument("--launch", choices=LAUNCHES, default="nominal",
+                   help="the launch speed: the nominal world's, sqrt(2 mu g D), or each "
+                        "sample's own (an oracle)")
     p.add_argument("--beta", type=float, default=7.0, help="the arm's q0 parameter")
     p.add_argument("--json", default=None, help="file to write the table to")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -76,11 +79,12 @@ def main(argv=None) -> int:
     engines = ENGINES if args.engine == "both" else (args.engine,)
     say = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     res = ceiling(task=task, settings=settings, samples=samples, engines=engines,
-                  releases=releases, calibrate=not args.coulomb_speed, say=say)
+                  releases=releases, launch=args.launch, say=say)
     res.update(seed=args.seed, beta=args.beta, load_average=list(os.getloadavg()))
     print(table(res))
-    print(f"\nseed {args.seed}, {args.samples} samples, launch speed "
-          f"{'sqrt(2 mu g D)' if args.coulomb_speed else 'calibrated on the nominal world'}; "
+    what = {"nominal": "calibrated on the nominal world", "coulomb": "sqrt(2 mu g D)",
+            "sample": "each sample's own (the column: their median)"}[args.launch]
+    print(f"\nseed {args.seed}, {args.samples} samples, launch speed {what}; "
           f"load average {res['load_average'][0]:.1f} on {os.cpu_count()} cores at the end")
     if args.json:
         from drake_cito.result import write_text

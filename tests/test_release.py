@@ -22,6 +22,8 @@ from drake_cito.release import (
     GRAVITY_M_S2,
     coulomb_speed,
     coulomb_success,
+    push_direction,
+    sample_speed,
     slide,
     slide_distance,
 )
@@ -111,7 +113,7 @@ def test_script_json_on_two_samples(tmp_path):
     r = _script("--samples", "2", "--releases", "0.12", "--json", str(out))
     assert r.returncode == 0, r.stderr
     res = json.loads(out.read_text())
-    assert res["samples"] == 2 and res["seed"] == 0 and res["calibrated"] is True
+    assert res["samples"] == 2 and res["seed"] == 0 and res["launch"] == "nominal"
     assert res["engines"] == ["drake", "mujoco"]
     (row,) = res["rows"]
     assert row["release_m"] == 0.12
@@ -129,7 +131,49 @@ def test_script_json_on_two_samples(tmp_path):
     assert "| 0.12 |" in r.stdout
 
 
+@pytest.mark.parametrize("engine", ["drake", "mujoco"])
+def test_the_sample_launch_stops_that_samples_cube_at_the_goal(engine):
+    """The oracle's launch: in a world with less friction and the cube shifted along and
+    across the push, the speed found in that world stops the cube at the goal along the
+    push, within 2 mm: the slide is not continuous in the speed (the step in which the
+    cube sticks; in Drake, for this sample, 1.6 mm between two speeds 1e-6 m/s apart), so
+    the bisection ends on a jump. The nominal world's launch misses by more than 1.5 cm
+    there, and the sample's speed is slower (less friction, the cube 4 mm nearer)."""
+    from drake_cito.release import calibrate_speed
+
+    s = Settings()
+    sample = Sample(friction_factor=[1.0, 0.85, 0.9], cube_shift_W=[0.004, -0.003])
+    world = make_world(engine, task=TASK, settings=s, sample=sample)
+    u = push_direction(TASK)
+
+    def miss(v):
+        run = slide(world, TASK, release_m=0.15, speed_m_s=v)
+        return float((run["x"][-1, 11:13] - TASK.goal_position_W()[:2]) @ u)
+
+    v = sample_speed(world, TASK, release_m=0.15)
+    assert abs(miss(v)) < 2e-3, miss(v)
+    nominal = make_world(engine, task=TASK, settings=s, sample=NOMINAL)
+    v_nominal = calibrate_speed(nominal, TASK, release_m=0.15)
+    assert miss(v_nominal) > 0.015, miss(v_nominal)
+    assert v < v_nominal - 0.02
+
+
+def test_script_sample_launch_records_each_samples_speed(tmp_path):
+    out = tmp_path / "ceiling.json"
+    r = _script("--samples", "3", "--releases", "0.12", "--engine", "mujoco",
+                "--launch", "sample", "--json", str(out))
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    assert res["launch"] == "sample"
+    got = res["rows"][0]["mujoco"]
+    speeds = [p["launch_speed_m_s"] for p in got["per_sample"]]
+    assert len(set(speeds)) == 3  # each sample its own
+    assert got["launch_speed_m_s"] == pytest.approx(float(np.median(speeds)))
+    assert "each sample's own" in r.stdout
+
+
 @pytest.mark.parametrize("args, word", [
+    (["--launch", "fast"], "launch"),
     (["--releases", "0.3"], "release distance"),
     (["--releases", "-0.1"], "release distance"),
     (["--samples", "0"], "samples"),

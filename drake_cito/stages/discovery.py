@@ -32,14 +32,18 @@ class Discovery(Stage):
         from drake_cito.solve import solve
 
         engine_name = self.engine_name or ctx.engine_name
+        pool = ctx.pool() if engine_name == ctx.engine_name else None
+        if pool is not None:  # the workers start while this process builds its engine
+            pool.start(engine_name)
         engine = ctx.engine(engine_name)
         settings = ctx.settings
         if self.solver is not None:
             settings = dataclasses.replace(settings, solver=dataclasses.replace(
                 settings.solver, solver=self.solver))
-        pool = ctx.pool() if engine_name == ctx.engine_name else None
         self.problem = Problem(ctx.task, settings, engine, progress=self._progress,
                                pool=pool)
+        if pool is not None:  # the solve time is the solver's, not the workers' start
+            pool.wait_started()
         self.solution = sol = solve(self.problem, log_file=self.log_file)
         u, p, _ = self.problem.split(sol.evaluation.x)
         r = sol.evaluation.rollout

@@ -58,6 +58,12 @@ def _engine(name: str):
     return _ENGINES[name]
 
 
+def _build(name: str) -> int:
+    """Builds this worker's engine `name` now; its process id."""
+    _engine(name)
+    return os.getpid()
+
+
 def _execute(args):
     name, U, spc = args
     e = _engine(name)
@@ -108,6 +114,25 @@ class RolloutPool:
         self._pool = ProcessPoolExecutor(
             max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
             initializer=_init, initargs=(task, settings, os.getpid()))
+        self._starting: dict = {}  # engine name: start's builds
+
+    def start(self, engine: str) -> None:
+        """Spawns the workers a sensitivity pass uses beside this process (workers - 1;
+        the executor spawns a process per job while none is idle) and has them build
+        `engine` now, without waiting: the caller builds its own meanwhile. Otherwise
+        the first pass pays for both (about 0.5 s with MuJoCo). ``wait_started`` waits
+        for it. A batch that needs more workers spawns them as before. The executor gives
+        a job to whichever worker is free: a worker may take two builds and leave another
+        to build on its first job, which costs time only."""
+        if engine not in self._starting:
+            self._starting[engine] = [self._pool.submit(_build, engine)
+                                      for _ in range(self.workers - 1)]
+
+    def wait_started(self) -> None:
+        """Waits for ``start``'s builds (none: returns at once)."""
+        for builds in self._starting.values():
+            for f in builds:
+                f.result()
 
     def execute(self, engine: str, U: np.ndarray, *, steps_per_control: int) -> list[dict]:
         """Engine.execute of each plan in U (S, N, 7), in order."""
@@ -150,3 +175,4 @@ class RolloutPool:
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
+        self._starting = {}

@@ -1,0 +1,169 @@
+"""What the MPC could do with a perfect model: an oracle planner in each perturbed world.
+
+The robustness test's MPC (predictive sampling, ``control/mpc.py``) plans on a nominal
+model and estimates what it can (``control/estimation.py``). Here the same controller
+plans on the perturbed MuJoCo world's own engine (its friction, the cube's mass, its
+constants) with the sample's torque factors: from the world's start, the planner's
+rollout of the plan ends where the world's execution ends, bit for bit
+(``tests/test_oracle.py``); later replans start from the observed state, as the MPC's. The
+observations stay as the robustness test makes them (the cube's x, y and yaw noisy; the
+rest filter still averages them), unless --noise 0. Run in the MuJoCo world only: a MuJoCo
+planner is no oracle of the Drake world.
+
+For each of --samples standard perturbed worlds (seed --seed: the robustness test's
+samples) it executes the plan of --result open loop, with the MPC (nominal MuJoCo
+planner, the estimates) and with the oracle MPC, and prints per controller the success
+rate (0.02 m and 0.05 rad at t = 1 s), the median and worst error; --json FILE writes them
+with each sample's rows.
+
+    python scripts/mpc_oracle.py --result DIR [--samples 32] [--seed 0] [--noise 1]
+        [--json FILE] [--quiet]
+"""
+
+import drake_cito  # noqa: F401, I001  (first: it limits BLAS threads before numpy loads)
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from drake_cito.control.mpc import PredictiveSampling
+from drake_cito.control.open_loop import OpenLoop
+from drake_cito.control.world import make_world, summarize
+from drake_cito.errors import InputError, checking_input
+from drake_cito.perturbation import Perturbations, sample_perturbations
+from drake_cito.robustness import aggregate
+
+PROG = "mpc_oracle"
+CONTROLLERS = ("open-loop", "mpc", "oracle-mpc")
+
+
+class OracleSampling(PredictiveSampling):
+    """Predictive sampling whose planner is a MuJoCo world's own engine, its rollouts with
+    that world's torque factors (7,) [-]; no torque factor is estimated (the rest filter
+    stays). Call ``use_world`` before each execution."""
+
+    def use_world(self, world, torque_factor) -> None:
+        import mujoco
+
+        self.planner = world.engine
+        self._data = mujoco.MjData(world.engine.model)
+        self._factor = np.asarray(torque_factor, dtype=float)
+
+    def reset(self, **kwargs) -> None:
+        super().reset(**kwargs)
+        self.estimator = None
+
+    def _replan(self, l: int, x_observed: np.ndarray) -> None:
+        if self.samples == 0:
+            return
+        x0 = self.planner.from_canonical(x_observed)
+
+        def run(U):
+            return self.planner.final_pose(U, steps_per_control=self.spc, x0=x0,
+                                           data=self._data, torque_factor=self._factor)
+
+        nominal = self.plan[l:]
+        best_cost, best = self.cost(run(nominal)), None
+        for U in self.variations(nominal):
+            c = self.cost(run(U))
+            if c < best_cost:
+                best_cost, best = c, U
+        if best is not None:
+            self.plan[l:] = best
+            self.improvements += 1
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit code 2
+        print(f"{PROG}: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog=PROG, description=__doc__.splitlines()[0])
+    p.add_argument("--result", required=True, help="a result directory (its plan)")
+    p.add_argument("--samples", type=int, default=32)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--noise", type=float, default=1.0,
+                   help="the observation noise's scale (1: the test's, 0: none)")
+    p.add_argument("--json", default=None, help="file to write the numbers to")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def oracle_test(*, task, settings, plan_u, samples, seed: int, noise: float, say) -> dict:
+    """Per controller (CONTROLLERS) the robustness test's summary and per-sample rows."""
+    p = Perturbations()
+    p = dataclasses.replace(
+        p, observation_position_noise_m=noise * p.observation_position_noise_m,
+        observation_orientation_noise_rad=noise * p.observation_orientation_noise_rad)
+    draws = sample_perturbations(p, samples=samples, seed=seed)
+    mpc = PredictiveSampling(task=task, settings=settings)
+    oracle = OracleSampling(task=task, settings=settings)
+    rows = {c: [] for c in CONTROLLERS}
+    for i, s in enumerate(draws):
+        world = make_world("mujoco", task=task, settings=settings, sample=s)
+        oracle.use_world(world, s.torque_factor)
+        for name, c in zip(CONTROLLERS, (OpenLoop(), mpc, oracle)):
+            if hasattr(c, "seed"):
+                c.seed = seed * 100_003 + i  # as the robustness test seeds its MPC
+            r = summarize(world.execute(c, plan_u), task=task)
+            rows[name].append(r)
+            say(f"[oracle] sample {i + 1}/{samples} {name}: {r['final_error_m'] * 100:.1f} cm,"
+                f" {r['final_orientation_error_rad']:.3f} rad{' ok' if r['success'] else ''}")
+    out = {}
+    for name in CONTROLLERS:
+        agg = aggregate(rows[name], control_period_s=task.control_period_s)
+        out[name] = {k: agg[k] for k in ("success_rate", "median_error_m", "worst_error_m")}
+        out[name]["per_sample"] = [{k: r[k] for k in ("final_error_m",
+                                                      "final_orientation_error_rad",
+                                                      "success")} for r in rows[name]]
+    return out
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        with checking_input():
+            from drake_cito.result import load_result
+
+            if args.samples < 1:
+                raise ValueError(f"--samples must be >= 1, got {args.samples}")
+            if args.seed < 0:
+                raise ValueError(f"--seed must be >= 0, got {args.seed}")
+            if not (np.isfinite(args.noise) and args.noise >= 0):
+                raise ValueError(f"--noise must be a number >= 0, got {args.noise}")
+            if args.json and (Path(args.json).is_dir()
+                              or not Path(args.json).resolve().parent.is_dir()):
+                raise ValueError(f"--json: {args.json} is a directory or in none")
+            _, arrays, task, settings = load_result(Path(args.result))
+    except InputError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    say = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr,
+                                                                 flush=True))
+    res = oracle_test(task=task, settings=settings, plan_u=arrays["u"],
+                      samples=args.samples, seed=args.seed, noise=args.noise, say=say)
+    print("| controller | success | median error | worst error |\n|---|---|---|---|")
+    for name in CONTROLLERS:
+        r = res[name]
+        print(f"| {name} | {r['success_rate'] * 100:.0f} % | {r['median_error_m'] * 100:.1f} cm "
+              f"| {r['worst_error_m'] * 100:.1f} cm |")
+    print(f"\nMuJoCo world, seed {args.seed}, {args.samples} samples, observation noise x "
+          f"{args.noise:g}")
+    if args.json:
+        from drake_cito.result import write_text
+
+        doc = {"samples": args.samples, "seed": args.seed, "noise": args.noise,
+               "load_average": list(os.getloadavg()), **res}
+        write_text(Path(args.json), json.dumps(doc, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

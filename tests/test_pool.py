@@ -1,0 +1,81 @@
+"""stages/pool.py: the worker pool's start before the first pass."""
+
+import dataclasses
+import os
+
+import numpy as np
+
+from drake_cito.contact.scm import Scm
+from drake_cito.engines import make_engine
+from drake_cito.rollout import linearize_control_steps
+from drake_cito.settings import Settings
+from drake_cito.stages.pool import RolloutPool
+from drake_cito.task import Task
+
+
+def test_start_builds_the_engine_in_a_worker_and_changes_no_result():
+    """start spawns the workers a pass uses beside this process (workers - 1) and builds
+    the engine there (the builds return the workers' pids, not this process's); a pool
+    started so gives the same executions and the same control-step Jacobians to the last
+    bit as one that was not."""
+    task, settings = Task(beta=7.0), Settings()
+    rng = np.random.default_rng(0)
+    U = rng.normal(scale=2.0, size=(2, task.num_control_steps, 7))
+    engine = make_engine("mujoco", task, settings)
+    contact = Scm(stiffness_N=task.stiffness_N, curvature_c=task.curvature_c)
+    m = settings.steps_per_control(task.control_period_s)
+    x = engine.initial_state()
+    states = [x]
+    for u in U[0]:
+        states += list(engine.steps(states[-1], u, lambda ph: contact.gamma(ph, 0.0)[0], m))
+    states = np.array(states)
+    runs, lins = [], []
+    for start in (True, False):
+        pool = RolloutPool(task, settings, 2)
+        try:
+            if start:
+                pool.start("mujoco")
+                pool.start("mujoco")  # a second start of the same engine adds nothing
+                pool.wait_started()
+                (builds,) = pool._starting.values()
+                pids = [f.result() for f in builds]
+                assert len(pids) == 1 and os.getpid() not in pids
+            else:
+                pool.wait_started()  # nothing started: returns at once
+            runs.append(pool.execute("mujoco", U, steps_per_control=m))
+            lins.append(linearize_control_steps(engine, contact, states, U[0],
+                                                steps_per_control=m, pool=pool))
+        finally:
+            pool.close()
+        assert pool._starting == {}
+    for a, b in zip(*runs):
+        assert np.array_equal(a["p_WO"], b["p_WO"]) and np.array_equal(a["phi"], b["phi"])
+    assert np.array_equal(lins[0].A, lins[1].A) and np.array_equal(lins[0].B, lins[1].B)
+
+
+def test_discovery_through_the_started_pool_solves_as_before(monkeypatch):
+    """Discovery starts the pool's worker before it builds its engine and waits for it
+    before the solve: two DDP iterations give the same plan, to the last bit, as with the
+    start left out (the worker then built on the first pass, as before). (The pool's
+    passes are not bit-equal to a serial solve's: MuJoCo's chunks start from a reset
+    engine, about 1e-6 apart here, with or without the start.)"""
+    from drake_cito.stages.base import StageContext
+    from drake_cito.stages.discovery import Discovery
+
+    task = dataclasses.replace(Task(beta=7.0), contact_model="vscm")
+    base = Settings()
+    s = dataclasses.replace(base, workers=2, solver=dataclasses.replace(
+        base.solver, solver="ddp", max_iterations=2))
+    plans, started = [], []
+    for start in (True, False):
+        if not start:
+            monkeypatch.setattr(RolloutPool, "start", lambda self, engine: None)
+        ctx = StageContext(task=task, settings=s, engine="mujoco", progress=False)
+        try:
+            plan, _ = Discovery().run(None, ctx)
+            started.append(dict(ctx._pool._starting))
+        finally:
+            ctx.close()
+        plans.append(plan)
+    assert list(started[0]) == ["mujoco"] and started[1] == {}
+    assert np.array_equal(plans[0].u, plans[1].u) and np.array_equal(plans[0].p, plans[1].p)
