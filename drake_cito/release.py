@@ -110,10 +110,13 @@ def max_hop_m(run: dict) -> float:
 def calibrate_speed(world, task, *, release_m: float, slide_m: float | None = None,
                     iterations: int = 40, tolerance_m: float = 1e-5) -> float:
     """The launch speed [m/s] at which `world`'s cube, launched release_m before the goal,
-    slides slide_m (default release_m), by bisection on the slide distance in
-    [0.7, 1.4] x Coulomb's speed for the settings' friction (stops at tolerance_m)."""
+    slides slide_m (default release_m; > 0), by bisection on the slide distance in
+    [0.7, 1.4] x Coulomb's speed over slide_m for the settings' friction (stops at
+    tolerance_m)."""
     target = release_m if slide_m is None else float(slide_m)
-    v_c = coulomb_speed(world.settings, release_m)
+    if not target > 0:
+        raise ValueError(f"a slide must be longer than 0 m, got {target!r}")
+    v_c = coulomb_speed(world.settings, target)
     lo, hi = 0.7 * v_c, 1.4 * v_c
 
     def excess(v):

@@ -67,6 +67,11 @@ def main(argv=None) -> int:
             task = load_task(beta=args.beta)
             settings = load_settings()
             releases = [check_release(task, d) for d in args.releases]
+            shift = Perturbations().cube_shift_m
+            if args.launch == "sample" and min(releases) <= 2 * shift:
+                raise ValueError(f"--releases: with --launch sample a release distance must "
+                                 f"exceed twice the cube's largest shift ({2 * shift:g} m), "
+                                 f"got {min(releases):g}")
             samples = sample_perturbations(Perturbations(), samples=args.samples,
                                            seed=args.seed)
             if args.json and not Path(args.json).resolve().parent.is_dir():

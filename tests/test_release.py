@@ -172,8 +172,22 @@ def test_script_sample_launch_records_each_samples_speed(tmp_path):
     assert "each sample's own" in r.stdout
 
 
+def test_a_coulomb_launch_is_coulombs_speed_and_an_unknown_launch_is_refused():
+    from drake_cito.release import ceiling
+
+    res = ceiling(task=TASK, settings=Settings(), samples=[NOMINAL], engines=("mujoco",),
+                  releases=(0.12,), launch="coulomb")
+    row = res["rows"][0]
+    assert res["launch"] == "coulomb"
+    assert row["mujoco"]["launch_speed_m_s"] == row["coulomb_speed_m_s"] == coulomb_speed(
+        Settings(), 0.12)
+    with pytest.raises(ValueError, match="launch"):
+        ceiling(task=TASK, settings=Settings(), samples=[NOMINAL], launch="fast")
+
+
 @pytest.mark.parametrize("args, word", [
     (["--launch", "fast"], "launch"),
+    (["--launch", "sample", "--releases", "0.01"], "shift"),
     (["--releases", "0.3"], "release distance"),
     (["--releases", "-0.1"], "release distance"),
     (["--samples", "0"], "samples"),

@@ -64,6 +64,11 @@ def _build(name: str) -> int:
     return os.getpid()
 
 
+def _built(_=None) -> tuple[int, list[str]]:
+    """This worker's process id and the engines it has built (a diagnostic)."""
+    return os.getpid(), sorted(_ENGINES)
+
+
 def _execute(args):
     name, U, spc = args
     e = _engine(name)
