@@ -252,6 +252,7 @@ def table(res: dict) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["GRAVITY_M_S2", "LAUNCHES", "RELEASES_M", "push_direction", "check_release", "coulomb_speed",
-           "launch_state", "slide", "slide_distance", "max_hop_m", "calibrate_speed", "sample_speed",
-           "friction_ratio", "coulomb_success", "ceiling", "table"]
+__all__ = ["GRAVITY_M_S2", "LAUNCHES", "RELEASES_M", "push_direction", "check_release",
+           "coulomb_speed", "launch_state", "slide", "slide_distance", "max_hop_m",
+           "calibrate_speed", "sample_speed", "friction_ratio", "coulomb_success", "ceiling",
+           "table"]

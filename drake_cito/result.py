@@ -85,6 +85,11 @@ def load_result(result_dir: Path) -> tuple[dict, dict, Task, Settings]:
         raise ValueError(f"{d / 'trajectory.npz'} is missing or corrupt: {e}") from None
     task = load_task(d / "task.yaml")
     settings = load_settings(d / "settings.yaml")
+    u = arrays.get("u")
+    if u is None or np.shape(u) != (task.num_control_steps, 7):
+        raise ValueError(f"{d / 'trajectory.npz'} holds no plan of {task.num_control_steps} "
+                         f"control steps x 7 joints ('u': "
+                         f"{'missing' if u is None else np.shape(u)})")
     return info, arrays, task, settings
 
 

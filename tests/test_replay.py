@@ -4,7 +4,9 @@ import json
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from drake_cito.settings import Settings, SolverSettings
@@ -149,6 +151,23 @@ def test_bad_result_directories(solved, tmp_path):
     (old / "result.json").write_text(json.dumps(info))
     code, err = _cli("plot", "--result", str(old))
     assert code == 2 and "task version" in err and "Traceback" not in err
+    # A trajectory without the plan (u) or with another horizon is not a result either:
+    # every command that plays the plan, and the oracle script, say so in one line.
+    for name, keep in (("planless", lambda k: k != "u"), ("short", None)):
+        bad = tmp_path / name
+        shutil.copytree(solved, bad)
+        with np.load(bad / "trajectory.npz") as z:
+            arrays = {k: z[k] for k in z.files if keep is None or keep(k)}
+        if keep is None:
+            arrays["u"] = arrays["u"][:-1]
+        np.savez_compressed(bad / "trajectory.npz", **arrays)
+        code, err = _cli("robustness", "--result", str(bad), "--samples", "1")
+        assert code == 2 and "holds no plan" in err and "Traceback" not in err, err
+    p = subprocess.run([sys.executable, str(Path(__file__).parents[1] / "scripts" /
+                                            "mpc_oracle.py"), "--result",
+                        str(tmp_path / "planless"), "--samples", "1"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 2 and "holds no plan" in p.stderr and "Traceback" not in p.stderr
 
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
