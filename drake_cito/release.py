@@ -111,12 +111,12 @@ def calibrate_speed(world, task, *, release_m: float, slide_m: float | None = No
                     iterations: int = 40, tolerance_m: float = 1e-5) -> float:
     """The launch speed [m/s] at which `world`'s cube, launched release_m before the goal,
     slides slide_m (default release_m; > 0), by bisection on the slide distance in
-    [0.7, 1.4] x Coulomb's speed over slide_m for the settings' friction (stops at
-    tolerance_m)."""
+    [0.7, 1.4] x Coulomb's speed over slide_m for the world's own friction (its sample's
+    factors applied; stops at tolerance_m)."""
     target = release_m if slide_m is None else float(slide_m)
     if not target > 0:
-        raise ValueError(f"a slide must be longer than 0 m, got {target!r}")
-    v_c = coulomb_speed(world.settings, target)
+        raise ValueError(f"slide_m: a slide must be longer than 0 m, got {target:g}")
+    v_c = coulomb_speed(perturbed_settings(world.settings, world.sample), target)
     lo, hi = 0.7 * v_c, 1.4 * v_c
 
     def excess(v):
@@ -125,7 +125,7 @@ def calibrate_speed(world, task, *, release_m: float, slide_m: float | None = No
 
     if not (excess(lo) < 0 < excess(hi)):
         raise RuntimeError(f"{world.name}: no launch speed in [{lo:.3f}, {hi:.3f}] m/s "
-                           f"brackets a slide of {target} m")
+                           f"brackets a slide of {target:g} m")
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
         e = excess(mid)
@@ -167,6 +167,18 @@ def sample_speed(world, task, *, release_m: float) -> float:
     return calibrate_speed(world, task, release_m=release_m, slide_m=to_goal)
 
 
+def check_sample_releases(releases, samples) -> None:
+    """A "sample" launch aims each sample's cube at the goal from its shifted start, which
+    lies up to its shift closer to the goal: refuse a release distance that is not more
+    than twice the largest shift among the samples (ValueError naming releases), so that
+    every sample's slide is at least half the release distance and positive."""
+    shift = max((float(np.max(np.abs(s.cube_shift_W))) for s in samples), default=0.0)
+    if releases and min(releases) <= 2 * shift:
+        raise ValueError(f"releases: with the sample launch a release distance must exceed "
+                         f"twice the samples' largest cube shift ({2 * shift:g} m), got "
+                         f"{min(releases):g}")
+
+
 def ceiling(*, task, settings, samples, engines=ENGINES, releases=RELEASES_M,
             launch: str = "nominal", say=None) -> dict:
     """Per release distance and engine: the launch speed used (with launch="sample" the
@@ -179,6 +191,8 @@ def ceiling(*, task, settings, samples, engines=ENGINES, releases=RELEASES_M,
         raise ValueError(f"launch must be one of {', '.join(LAUNCHES)}, got {launch!r}")
     say = say or (lambda _msg: None)
     releases = [check_release(task, d) for d in releases]
+    if launch == "sample":
+        check_sample_releases(releases, samples)
     rows = [{"release_m": d, "coulomb_speed_m_s": coulomb_speed(settings, d),
              "coulomb": coulomb_success(task, settings, samples, release_m=d)}
             for d in releases]
@@ -254,5 +268,5 @@ def table(res: dict) -> str:
 
 __all__ = ["GRAVITY_M_S2", "LAUNCHES", "RELEASES_M", "push_direction", "check_release",
            "coulomb_speed", "launch_state", "slide", "slide_distance", "max_hop_m",
-           "calibrate_speed", "sample_speed", "friction_ratio", "coulomb_success", "ceiling",
-           "table"]
+           "calibrate_speed", "sample_speed", "check_sample_releases", "friction_ratio",
+           "coulomb_success", "ceiling", "table"]

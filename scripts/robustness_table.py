@@ -11,9 +11,11 @@ import drake_cito  # noqa: F401, I001  (first: it limits BLAS threads before num
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 from drake_cito.perturbation import load_perturbations
+from drake_cito.errors import InputError, checking_input
 from drake_cito.result import load_result, write_text
 from drake_cito.robustness import progress, robustness_of_plans, write_robustness
 
@@ -28,10 +30,15 @@ def main() -> None:
     parser.add_argument("--perturbations", default=None)
     parser.add_argument("--output", default=None, help="directory of the outputs and table")
     args = parser.parse_args()
-    perturbations = load_perturbations(args.perturbations)
+    try:
+        with checking_input():
+            perturbations = load_perturbations(args.perturbations)
+            loaded = [(d, *load_result(Path(d))) for d in args.results]
+    except InputError as e:
+        print(f"robustness_table.py: error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
     groups = {}
-    for d in args.results:
-        info, arrays, task, settings = load_result(Path(d))
+    for d, info, arrays, task, settings in loaded:
         key = (task.beta, task.contact_model)
         groups.setdefault(key, (task, settings, {}))[2][Path(d).name] = (Path(d), arrays["u"])
     lines = ["| plan | world | controller | success | median error | worst error "

@@ -1,6 +1,7 @@
 """stages/pool.py: the worker pool's start before the first pass."""
 
 import dataclasses
+import time
 
 import numpy as np
 
@@ -39,7 +40,11 @@ def test_start_builds_the_engine_in_a_worker_and_changes_no_result():
                 assert pool._starting["mujoco"] is first and len(first) == 1
                 pool.wait_started()
                 (pid,) = [f.result() for f in first]
-                # the one worker, and it holds the engine before any job asked for it
+                assert list(pool._pool._processes) == [pid]  # the one worker
+                # The executor marks a worker idle just after its job's result is set: give
+                # it that moment, or the next submit may spawn a second process.
+                time.sleep(0.2)
+                # the one worker holds the engine before any job asked for it
                 assert pool._pool.submit(_built).result() == (pid, ["mujoco"])
                 assert list(pool._pool._processes) == [pid]
             else:

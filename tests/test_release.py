@@ -179,10 +179,44 @@ def test_a_coulomb_launch_is_coulombs_speed_and_an_unknown_launch_is_refused():
                   releases=(0.12,), launch="coulomb")
     row = res["rows"][0]
     assert res["launch"] == "coulomb"
-    assert row["mujoco"]["launch_speed_m_s"] == row["coulomb_speed_m_s"] == coulomb_speed(
-        Settings(), 0.12)
+    v_c = coulomb_speed(Settings(), 0.12)
+    assert row["mujoco"]["launch_speed_m_s"] == v_c
+    assert [p["launch_speed_m_s"] for p in row["mujoco"]["per_sample"]] == [v_c]
     with pytest.raises(ValueError, match="launch"):
-        ceiling(task=TASK, settings=Settings(), samples=[NOMINAL], launch="fast")
+        ceiling(task=TASK, settings=Settings(), samples=[NOMINAL], releases=(0.12,),
+                engines=(), launch="fast")
+
+
+def test_a_short_sample_slide_is_bracketed_by_the_samples_own_friction():
+    """calibrate_speed brackets the speed around Coulomb's for the slide asked and the
+    world's own friction: a cube shifted 5 mm toward the goal, with 0.8 times the cube's
+    and the table's friction, launched 10.1 mm before the goal, has 5.1 mm to go, and its
+    speed is found (a bracket around Coulomb's speed for the release distance and the
+    nominal friction, 0.22-0.44 m/s, held no such speed) and lies within that bracket
+    around the sample's Coulomb speed; so is one for a friction factor of 0.4 (below the
+    bracket of the nominal friction). A slide of 0 m, and in ``ceiling`` a sample launch
+    from no more than twice the samples' largest shift, are refused."""
+    from drake_cito.perturbation import perturbed_settings
+    from drake_cito.release import calibrate_speed, ceiling
+
+    sample = Sample(cube_shift_W=[0.005, 0.0], friction_factor=[1.0, 0.8, 0.8])
+    world = make_world("mujoco", task=TASK, settings=Settings(), sample=sample)
+    v = sample_speed(world, TASK, release_m=0.0101)
+    v_c = coulomb_speed(perturbed_settings(Settings(), sample), 0.0051)
+    assert 0.7 * v_c < v < 1.4 * v_c and v < 0.7 * coulomb_speed(Settings(), 0.0101)
+    # A wider friction range (factor 0.4, Perturbations(friction_factor_range=0.6)): the
+    # speed lies below 0.7 times Coulomb's at the nominal friction, and is found.
+    slippery = Sample(friction_factor=[1.0, 0.4, 0.4])
+    world = make_world("mujoco", task=TASK, settings=Settings(), sample=slippery)
+    v = calibrate_speed(world, TASK, release_m=0.05)
+    assert v < 0.7 * coulomb_speed(Settings(), 0.05)
+    assert abs(slide_distance(slide(world, TASK, release_m=0.05, speed_m_s=v), TASK)
+               - 0.05) < 1e-4
+    with pytest.raises(ValueError, match="slide_m"):
+        calibrate_speed(world, TASK, release_m=0.05, slide_m=0.0)
+    with pytest.raises(ValueError, match="twice"):
+        ceiling(task=TASK, settings=Settings(), samples=[NOMINAL, sample], engines=(),
+                releases=(0.12, 0.01), launch="sample")
 
 
 @pytest.mark.parametrize("args, word", [

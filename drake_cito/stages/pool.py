@@ -64,7 +64,7 @@ def _build(name: str) -> int:
     return os.getpid()
 
 
-def _built(_=None) -> tuple[int, list[str]]:
+def _built() -> tuple[int, list[str]]:
     """This worker's process id and the engines it has built (a diagnostic)."""
     return os.getpid(), sorted(_ENGINES)
 
