@@ -123,16 +123,22 @@ def calibrate_speed(world, task, *, release_m: float, slide_m: float | None = No
         return slide_distance(slide(world, task, release_m=release_m, speed_m_s=v), task) \
             - target
 
-    if not (excess(lo) < 0 < excess(hi)):
+    e_lo, e_hi = excess(lo), excess(hi)
+    if not (e_lo < 0 < e_hi):
         raise RuntimeError(f"{world.name}: no launch speed in [{lo:.3f}, {hi:.3f}] m/s "
                            f"brackets a slide of {target:g} m")
+    # The slide jumps where the step in which the cube sticks changes, or where it tips:
+    # the bisection closes in on such a jump, so it returns the speed tried whose slide
+    # came closest to slide_m (not the last midpoint, which may lie on either side).
+    best = min((abs(e_lo), lo), (abs(e_hi), hi))
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
         e = excess(mid)
+        best = min(best, (abs(e), mid))
         if abs(e) <= tolerance_m:
-            return mid
+            break
         lo, hi = (mid, hi) if e < 0 else (lo, mid)
-    return 0.5 * (lo + hi)
+    return best[1]
 
 
 def friction_ratio(settings, sample) -> float:
@@ -167,16 +173,20 @@ def sample_speed(world, task, *, release_m: float) -> float:
     return calibrate_speed(world, task, release_m=release_m, slide_m=to_goal)
 
 
-def check_sample_releases(releases, samples) -> None:
+def check_sample_releases(releases, *, max_shift_m: float) -> None:
     """A "sample" launch aims each sample's cube at the goal from its shifted start, which
-    lies up to its shift closer to the goal: refuse a release distance that is not more
-    than twice the largest shift among the samples (ValueError naming releases), so that
-    every sample's slide is at least half the release distance and positive."""
-    shift = max((float(np.max(np.abs(s.cube_shift_W))) for s in samples), default=0.0)
-    if releases and min(releases) <= 2 * shift:
+    lies up to its shift (max_shift_m [m], the length of the largest) closer to the goal:
+    refuse a release distance that is not more than twice that (ValueError naming
+    releases), so that every sample's slide is at least half the release distance."""
+    if releases and min(releases) <= 2 * max_shift_m:
         raise ValueError(f"releases: with the sample launch a release distance must exceed "
-                         f"twice the samples' largest cube shift ({2 * shift:g} m), got "
+                         f"twice the largest cube shift ({2 * max_shift_m:g} m), got "
                          f"{min(releases):g}")
+
+
+def largest_shift_m(samples) -> float:
+    """The length of the largest cube shift among the samples [m]."""
+    return max((float(np.hypot(*s.cube_shift_W)) for s in samples), default=0.0)
 
 
 def ceiling(*, task, settings, samples, engines=ENGINES, releases=RELEASES_M,
@@ -192,7 +202,7 @@ def ceiling(*, task, settings, samples, engines=ENGINES, releases=RELEASES_M,
     say = say or (lambda _msg: None)
     releases = [check_release(task, d) for d in releases]
     if launch == "sample":
-        check_sample_releases(releases, samples)
+        check_sample_releases(releases, max_shift_m=largest_shift_m(samples))
     rows = [{"release_m": d, "coulomb_speed_m_s": coulomb_speed(settings, d),
              "coulomb": coulomb_success(task, settings, samples, release_m=d)}
             for d in releases]
@@ -268,5 +278,6 @@ def table(res: dict) -> str:
 
 __all__ = ["GRAVITY_M_S2", "LAUNCHES", "RELEASES_M", "push_direction", "check_release",
            "coulomb_speed", "launch_state", "slide", "slide_distance", "max_hop_m",
-           "calibrate_speed", "sample_speed", "check_sample_releases", "friction_ratio",
+           "calibrate_speed", "sample_speed", "check_sample_releases", "largest_shift_m",
+           "friction_ratio",
            "coulomb_success", "ceiling", "table"]

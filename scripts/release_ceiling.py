@@ -30,7 +30,14 @@ from pathlib import Path
 
 from drake_cito.errors import InputError, checking_input
 from drake_cito.perturbation import Perturbations, sample_perturbations
-from drake_cito.release import LAUNCHES, RELEASES_M, ceiling, check_release, table
+from drake_cito.release import (
+    LAUNCHES,
+    RELEASES_M,
+    ceiling,
+    check_release,
+    check_sample_releases,
+    table,
+)
 from drake_cito.settings import ENGINES
 from drake_cito.settings import load_settings
 from drake_cito.task import load_task
@@ -67,11 +74,9 @@ def main(argv=None) -> int:
             task = load_task(beta=args.beta)
             settings = load_settings()
             releases = [check_release(task, d) for d in args.releases]
-            shift = Perturbations().cube_shift_m
-            if args.launch == "sample" and min(releases) <= 2 * shift:
-                raise ValueError(f"--releases: with --launch sample a release distance must "
-                                 f"exceed twice the cube's largest shift ({2 * shift:g} m), "
-                                 f"got {min(releases):g}")
+            if args.launch == "sample":  # the range's longest shift bounds every sample's
+                check_sample_releases(releases,
+                                      max_shift_m=2 ** 0.5 * Perturbations().cube_shift_m)
             samples = sample_perturbations(Perturbations(), samples=args.samples,
                                            seed=args.seed)
             if args.json and not Path(args.json).resolve().parent.is_dir():

@@ -190,20 +190,22 @@ def test_a_coulomb_launch_is_coulombs_speed_and_an_unknown_launch_is_refused():
 def test_a_short_sample_slide_is_bracketed_by_the_samples_own_friction():
     """calibrate_speed brackets the speed around Coulomb's for the slide asked and the
     world's own friction: a cube shifted 5 mm toward the goal, with 0.8 times the cube's
-    and the table's friction, launched 10.1 mm before the goal, has 5.1 mm to go, and its
-    speed is found (a bracket around Coulomb's speed for the release distance and the
-    nominal friction, 0.22-0.44 m/s, held no such speed) and lies within that bracket
-    around the sample's Coulomb speed; so is one for a friction factor of 0.4 (below the
-    bracket of the nominal friction). A slide of 0 m, and in ``ceiling`` a sample launch
-    from no more than twice the samples' largest shift, are refused."""
-    from drake_cito.perturbation import perturbed_settings
-    from drake_cito.release import calibrate_speed, ceiling
+    and the table's friction, launched 10.1 mm before the goal, has about 5 mm to go, and
+    the speed found slides it there (a bracket around Coulomb's speed for the release
+    distance, as before the fix, held no such speed); so for a friction factor of 0.4,
+    whose speed lies below a bracket around the nominal friction's (which the previous
+    fix used). A slide of 0 m, and in ``ceiling`` a sample launch from no more than twice
+    the samples' largest shift, are refused."""
+    from drake_cito.release import calibrate_speed, ceiling, launch_state
 
     sample = Sample(cube_shift_W=[0.005, 0.0], friction_factor=[1.0, 0.8, 0.8])
     world = make_world("mujoco", task=TASK, settings=Settings(), sample=sample)
     v = sample_speed(world, TASK, release_m=0.0101)
-    v_c = coulomb_speed(perturbed_settings(Settings(), sample), 0.0051)
-    assert 0.7 * v_c < v < 1.4 * v_c and v < 0.7 * coulomb_speed(Settings(), 0.0101)
+    to_goal = float((TASK.goal_position_W()[:2] - launch_state(
+        world, TASK, release_m=0.0101, speed_m_s=0.0)[11:13]) @ push_direction(TASK))
+    assert abs(slide_distance(slide(world, TASK, release_m=0.0101, speed_m_s=v), TASK)
+               - to_goal) < 1e-4
+    assert v < coulomb_speed(Settings(), 0.0101)  # less friction, a shorter slide
     # A wider friction range (factor 0.4, Perturbations(friction_factor_range=0.6)): the
     # speed lies below 0.7 times Coulomb's at the nominal friction, and is found.
     slippery = Sample(friction_factor=[1.0, 0.4, 0.4])
@@ -253,3 +255,30 @@ def test_a_perfect_release_at_the_braking_limit_stays_below_90_percent():
     for e in ("drake", "mujoco"):
         assert far[e]["success_rate"] < 0.9, e
         assert near[e]["success_rate"] >= 0.9, e
+
+
+def test_calibrate_speed_returns_the_closest_slide_tried_at_a_jump(monkeypatch):
+    """Where the slide jumps across slide_m (the step in which the cube sticks, or a tip),
+    the bisection closes in on the jump: the speed returned is the one tried whose slide
+    came closest (2 mm short here), never the untried midpoint of the last bracket, which
+    may lie on the jump's far side (11.5 mm long)."""
+    from types import SimpleNamespace
+
+    import drake_cito.release as release
+
+    v_c = coulomb_speed(Settings(), 0.15)
+    jump = 1.03 * v_c
+    tried = []
+
+    def fake_slide(world, task, *, release_m, speed_m_s):
+        tried.append(speed_m_s)
+        return {"v": speed_m_s}
+
+    monkeypatch.setattr(release, "slide", fake_slide)
+    # the slide grows with the speed and jumps from 2 mm short to 11.5 mm long at `jump`
+    monkeypatch.setattr(release, "slide_distance", lambda run, task: 0.15 + (
+        0.0115 if run["v"] >= jump else -0.002 + 0.05 * (run["v"] - jump) / v_c))
+    world = SimpleNamespace(name="fake", settings=Settings(), sample=NOMINAL)
+    v = release.calibrate_speed(world, TASK, release_m=0.15, iterations=30)
+    assert v in tried and v < jump
+    assert jump - v < 1e-6 * v_c  # and it is the closest to the jump from below
