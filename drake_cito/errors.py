@@ -36,6 +36,20 @@ def checking_input():
         raise InputError(str(e)) from e
 
 
+@contextmanager
+def script_input(prog: str):
+    """``checking_input`` for a script's main: bad input is one line on stderr,
+    "prog: error: ...", and exit 2 (SystemExit), as the CLI does it."""
+    import sys
+
+    try:
+        with checking_input():
+            yield
+    except InputError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
 def log_path() -> Path:
     """Where an internal error's traceback goes: $XDG_STATE_HOME/drake-cito/error.log
     (~/.local/state/drake-cito/error.log when XDG_STATE_HOME is unset)."""

@@ -184,11 +184,6 @@ def check_sample_releases(releases, *, max_shift_m: float) -> None:
                          f"{min(releases):g}")
 
 
-def largest_shift_m(samples) -> float:
-    """The length of the largest cube shift among the samples [m]."""
-    return max((float(np.hypot(*s.cube_shift_W)) for s in samples), default=0.0)
-
-
 def ceiling(*, task, settings, samples, engines=ENGINES, releases=RELEASES_M,
             launch: str = "nominal", say=None) -> dict:
     """Per release distance and engine: the launch speed used (with launch="sample" the
@@ -202,7 +197,8 @@ def ceiling(*, task, settings, samples, engines=ENGINES, releases=RELEASES_M,
     say = say or (lambda _msg: None)
     releases = [check_release(task, d) for d in releases]
     if launch == "sample":
-        check_sample_releases(releases, max_shift_m=largest_shift_m(samples))
+        check_sample_releases(releases, max_shift_m=max(
+            (float(np.hypot(*s.cube_shift_W)) for s in samples), default=0.0))
     rows = [{"release_m": d, "coulomb_speed_m_s": coulomb_speed(settings, d),
              "coulomb": coulomb_success(task, settings, samples, release_m=d)}
             for d in releases]
@@ -278,6 +274,5 @@ def table(res: dict) -> str:
 
 __all__ = ["GRAVITY_M_S2", "LAUNCHES", "RELEASES_M", "push_direction", "check_release",
            "coulomb_speed", "launch_state", "slide", "slide_distance", "max_hop_m",
-           "calibrate_speed", "sample_speed", "check_sample_releases", "largest_shift_m",
-           "friction_ratio",
+           "calibrate_speed", "sample_speed", "check_sample_releases", "friction_ratio",
            "coulomb_success", "ceiling", "table"]

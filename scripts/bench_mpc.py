@@ -15,15 +15,14 @@ import drake_cito  # noqa: F401, I001  (first: it limits BLAS threads before num
 import argparse
 import json
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from drake_cito.control.mpc import PredictiveSampling
 from drake_cito.control.world import make_world
+from drake_cito.errors import script_input
 from drake_cito.perturbation import Perturbations, sample_perturbations
-from drake_cito.errors import InputError, checking_input
 from drake_cito.result import load_result, write_text
 
 
@@ -49,12 +48,8 @@ def main() -> None:
                         choices=("mujoco", "drake"))
     parser.add_argument("--json", default=None, help="file to write the numbers to")
     args = parser.parse_args()
-    try:
-        with checking_input():
-            _, arrays, task, settings = load_result(Path(args.result))
-    except InputError as e:
-        print(f"bench_mpc.py: error: {e}", file=sys.stderr)
-        raise SystemExit(2) from None
+    with script_input("bench_mpc.py"):
+        _, arrays, task, settings = load_result(Path(args.result))
     out = {f"{p}_planner": bench(task, settings, arrays["u"], p, args.samples)
            for p in args.planners}
     out["load_average"] = list(os.getloadavg())

@@ -34,7 +34,7 @@ import numpy as np
 from drake_cito.control.mpc import PredictiveSampling
 from drake_cito.control.open_loop import OpenLoop
 from drake_cito.control.world import make_world, summarize
-from drake_cito.errors import InputError, checking_input
+from drake_cito.errors import script_input
 from drake_cito.perturbation import Perturbations, sample_perturbations
 from drake_cito.robustness import aggregate
 
@@ -128,23 +128,19 @@ def oracle_test(*, task, settings, plan_u, samples, seed: int, noise: float, say
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
-    try:
-        with checking_input():
-            from drake_cito.result import load_result
+    with script_input(PROG):
+        from drake_cito.result import load_result
 
-            if args.samples < 1:
-                raise ValueError(f"--samples must be >= 1, got {args.samples}")
-            if args.seed < 0:
-                raise ValueError(f"--seed must be >= 0, got {args.seed}")
-            if not (np.isfinite(args.noise) and args.noise >= 0):
-                raise ValueError(f"--noise must be a number >= 0, got {args.noise}")
-            if args.json and (Path(args.json).is_dir()
-                              or not Path(args.json).resolve().parent.is_dir()):
-                raise ValueError(f"--json: {args.json} is a directory or in none")
-            _, arrays, task, settings = load_result(Path(args.result))
-    except InputError as e:
-        print(f"{PROG}: error: {e}", file=sys.stderr)
-        return 2
+        if args.samples < 1:
+            raise ValueError(f"--samples must be >= 1, got {args.samples}")
+        if args.seed < 0:
+            raise ValueError(f"--seed must be >= 0, got {args.seed}")
+        if not (np.isfinite(args.noise) and args.noise >= 0):
+            raise ValueError(f"--noise must be a number >= 0, got {args.noise}")
+        if args.json and (Path(args.json).is_dir()
+                          or not Path(args.json).resolve().parent.is_dir()):
+            raise ValueError(f"--json: {args.json} is a directory or in none")
+        _, arrays, task, settings = load_result(Path(args.result))
     say = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr,
                                                                  flush=True))
     res = oracle_test(task=task, settings=settings, plan_u=arrays["u"],

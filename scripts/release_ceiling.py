@@ -28,7 +28,7 @@ import os
 import sys
 from pathlib import Path
 
-from drake_cito.errors import InputError, checking_input
+from drake_cito.errors import script_input
 from drake_cito.perturbation import Perturbations, sample_perturbations
 from drake_cito.release import (
     LAUNCHES,
@@ -69,23 +69,19 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
-    try:
-        with checking_input():
-            task = load_task(beta=args.beta)
-            settings = load_settings()
-            releases = [check_release(task, d) for d in args.releases]
-            if args.launch == "sample":  # the range's longest shift bounds every sample's
-                check_sample_releases(releases,
-                                      max_shift_m=2 ** 0.5 * Perturbations().cube_shift_m)
-            samples = sample_perturbations(Perturbations(), samples=args.samples,
-                                           seed=args.seed)
-            if args.json and not Path(args.json).resolve().parent.is_dir():
-                raise ValueError(f"--json: no directory {Path(args.json).parent}")
-            if args.json and Path(args.json).is_dir():
-                raise ValueError(f"--json: {args.json} is a directory, not a file")
-    except InputError as e:
-        print(f"{PROG}: error: {e}", file=sys.stderr)
-        return 2
+    with script_input(PROG):
+        task = load_task(beta=args.beta)
+        settings = load_settings()
+        releases = [check_release(task, d) for d in args.releases]
+        if args.launch == "sample":  # the range's longest shift bounds every sample's
+            check_sample_releases(releases,
+                                  max_shift_m=2 ** 0.5 * Perturbations().cube_shift_m)
+        samples = sample_perturbations(Perturbations(), samples=args.samples,
+                                       seed=args.seed)
+        if args.json and not Path(args.json).resolve().parent.is_dir():
+            raise ValueError(f"--json: no directory {Path(args.json).parent}")
+        if args.json and Path(args.json).is_dir():
+            raise ValueError(f"--json: {args.json} is a directory, not a file")
     engines = ENGINES if args.engine == "both" else (args.engine,)
     say = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     res = ceiling(task=task, settings=settings, samples=samples, engines=engines,

@@ -11,11 +11,10 @@ import drake_cito  # noqa: F401, I001  (first: it limits BLAS threads before num
 
 import argparse
 import os
-import sys
 from pathlib import Path
 
+from drake_cito.errors import script_input
 from drake_cito.perturbation import load_perturbations
-from drake_cito.errors import InputError, checking_input
 from drake_cito.result import load_result, write_text
 from drake_cito.robustness import progress, robustness_of_plans, write_robustness
 
@@ -30,13 +29,9 @@ def main() -> None:
     parser.add_argument("--perturbations", default=None)
     parser.add_argument("--output", default=None, help="directory of the outputs and table")
     args = parser.parse_args()
-    try:
-        with checking_input():
-            perturbations = load_perturbations(args.perturbations)
-            loaded = [(d, *load_result(Path(d))) for d in args.results]
-    except InputError as e:
-        print(f"robustness_table.py: error: {e}", file=sys.stderr)
-        raise SystemExit(2) from None
+    with script_input("robustness_table.py"):
+        perturbations = load_perturbations(args.perturbations)
+        loaded = [(d, *load_result(Path(d))) for d in args.results]
     groups = {}
     for d, info, arrays, task, settings in loaded:
         key = (task.beta, task.contact_model)
