@@ -13,23 +13,28 @@ import argparse
 import os
 from pathlib import Path
 
-from drake_cito.errors import script_input
+from drake_cito.errors import InputError, script_input
 from drake_cito.perturbation import load_perturbations
 from drake_cito.result import load_result, write_text
+from drake_cito.control import CONTROLLERS
+from drake_cito.control.world import WORLDS
 from drake_cito.robustness import progress, robustness_of_plans, write_robustness
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--results", nargs="+", required=True)
-    parser.add_argument("--controller", nargs="+", default=["open-loop", "mpc"])
-    parser.add_argument("--engine", nargs="+", default=["drake", "mujoco"])
+    parser.add_argument("--controller", nargs="+", default=["open-loop", "mpc"],
+                        choices=CONTROLLERS)
+    parser.add_argument("--engine", nargs="+", default=["drake", "mujoco"], choices=WORLDS)
     parser.add_argument("--samples", type=int, default=32)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--perturbations", default=None)
     parser.add_argument("--output", default=None, help="directory of the outputs and table")
     args = parser.parse_args()
     with script_input("robustness_table.py"):
+        if args.samples < 1:
+            raise InputError(f"--samples must be >= 1, got {args.samples}")
         perturbations = load_perturbations(args.perturbations)
         loaded = [(d, *load_result(Path(d))) for d in args.results]
     groups = {}

@@ -69,3 +69,20 @@ def test_bad_input_still_exits_2_without_a_log(tmp_path, monkeypatch, capsys):
     assert main(["task", "--task", str(f)]) == 2
     assert "goal_offset_m" in capsys.readouterr().err
     assert not (tmp_path / "drake-cito" / "error.log").exists()
+
+
+@pytest.mark.parametrize("script, flag", [("robustness_table.py", "--results"),
+                                          ("bench_mpc.py", "--result")])
+def test_developer_scripts_refuse_zero_samples(tmp_path, script, flag):
+    """The robustness table's and the MPC bench's --samples 0: one line naming it, exit 2,
+    before any result is read (a traceback from the worlds' sampling before)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / script
+    r = subprocess.run([sys.executable, str(path), flag, str(tmp_path), "--samples", "0"],
+                       capture_output=True, text=True, timeout=300)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "--samples" in lines[0], r.stderr
+    assert r.stdout == ""
