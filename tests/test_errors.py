@@ -1,6 +1,9 @@
 """Bad input against internal errors at the command line (exit 2 against exit 1 and a log)."""
 
 import dataclasses
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -71,18 +74,34 @@ def test_bad_input_still_exits_2_without_a_log(tmp_path, monkeypatch, capsys):
     assert not (tmp_path / "drake-cito" / "error.log").exists()
 
 
-@pytest.mark.parametrize("script, flag", [("robustness_table.py", "--results"),
-                                          ("bench_mpc.py", "--result")])
-def test_developer_scripts_refuse_zero_samples(tmp_path, script, flag):
-    """The robustness table's and the MPC bench's --samples 0: one line naming it, exit 2,
-    before any result is read (a traceback from the worlds' sampling before)."""
-    import subprocess
-    import sys
-    from pathlib import Path
 
+def _zero_torque_result(out):
+    """A complete result directory of the default task with the zero-torque plan."""
+    from drake_cito.result import RESULT_KEYS, write_result
+    from drake_cito.settings import Settings
+    from drake_cito.task import Task
+
+    task = Task()
+    summary = {k: 0 for k in RESULT_KEYS if k != "engine"}
+    summary.update(contact_model=task.contact_model, beta=task.beta)
+    write_result(out, task=task, settings=Settings(), engine="mujoco", summary=summary,
+                 arrays={"u": np.zeros((task.num_control_steps, 7))})
+    return out
+
+
+@pytest.mark.parametrize("script, flag, args, word", [
+    ("robustness_table.py", "--results", ["--samples", "0"], "--samples"),
+    ("robustness_table.py", "--results", ["--seed", "-1"], "--seed"),
+    ("bench_mpc.py", "--result", ["--samples", "0"], "--samples"),
+])
+def test_developer_scripts_refuse_bad_sampling(tmp_path, script, flag, args, word):
+    """The robustness table's and the MPC bench's sampling arguments, on a complete
+    result: one line naming the argument, exit 2, and nothing run (each was a traceback
+    from the worlds' sampling before)."""
     path = Path(__file__).resolve().parents[1] / "scripts" / script
-    r = subprocess.run([sys.executable, str(path), flag, str(tmp_path), "--samples", "0"],
+    res = _zero_torque_result(tmp_path / "res")
+    r = subprocess.run([sys.executable, str(path), flag, str(res), *args],
                        capture_output=True, text=True, timeout=300)
     lines = r.stderr.strip().splitlines()
-    assert r.returncode == 2 and len(lines) == 1 and "--samples" in lines[0], r.stderr
+    assert r.returncode == 2 and len(lines) == 1 and word in lines[0], r.stderr
     assert r.stdout == ""
