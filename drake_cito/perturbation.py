@@ -103,12 +103,18 @@ class Sample:
 NOMINAL = Sample()
 
 
+def check_sampling(samples: int, seed: int, *, prefix: str = "") -> None:
+    """A draw's size and seed: samples an integer >= 1, seed an integer >= 0; a ValueError
+    names the bad one as prefix + its name (the command line's "--")."""
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise ValueError(f"{prefix}samples must be an integer >= 1, got {samples!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"{prefix}seed must be an integer >= 0, got {seed!r}")
+
+
 def sample_perturbations(p: Perturbations, *, samples: int, seed: int) -> list[Sample]:
     """`samples` independent draws from `p` with numpy's default_rng(seed)."""
-    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
-        raise ValueError(f"samples must be an integer >= 1, got {samples!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    check_sampling(samples, seed)
     validate_perturbations(p)
     rng = np.random.default_rng(seed)
     out = []

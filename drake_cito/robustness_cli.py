@@ -38,18 +38,15 @@ def robustness_scale(text: str) -> float:
 def robustness_command(args) -> int:
     """`drake-cito robustness`: runs the test on a result, writes robustness.json, .md and
     .png, prints the table (and with --json the summary line last)."""
-    from drake_cito.errors import InputError, checking_input
-    from drake_cito.perturbation import load_perturbations
+    from drake_cito.errors import checking_input
+    from drake_cito.perturbation import check_sampling, load_perturbations
     from drake_cito.result import load_result
     from drake_cito.robustness import progress, robustness, table, write_robustness
 
-    with checking_input():  # the ranges and the result: bad input, one line, exit 2
+    with checking_input():  # the ranges, the draw and the result: bad input, one line, exit 2
         perturbations = load_perturbations(args.perturbations)
         info, arrays, task, settings = load_result(Path(args.result))
-    if args.samples < 1:
-        raise InputError(f"--samples must be >= 1, got {args.samples}")
-    if args.seed < 0:
-        raise InputError(f"--seed must be >= 0, got {args.seed}")
+        check_sampling(args.samples, args.seed, prefix="--")
     out = Path(args.output or args.result)
     out.mkdir(parents=True, exist_ok=True)
     engines = ENGINES if args.engine == "both" else (args.engine,)

@@ -21,8 +21,8 @@ import numpy as np
 
 from drake_cito.control.mpc import PredictiveSampling
 from drake_cito.control.world import make_world
-from drake_cito.errors import InputError, script_input
-from drake_cito.perturbation import Perturbations, sample_perturbations
+from drake_cito.errors import script_input
+from drake_cito.perturbation import Perturbations, check_sampling, sample_perturbations
 from drake_cito.result import load_result, write_text
 
 
@@ -49,8 +49,7 @@ def main() -> None:
     parser.add_argument("--json", default=None, help="file to write the numbers to")
     args = parser.parse_args()
     with script_input("bench_mpc.py"):
-        if args.samples < 1:
-            raise InputError(f"--samples must be >= 1, got {args.samples}")
+        check_sampling(args.samples, 0, prefix="--")  # the bench's seed is 0
         _, arrays, task, settings = load_result(Path(args.result))
     out = {f"{p}_planner": bench(task, settings, arrays["u"], p, args.samples)
            for p in args.planners}

@@ -35,7 +35,7 @@ from drake_cito.control.mpc import PredictiveSampling
 from drake_cito.control.open_loop import OpenLoop
 from drake_cito.control.world import make_world, summarize
 from drake_cito.errors import script_input
-from drake_cito.perturbation import Perturbations, sample_perturbations
+from drake_cito.perturbation import Perturbations, check_sampling, sample_perturbations
 from drake_cito.robustness import aggregate
 
 PROG = "mpc_oracle"
@@ -131,10 +131,7 @@ def main(argv=None) -> int:
     with script_input(PROG):
         from drake_cito.result import load_result
 
-        if args.samples < 1:
-            raise ValueError(f"--samples must be >= 1, got {args.samples}")
-        if args.seed < 0:
-            raise ValueError(f"--seed must be >= 0, got {args.seed}")
+        check_sampling(args.samples, args.seed, prefix="--")
         if not (np.isfinite(args.noise) and args.noise >= 0):
             raise ValueError(f"--noise must be a number >= 0, got {args.noise}")
         if args.json and (Path(args.json).is_dir()

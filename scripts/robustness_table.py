@@ -15,8 +15,8 @@ from pathlib import Path
 
 from drake_cito.control import CONTROLLERS
 from drake_cito.control.world import WORLDS
-from drake_cito.errors import InputError, script_input
-from drake_cito.perturbation import load_perturbations
+from drake_cito.errors import script_input
+from drake_cito.perturbation import check_sampling, load_perturbations
 from drake_cito.result import load_result, write_text
 from drake_cito.robustness import progress, robustness_of_plans, write_robustness
 
@@ -33,10 +33,7 @@ def main() -> None:
     parser.add_argument("--output", default=None, help="directory of the outputs and table")
     args = parser.parse_args()
     with script_input("robustness_table.py"):
-        if args.samples < 1:
-            raise InputError(f"--samples must be >= 1, got {args.samples}")
-        if args.seed < 0:
-            raise InputError(f"--seed must be >= 0, got {args.seed}")
+        check_sampling(args.samples, args.seed, prefix="--")
         perturbations = load_perturbations(args.perturbations)
         loaded = [(d, *load_result(Path(d))) for d in args.results]
     groups = {}
