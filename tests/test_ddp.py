@@ -114,6 +114,19 @@ def test_regularization_schedule():
     assert mu == ddp.MU_MIN
 
 
+def test_short_steps_keep_mu_within_its_largest_value():
+    """Accepted short steps raise mu by one factor each, but never beyond MU_MAX: only a
+    failure at MU_MAX (no step accepted) takes it beyond and ends the solve as stalled.
+    (Before, runs of short steps took mu to 1e12-1e14 at the end of MuJoCo SCM beta = 5
+    and 6, the solver crawling with steps the regularization made negligible.)"""
+    mu, factor = ddp.MU_MAX / ddp.MU_FACTOR, 1.0
+    for _ in range(3):
+        mu, factor = ddp._after_step(mu, factor, ddp.STEP_SIZES[-1])
+        assert mu == ddp.MU_MAX and factor == 1.0
+    mu, factor = ddp._increase(mu, factor)
+    assert mu > ddp.MU_MAX
+
+
 def test_ddp_reaches_the_exact_optimum_of_a_box_constrained_lq_problem():
     prob, data = _lq_problem()
     w_star, c_star = _exact(data)

@@ -16,7 +16,8 @@ plain rollouts over step sizes 1, 10^-1/2, ..., 10^-3, accepting the first whose
 is at least ARMIJO times the predicted one. The regularization mu (added to Q_ww)
 follows the paper's schedule (section II-F: a growing factor on failure, a shrinking
 one on success), lowered after a full step; an accepted step of SHORT_STEP or less
-raises it by one factor, not compounded (the model was not trusted to its full step).
+raises it by one factor, not compounded (the model was not trusted to its full step), up
+to MU_MAX; only a failure takes it beyond MU_MAX, which ends the solve as stalled.
 Controls are used as the caller scales them: give bounds of order one so that mu means
 the same for every control.
 """
@@ -313,7 +314,7 @@ def _after_step(mu: float, factor: float, alpha: float) -> tuple[float, float]:
     """An accepted step of size alpha. A full step: the model held, lower mu (the
     factor shrinks while full steps follow each other, Tassa's schedule). A step of
     SHORT_STEP or less: the model was not trusted to its full step, so mu rises by
-    one MU_FACTOR; an intermediate one keeps mu. Either resets the factor: only
+    one MU_FACTOR, to MU_MAX at most; an intermediate one keeps mu. Either resets the factor: only
     consecutive failures compound it. (Raising mu on a short step as a failure does,
     compounding, took mu from 100 to ~1e11 on Drake VSCM beta 6: gradient steps too
     small to progress, which the stopping rule took for convergence. Not raising it
@@ -321,6 +322,6 @@ def _after_step(mu: float, factor: float, alpha: float) -> tuple[float, float]:
     if alpha == STEP_SIZES[0]:
         factor = min(factor / MU_FACTOR, 1.0 / MU_FACTOR)
         return (mu * factor if mu * factor > MU_MIN else MU_MIN), factor
-    if alpha <= SHORT_STEP:
-        return max(MU_MIN, mu * MU_FACTOR), 1.0
+    if alpha <= SHORT_STEP:  # at most MU_MAX: only failures take mu beyond it (stalled)
+        return min(MU_MAX, max(MU_MIN, mu * MU_FACTOR)), 1.0
     return mu, 1.0
