@@ -34,8 +34,8 @@ import numpy as np
 STEP_SIZES = tuple(10 ** (-i / 2) for i in range(7))
 #: Accept a step when (actual decrease) / (predicted decrease) exceeds this.
 ARMIJO = 1e-4
-#: An accepted step this short (or shorter) raises mu by one MU_FACTOR, not compounded;
-#: the convergence test spans WINDOW accepted iterations.
+#: An accepted step this short (or shorter) raises mu by one MU_FACTOR, not compounded,
+#: to MU_MAX at most; the convergence test spans WINDOW accepted iterations.
 SHORT_STEP, WINDOW = 0.1, 5
 #: The regularization mu added to Q_ww (in the caller's scaled controls): factor,
 #: smallest, largest, start. The start matters on the paper's program: from mu = 1e-3 or
@@ -100,8 +100,8 @@ class DdpResult:
     """The outcome: the last accepted trajectory and how the iterations ended.
 
     status: "converged" (WINDOW accepted iterations together gained less than the
-    tolerance, or the unregularized model predicts less), "stalled" (no step decreased
-    the cost at the largest regularization),
+    tolerance, or the unregularized model predicts less), "stalled" (failures without a
+    step that decreased the cost took the regularization beyond MU_MAX),
     "iteration_limit", "time_limit", "interrupted" or "numerical_error" (the start
     diverged). history: (rollouts so far, elapsed s, cost) per accepted iterate.
     """
