@@ -114,17 +114,46 @@ def test_regularization_schedule():
     assert mu == ddp.MU_MIN
 
 
-def test_short_steps_keep_mu_within_its_largest_value():
-    """Accepted short steps raise mu by one factor each, but never beyond MU_MAX: only a
-    failure at MU_MAX (no step accepted) takes it beyond and ends the solve as stalled.
-    (Before, runs of short steps took mu to 1e12-1e14 at the end of MuJoCo SCM beta = 5
-    and 6, the solver crawling with steps the regularization made negligible.)"""
+def test_mu_stays_within_its_largest_value():
+    """Accepted short steps raise mu by one factor each, and compounding failures by
+    more, but neither beyond MU_MAX. (Before, runs of short steps took mu to 1e12-1e14
+    at the end of MuJoCo SCM beta = 5 and 6, the solver crawling with steps the
+    regularization made negligible.)"""
     mu, factor = ddp.MU_MAX / ddp.MU_FACTOR, 1.0
     for _ in range(3):
         mu, factor = ddp._after_step(mu, factor, ddp.STEP_SIZES[-1])
         assert mu == ddp.MU_MAX and factor == 1.0
-    mu, factor = ddp._increase(mu, factor)
-    assert mu > ddp.MU_MAX
+    mu, factor = ddp._increase(ddp.MU_MAX / ddp.MU_FACTOR, ddp.MU_FACTOR)  # x 100
+    assert mu == ddp.MU_MAX
+
+
+def test_a_solve_that_never_descends_stalls_after_trying_the_largest_mu():
+    """A linearisation that points the wrong way (the cost is sum w^2, at its minimum
+    w = 0, but the model's gradient is 1): no step is ever accepted, mu rises, compounding,
+    and the solve ends as stalled once a step at MU_MAX has failed too, at the start."""
+    N, n, nw = 5, 2, 2
+
+    def forward(policy):
+        xs, W = np.zeros((N + 1, n)), np.zeros((N, nw))
+        for l in range(N):
+            W[l] = policy(l, xs[l])
+        return ddp.Trajectory(xs=xs, w=W, cost=float(np.sum(W ** 2)))
+
+    def linearize(traj):
+        return ddp.Linearization(
+            A=np.repeat(np.eye(n)[None], N, 0), B=np.zeros((N, n, nw)),
+            cy=np.zeros((N, n)), cw=np.ones((N, nw)), cyy=np.zeros((N, n, n)),
+            cyw=np.zeros((N, n, nw)), cww=np.repeat(np.eye(nw)[None], N, 0),
+            cx=np.zeros(n), cxx=np.zeros((n, n)))
+
+    prob = ddp.DdpProblem(forward=forward, linearize=linearize,
+                          difference=lambda x, r: x - r, lo=-np.ones(nw), hi=np.ones(nw))
+    res = ddp.solve(prob, np.zeros((N, nw)), max_iterations=100, cost_tolerance=1e-9)
+    assert res.status == "stalled"
+    tried = [mu for (_, mu, _, _, _) in res.log]
+    assert max(tried) == ddp.MU_MAX and tried[-1] == ddp.MU_MAX
+    assert all(a < b for a, b in zip(tried, tried[1:]))  # every iteration a failure
+    assert res.derivative_passes == 1 and res.trajectory.cost == 0.0
 
 
 def test_ddp_reaches_the_exact_optimum_of_a_box_constrained_lq_problem():

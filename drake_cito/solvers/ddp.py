@@ -16,8 +16,8 @@ plain rollouts over step sizes 1, 10^-1/2, ..., 10^-3, accepting the first whose
 is at least ARMIJO times the predicted one. The regularization mu (added to Q_ww)
 follows the paper's schedule (section II-F: a growing factor on failure, a shrinking
 one on success), lowered after a full step; an accepted step of SHORT_STEP or less
-raises it by one factor, not compounded (the model was not trusted to its full step), up
-to MU_MAX; only a failure takes it beyond MU_MAX, which ends the solve as stalled.
+raises it by one factor, not compounded (the model was not trusted to its full step).
+mu never exceeds MU_MAX; a failure at MU_MAX ends the solve as stalled.
 Controls are used as the caller scales them: give bounds of order one so that mu means
 the same for every control.
 """
@@ -100,8 +100,8 @@ class DdpResult:
     """The outcome: the last accepted trajectory and how the iterations ended.
 
     status: "converged" (WINDOW accepted iterations together gained less than the
-    tolerance, or the unregularized model predicts less), "stalled" (failures without a
-    step that decreased the cost took the regularization beyond MU_MAX),
+    tolerance, or the unregularized model predicts less), "stalled" (no step decreased
+    the cost at the largest regularization, MU_MAX),
     "iteration_limit", "time_limit", "interrupted" or "numerical_error" (the start
     diverged). history: (rollouts so far, elapsed s, cost) per accepted iterate.
     """
@@ -254,10 +254,10 @@ def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
             bp = backward_pass(lin, traj.w, lo, hi, mu, k)
             if bp is None:  # not positive definite: more regularization, same point
                 out.log.append((out.iterations, mu, 0.0, traj.cost, float("nan")))
-                mu, factor = _increase(mu, factor)
-                if mu > MU_MAX:
+                if mu >= MU_MAX:  # a failure at the largest regularization
                     out.status = "stalled"
                     break
+                mu, factor = _increase(mu, factor)
                 continue
             k, K, dV1, dV2 = bp
             scale = cost_tolerance * max(abs(traj.cost), 1.0)
@@ -282,10 +282,10 @@ def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
             out.log.append((out.iterations, mu, alpha if accepted is not None else 0.0,
                             (accepted or traj).cost, -(dV1 + dV2)))
             if accepted is None:
-                mu, factor = _increase(mu, factor)
-                if mu > MU_MAX:
+                if mu >= MU_MAX:  # a failure at the largest regularization
                     out.status = "stalled"
                     break
+                mu, factor = _increase(mu, factor)
                 continue
             traj, lin = accepted, None
             out.trajectory = traj
@@ -305,9 +305,10 @@ def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
 
 def _increase(mu: float, factor: float) -> tuple[float, float]:
     """A failure (Q_ww + mu I not positive definite, or no step size accepted): the
-    factor grows while failures follow each other (Tassa's delta)."""
+    factor grows while failures follow each other (Tassa's delta); mu stops at MU_MAX,
+    where the next failure ends the solve as stalled."""
     factor = max(MU_FACTOR, factor * MU_FACTOR)
-    return max(MU_MIN, mu * factor), factor
+    return min(MU_MAX, max(MU_MIN, mu * factor)), factor
 
 
 def _after_step(mu: float, factor: float, alpha: float) -> tuple[float, float]:
@@ -322,6 +323,6 @@ def _after_step(mu: float, factor: float, alpha: float) -> tuple[float, float]:
     if alpha == STEP_SIZES[0]:
         factor = min(factor / MU_FACTOR, 1.0 / MU_FACTOR)
         return (mu * factor if mu * factor > MU_MIN else MU_MIN), factor
-    if alpha <= SHORT_STEP:  # at most MU_MAX: only failures take mu beyond it (stalled)
+    if alpha <= SHORT_STEP:
         return min(MU_MAX, max(MU_MIN, mu * MU_FACTOR)), 1.0
     return mu, 1.0
