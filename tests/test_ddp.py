@@ -156,6 +156,35 @@ def test_a_solve_that_never_descends_stalls_after_trying_the_largest_mu():
     assert res.derivative_passes == 1 and res.trajectory.cost == 0.0
 
 
+def test_a_solve_whose_q_ww_is_never_positive_definite_stalls_after_the_largest_mu():
+    """The other failure: Q_ww + mu I not positive definite at every mu up to MU_MAX
+    (cww = -2 MU_MAX I). mu rises as after rejected steps, 1e10 is tried, and the solve
+    stalls without a rollout beyond the start's."""
+    N, n, nw = 5, 2, 2
+
+    def forward(policy):
+        xs, W = np.zeros((N + 1, n)), np.zeros((N, nw))
+        for l in range(N):
+            W[l] = policy(l, xs[l])
+        return ddp.Trajectory(xs=xs, w=W, cost=float(np.sum(W ** 2)))
+
+    def linearize(traj):
+        return ddp.Linearization(
+            A=np.repeat(np.eye(n)[None], N, 0), B=np.zeros((N, n, nw)),
+            cy=np.zeros((N, n)), cw=np.ones((N, nw)), cyy=np.zeros((N, n, n)),
+            cyw=np.zeros((N, n, nw)),
+            cww=np.repeat(-2 * ddp.MU_MAX * np.eye(nw)[None], N, 0),
+            cx=np.zeros(n), cxx=np.zeros((n, n)))
+
+    prob = ddp.DdpProblem(forward=forward, linearize=linearize,
+                          difference=lambda x, r: x - r, lo=-np.ones(nw), hi=np.ones(nw))
+    res = ddp.solve(prob, np.zeros((N, nw)), max_iterations=100, cost_tolerance=1e-9)
+    assert res.status == "stalled"
+    assert [mu for (_, mu, _, _, _) in res.log] == [
+        ddp.MU_START * f for f in (1, 10, 1e3, 1e6, 1e8)]
+    assert res.rollouts == 1
+
+
 def test_ddp_reaches_the_exact_optimum_of_a_box_constrained_lq_problem():
     prob, data = _lq_problem()
     w_star, c_star = _exact(data)

@@ -100,8 +100,8 @@ class DdpResult:
     """The outcome: the last accepted trajectory and how the iterations ended.
 
     status: "converged" (WINDOW accepted iterations together gained less than the
-    tolerance, or the unregularized model predicts less), "stalled" (no step decreased
-    the cost at the largest regularization, MU_MAX),
+    tolerance, or the unregularized model predicts less), "stalled" (a failure at
+    MU_MAX: no step size accepted, or Q_ww + MU_MAX I not positive definite),
     "iteration_limit", "time_limit", "interrupted" or "numerical_error" (the start
     diverged). history: (rollouts so far, elapsed s, cost) per accepted iterate.
     """
@@ -315,11 +315,12 @@ def _after_step(mu: float, factor: float, alpha: float) -> tuple[float, float]:
     """An accepted step of size alpha. A full step: the model held, lower mu (the
     factor shrinks while full steps follow each other, Tassa's schedule). A step of
     SHORT_STEP or less: the model was not trusted to its full step, so mu rises by
-    one MU_FACTOR, to MU_MAX at most; an intermediate one keeps mu. Either resets the factor: only
-    consecutive failures compound it. (Raising mu on a short step as a failure does,
-    compounding, took mu from 100 to ~1e11 on Drake VSCM beta 6: gradient steps too
-    small to progress, which the stopping rule took for convergence. Not raising it
-    at all left MuJoCo VSCM beta 6 at 0.053 against 0.016 with the compounding rise.)"""
+    one MU_FACTOR, to MU_MAX at most; an intermediate one keeps mu. Either resets the
+    factor: only consecutive failures compound it. (Raising mu on a short step as a
+    failure does, compounding, took mu from 100 to ~1e11 on Drake VSCM beta 6: gradient
+    steps too small to progress, which the stopping rule took for convergence. Not
+    raising it at all left MuJoCo VSCM beta 6 at 0.053 against 0.016 with the
+    compounding rise.)"""
     if alpha == STEP_SIZES[0]:
         factor = min(factor / MU_FACTOR, 1.0 / MU_FACTOR)
         return (mu * factor if mu * factor > MU_MIN else MU_MIN), factor
