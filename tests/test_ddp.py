@@ -127,10 +127,10 @@ def test_mu_stays_within_its_largest_value():
     assert mu == ddp.MU_MAX
 
 
-def test_a_solve_that_never_descends_stalls_after_trying_the_largest_mu():
-    """A linearisation that points the wrong way (the cost is sum w^2, at its minimum
-    w = 0, but the model's gradient is 1): no step is ever accepted, mu rises, compounding,
-    and the solve ends as stalled once a step at MU_MAX has failed too, at the start."""
+def _solve_that_fails(cww: float):
+    """DDP from w = 0 on a problem whose cost is sum w^2 (its minimum is the start) but
+    whose linearisation claims a gradient of 1 and a control Hessian of cww I: no step
+    can lower the cost, and with cww very negative no Q_ww + mu I is positive definite."""
     N, n, nw = 5, 2, 2
 
     def forward(policy):
@@ -143,12 +143,19 @@ def test_a_solve_that_never_descends_stalls_after_trying_the_largest_mu():
         return ddp.Linearization(
             A=np.repeat(np.eye(n)[None], N, 0), B=np.zeros((N, n, nw)),
             cy=np.zeros((N, n)), cw=np.ones((N, nw)), cyy=np.zeros((N, n, n)),
-            cyw=np.zeros((N, n, nw)), cww=np.repeat(np.eye(nw)[None], N, 0),
+            cyw=np.zeros((N, n, nw)), cww=np.repeat(cww * np.eye(nw)[None], N, 0),
             cx=np.zeros(n), cxx=np.zeros((n, n)))
 
     prob = ddp.DdpProblem(forward=forward, linearize=linearize,
                           difference=lambda x, r: x - r, lo=-np.ones(nw), hi=np.ones(nw))
-    res = ddp.solve(prob, np.zeros((N, nw)), max_iterations=100, cost_tolerance=1e-9)
+    return ddp.solve(prob, np.zeros((N, nw)), max_iterations=100, cost_tolerance=1e-9)
+
+
+def test_a_solve_that_never_descends_stalls_after_trying_the_largest_mu():
+    """A linearisation that points the wrong way (the cost is sum w^2, at its minimum
+    w = 0, but the model's gradient is 1): no step is ever accepted, mu rises, compounding,
+    and the solve ends as stalled once a step at MU_MAX has failed too, at the start."""
+    res = _solve_that_fails(cww=1.0)
     assert res.status == "stalled"
     tried = [mu for (_, mu, _, _, _) in res.log]
     assert max(tried) == ddp.MU_MAX and tried[-1] == ddp.MU_MAX
@@ -160,25 +167,7 @@ def test_a_solve_whose_q_ww_is_never_positive_definite_stalls_after_the_largest_
     """The other failure: Q_ww + mu I not positive definite at every mu up to MU_MAX
     (cww = -2 MU_MAX I). mu rises as after rejected steps, 1e10 is tried, and the solve
     stalls without a rollout beyond the start's."""
-    N, n, nw = 5, 2, 2
-
-    def forward(policy):
-        xs, W = np.zeros((N + 1, n)), np.zeros((N, nw))
-        for l in range(N):
-            W[l] = policy(l, xs[l])
-        return ddp.Trajectory(xs=xs, w=W, cost=float(np.sum(W ** 2)))
-
-    def linearize(traj):
-        return ddp.Linearization(
-            A=np.repeat(np.eye(n)[None], N, 0), B=np.zeros((N, n, nw)),
-            cy=np.zeros((N, n)), cw=np.ones((N, nw)), cyy=np.zeros((N, n, n)),
-            cyw=np.zeros((N, n, nw)),
-            cww=np.repeat(-2 * ddp.MU_MAX * np.eye(nw)[None], N, 0),
-            cx=np.zeros(n), cxx=np.zeros((n, n)))
-
-    prob = ddp.DdpProblem(forward=forward, linearize=linearize,
-                          difference=lambda x, r: x - r, lo=-np.ones(nw), hi=np.ones(nw))
-    res = ddp.solve(prob, np.zeros((N, nw)), max_iterations=100, cost_tolerance=1e-9)
+    res = _solve_that_fails(cww=-2 * ddp.MU_MAX)
     assert res.status == "stalled"
     assert [mu for (_, mu, _, _, _) in res.log] == [
         ddp.MU_START * f for f in (1, 10, 1e3, 1e6, 1e8)]
