@@ -45,6 +45,16 @@ def write_text(path: Path, text: str) -> None:
     atomic_write(path, lambda f: f.write(text.encode()))
 
 
+def check_output_file(path, *, name: str) -> None:
+    """A file a command will write: a ValueError naming `name` (its flag) if the path is
+    a directory or its folder does not exist, before any work is done."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{name}: {path} is a directory, not a file")
+    if not path.resolve().parent.is_dir():
+        raise ValueError(f"{name}: no directory {path.parent}")
+
+
 def write_result(out_dir: Path, *, task: Task, settings: Settings, engine: str,
                  summary: dict, arrays: dict) -> None:
     """Writes the files of one result; result.json last, so it marks a complete result."""

@@ -129,14 +129,13 @@ def oracle_test(*, task, settings, plan_u, samples, seed: int, noise: float, say
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     with script_input(PROG):
-        from drake_cito.result import load_result
+        from drake_cito.result import check_output_file, load_result
 
         check_sampling(args.samples, args.seed, prefix="--")
         if not (np.isfinite(args.noise) and args.noise >= 0):
             raise ValueError(f"--noise must be a number >= 0, got {args.noise}")
-        if args.json and (Path(args.json).is_dir()
-                          or not Path(args.json).resolve().parent.is_dir()):
-            raise ValueError(f"--json: {args.json} is a directory or in none")
+        if args.json:
+            check_output_file(args.json, name="--json")
         _, arrays, task, settings = load_result(Path(args.result))
     say = (lambda _m: None) if args.quiet else (lambda m: print(m, file=sys.stderr,
                                                                  flush=True))

@@ -38,6 +38,7 @@ from drake_cito.release import (
     check_sample_releases,
     table,
 )
+from drake_cito.result import check_output_file, write_text
 from drake_cito.settings import ENGINES
 from drake_cito.settings import load_settings
 from drake_cito.task import load_task
@@ -78,10 +79,8 @@ def main(argv=None) -> int:
                                   max_shift_m=2 ** 0.5 * Perturbations().cube_shift_m)
         samples = sample_perturbations(Perturbations(), samples=args.samples,
                                        seed=args.seed)
-        if args.json and not Path(args.json).resolve().parent.is_dir():
-            raise ValueError(f"--json: no directory {Path(args.json).parent}")
-        if args.json and Path(args.json).is_dir():
-            raise ValueError(f"--json: {args.json} is a directory, not a file")
+        if args.json:
+            check_output_file(args.json, name="--json")
     engines = ENGINES if args.engine == "both" else (args.engine,)
     say = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     res = ceiling(task=task, settings=settings, samples=samples, engines=engines,
@@ -93,8 +92,6 @@ def main(argv=None) -> int:
     print(f"\nseed {args.seed}, {args.samples} samples, launch speed {what}; "
           f"load average {res['load_average'][0]:.1f} on {os.cpu_count()} cores at the end")
     if args.json:
-        from drake_cito.result import write_text
-
         write_text(Path(args.json), json.dumps(res, indent=1) + "\n")
     return 0
 

@@ -74,7 +74,6 @@ def test_bad_input_still_exits_2_without_a_log(tmp_path, monkeypatch, capsys):
     assert not (tmp_path / "drake-cito" / "error.log").exists()
 
 
-
 def _zero_torque_result(out):
     """A complete result directory of the default task with the zero-torque plan."""
     from drake_cito.result import RESULT_KEYS, write_result

@@ -252,37 +252,22 @@ def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
                 out.derivative_passes += 1
             out.iterations += 1
             bp = backward_pass(lin, traj.w, lo, hi, mu, k)
+            accepted = None
             if bp is None:  # not positive definite: more regularization, same point
                 out.log.append((out.iterations, mu, 0.0, traj.cost, float("nan")))
-                if mu >= MU_MAX:  # a failure at the largest regularization
-                    out.status = "stalled"
+            else:
+                k, K, dV1, dV2 = bp
+                scale = cost_tolerance * max(abs(traj.cost), 1.0)
+                if mu <= MU_MIN and -(dV1 + dV2) < scale:  # the unregularized model: no gain
+                    out.log.append((out.iterations, mu, 0.0, traj.cost, -(dV1 + dV2)))
+                    out.status = "converged"
                     break
-                mu, factor = _increase(mu, factor)
-                continue
-            k, K, dV1, dV2 = bp
-            scale = cost_tolerance * max(abs(traj.cost), 1.0)
-            if mu <= MU_MIN and -(dV1 + dV2) < scale:  # the unregularized model: no gain
-                out.log.append((out.iterations, mu, 0.0, traj.cost, -(dV1 + dV2)))
-                out.status = "converged"
-                break
-            accepted = None
-            for alpha in STEP_SIZES:
-                w_ref, xs_ref = traj.w, traj.xs
-
-                def policy(l, x, _a=alpha):
-                    return np.clip(w_ref[l] + _a * k[l] + K[l] @ problem.difference(
-                        x, xs_ref[l]), lo, hi)
-
-                cand = forward(policy)
-                predicted = -(alpha * dV1 + alpha ** 2 * dV2)
-                if np.isfinite(cand.cost) and cand.cost < traj.cost and (
-                        predicted <= 0 or (traj.cost - cand.cost) > ARMIJO * predicted):
-                    accepted = cand
-                    break
-            out.log.append((out.iterations, mu, alpha if accepted is not None else 0.0,
-                            (accepted or traj).cost, -(dV1 + dV2)))
-            if accepted is None:
-                if mu >= MU_MAX:  # a failure at the largest regularization
+                accepted, alpha = _line_search(problem.difference, forward, traj, k, K,
+                                               dV1, dV2, lo, hi)
+                out.log.append((out.iterations, mu, alpha if accepted is not None else 0.0,
+                                (accepted or traj).cost, -(dV1 + dV2)))
+            if accepted is None:  # a failure: either branch above
+                if mu >= MU_MAX:  # at the largest regularization
                     out.status = "stalled"
                     break
                 mu, factor = _increase(mu, factor)
@@ -301,6 +286,22 @@ def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
         out.status = "interrupted"
     out.time_s = time.perf_counter() - t0
     return out
+
+
+def _line_search(difference, forward, traj, k, K, dV1, dV2, lo, hi):
+    """The first of STEP_SIZES whose rollout under the policy w_l + alpha k_l + K_l dx_l
+    lowers the cost by ARMIJO of the predicted decrease: (trajectory or None, alpha)."""
+    w_ref, xs_ref = traj.w, traj.xs
+    for alpha in STEP_SIZES:
+        def policy(l, x):
+            return np.clip(w_ref[l] + alpha * k[l] + K[l] @ difference(x, xs_ref[l]), lo, hi)
+
+        cand = forward(policy)
+        predicted = -(alpha * dV1 + alpha ** 2 * dV2)
+        if np.isfinite(cand.cost) and cand.cost < traj.cost and (
+                predicted <= 0 or (traj.cost - cand.cost) > ARMIJO * predicted):
+            return cand, alpha
+    return None, alpha
 
 
 def _increase(mu: float, factor: float) -> tuple[float, float]:
