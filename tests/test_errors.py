@@ -104,3 +104,15 @@ def test_developer_scripts_refuse_bad_sampling(tmp_path, script, flag, args, wor
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1 and word in lines[0], r.stderr
     assert r.stdout == ""
+
+
+def test_an_output_file_must_be_a_file_in_an_existing_folder(tmp_path):
+    """result.check_output_file, which the scripts' --json runs before any work: a
+    directory, or a file in a folder that does not exist, is refused naming the flag."""
+    from drake_cito.result import check_output_file
+
+    check_output_file(tmp_path / "new.json", name="--json")  # a new file: accepted
+    with pytest.raises(ValueError, match="^--json: .* is a directory"):
+        check_output_file(tmp_path, name="--json")
+    with pytest.raises(ValueError, match="^--json: no directory"):
+        check_output_file(tmp_path / "missing" / "a.json", name="--json")
