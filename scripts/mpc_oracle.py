@@ -129,7 +129,7 @@ def oracle_test(*, task, settings, plan_u, samples, seed: int, noise: float, say
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     with script_input(PROG):
-        from drake_cito.result import check_output_file, load_result
+        from drake_cito.result import check_output_file, load_result, write_text
 
         check_sampling(args.samples, args.seed, prefix="--")
         if not (np.isfinite(args.noise) and args.noise >= 0):
@@ -149,8 +149,6 @@ def main(argv=None) -> int:
     print(f"\nMuJoCo world, seed {args.seed}, {args.samples} samples, observation noise x "
           f"{args.noise:g}")
     if args.json:
-        from drake_cito.result import write_text
-
         doc = {"samples": args.samples, "seed": args.seed, "noise": args.noise,
                "load_average": list(os.getloadavg()), **res}
         write_text(Path(args.json), json.dumps(doc, indent=1) + "\n")

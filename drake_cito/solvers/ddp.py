@@ -264,8 +264,8 @@ def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
                     break
                 accepted, alpha = _line_search(problem.difference, forward, traj, k, K,
                                                dV1, dV2, lo, hi)
-                out.log.append((out.iterations, mu, alpha if accepted is not None else 0.0,
-                                (accepted or traj).cost, -(dV1 + dV2)))
+                out.log.append((out.iterations, mu, alpha, (accepted or traj).cost,
+                                -(dV1 + dV2)))
             if accepted is None:  # a failure: either branch above
                 if mu >= MU_MAX:  # at the largest regularization
                     out.status = "stalled"
@@ -290,7 +290,8 @@ def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
 
 def _line_search(difference, forward, traj, k, K, dV1, dV2, lo, hi):
     """The first of STEP_SIZES whose rollout under the policy w_l + alpha k_l + K_l dx_l
-    lowers the cost by ARMIJO of the predicted decrease: (trajectory or None, alpha)."""
+    lowers the cost by ARMIJO of the predicted decrease: (trajectory, alpha), or
+    (None, 0.0) if none does."""
     w_ref, xs_ref = traj.w, traj.xs
     for alpha in STEP_SIZES:
         def policy(l, x):
@@ -301,7 +302,7 @@ def _line_search(difference, forward, traj, k, K, dV1, dV2, lo, hi):
         if np.isfinite(cand.cost) and cand.cost < traj.cost and (
                 predicted <= 0 or (traj.cost - cand.cost) > ARMIJO * predicted):
             return cand, alpha
-    return None, alpha
+    return None, 0.0
 
 
 def _increase(mu: float, factor: float) -> tuple[float, float]:
