@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_cito.cli_parser import build_parser  # noqa: F401  (re-exported for tests)
+from drake_cito.cli_parser import build_parser
 from drake_cito.errors import (  # noqa: F401  (log_path: where internal errors go)
     InputError,
     RunError,
@@ -280,11 +280,18 @@ def model_script(contact_model: str, argv=None) -> int:
     return main(["solve", "--contact-model", contact_model, *argv])
 
 
+#: The handler of each subcommand ``cli_parser.build_parser`` parses.
+COMMANDS = {"task": cmd_task, "zero-torque": cmd_zero_torque, "solve": cmd_solve,
+            "reproduce": cmd_reproduce, "sweep": cmd_sweep, "execute": cmd_execute,
+            "compare-engines": cmd_compare, "record": cmd_record, "plot": cmd_plot,
+            "robustness": cmd_robustness, "report": cmd_report}
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
+    args = build_parser(description=__doc__).parse_args(argv)
     try:
-        return args.func(args)
+        return COMMANDS[args.command](args)
     except InputError as e:  # found by validation: the user can fix it
         print(f"drake-cito: error: {e}", file=sys.stderr)
         return 2

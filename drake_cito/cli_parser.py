@@ -1,4 +1,8 @@
-"""The argument parser of the drake-cito command line (its commands are in drake_cito.cli)."""
+"""The argument parser of the drake-cito command line.
+
+It knows the subcommands' arguments and nothing of their handlers: ``args.command`` names
+the one given, and ``drake_cito.cli`` runs it (``cli.COMMANDS``).
+"""
 
 from __future__ import annotations
 
@@ -43,44 +47,61 @@ def _goal_offset(text: str):
     return (x, y)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The parser of every subcommand; each sets `func`, its command in drake_cito.cli."""
-    from drake_cito import cli  # lazily: cli imports this module
-    from drake_cito.robustness_cli import robustness_scale
-
-    parser = _Parser(prog="drake-cito", description=cli.__doc__,
+def build_parser(*, description: str) -> argparse.ArgumentParser:
+    """The parser of every subcommand, `description` (the command line's overview) atop
+    its --help; ``args.command`` names the subcommand given."""
+    parser = _Parser(prog="drake-cito", description=description,
                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p = sub.add_parser("task", help="print the resolved task and scene")
     _common(p)
     p.add_argument("--json", action="store_true", help="print JSON")
-    p.set_defaults(func=cli.cmd_task)
     p = sub.add_parser("zero-torque", help="roll out u = 0 in both engines")
     _common(p)
-    p.set_defaults(func=cli.cmd_zero_torque)
-    for name, func, helptext in (("solve", cli.cmd_solve, "solve one case"),
-                                 ("reproduce", cli.cmd_reproduce, "solve the nine paper cases")):
-        p = sub.add_parser(name, help=helptext)
-        _common(p)
-        p.add_argument("--engine", choices=ENGINES, default="drake")
-        p.add_argument("--solver", choices=SOLVERS, default=None)
-        p.add_argument("--max-iterations", type=int, default=None)
-        p.add_argument("--output", required=True, help="result directory")
-        if name == "reproduce":
-            p.add_argument("--workers", type=int, default=2, help="Dask worker processes")
-            p.add_argument("--scheduler", default="local",
-                           help="local (a LocalCluster here) or a Dask scheduler's address")
-        else:
-            p.add_argument("--method", choices=("physical", "paper"), default="physical",
-                           help="physical (default): discovery, then stages with the virtual "
-                                "force off; paper: the published program alone")
-            p.add_argument("--robust", action=argparse.BooleanOptionalAction, default=None,
-                           help="physical method: end with the worse of both engines as the "
-                                "cost (default: on)")
-            p.add_argument("--robustness", action=argparse.BooleanOptionalAction, default=True,
-                           help="after the solve, execute the plan open loop in 8 perturbed "
-                                "worlds per engine (robustness.json; default: on)")
-        p.set_defaults(func=func)
+    _add_solve(sub)
+    _add_reproduce(sub)
+    _add_sweep(sub)
+    _add_result_commands(sub)
+    _add_robustness(sub)
+    p = sub.add_parser("report", help="one static HTML page from a results directory")
+    p.add_argument("--from", dest="source", required=True)
+    p.add_argument("--output", required=True)
+    return parser
+
+
+def _solver_options(p) -> None:
+    """The options solve and reproduce share: the task's, the engine, the solver, the
+    output directory."""
+    _common(p)
+    p.add_argument("--engine", choices=ENGINES, default="drake")
+    p.add_argument("--solver", choices=SOLVERS, default=None)
+    p.add_argument("--max-iterations", type=int, default=None)
+    p.add_argument("--output", required=True, help="result directory")
+
+
+def _add_solve(sub) -> None:
+    p = sub.add_parser("solve", help="solve one case")
+    _solver_options(p)
+    p.add_argument("--method", choices=("physical", "paper"), default="physical",
+                   help="physical (default): discovery, then stages with the virtual "
+                        "force off; paper: the published program alone")
+    p.add_argument("--robust", action=argparse.BooleanOptionalAction, default=None,
+                   help="physical method: end with the worse of both engines as the "
+                        "cost (default: on)")
+    p.add_argument("--robustness", action=argparse.BooleanOptionalAction, default=True,
+                   help="after the solve, execute the plan open loop in 8 perturbed "
+                        "worlds per engine (robustness.json; default: on)")
+
+
+def _add_reproduce(sub) -> None:
+    p = sub.add_parser("reproduce", help="solve the nine paper cases")
+    _solver_options(p)
+    p.add_argument("--workers", type=int, default=2, help="Dask worker processes")
+    p.add_argument("--scheduler", default="local",
+                   help="local (a LocalCluster here) or a Dask scheduler's address")
+
+
+def _add_sweep(sub) -> None:
     p = sub.add_parser("sweep", help="solve a grid of betas and goal offsets on Dask")
     _common(p)
     p.add_argument("--betas", nargs="+", type=_beta, default=None)
@@ -94,17 +115,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local (a LocalCluster on this machine) or a Dask scheduler address")
     p.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes")
     p.add_argument("--output", required=True, help="sweep directory")
-    p.set_defaults(func=cli.cmd_sweep)
+
+
+def _add_result_commands(sub) -> None:
+    """execute, compare-engines, record and plot: the commands that read one result
+    directory."""
     p = sub.add_parser("execute", help="play a result's controls with the virtual force off")
     p.add_argument("--result", required=True)
     p.add_argument("--engine", choices=(*ENGINES, "both"), default="both")
     p.add_argument("--json", action="store_true", help="print JSON")
-    p.set_defaults(func=cli.cmd_execute)
-    # Commands that read one result directory.
-    for name, func, helptext in (
-            ("compare-engines", cli.cmd_compare, "replay a result in Drake and MuJoCo"),
-            ("record", cli.cmd_record, "offline meshcat recording of a result"),
-            ("plot", cli.cmd_plot, "figures of a result")):
+    for name, helptext in (("compare-engines", "replay a result in Drake and MuJoCo"),
+                           ("record", "offline meshcat recording of a result"),
+                           ("plot", "figures of a result")):
         p = sub.add_parser(name, help=helptext)
         p.add_argument("--result", required=True)
         if name == "record":
@@ -114,7 +136,11 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--output", required=True, help="the .html file to write")
         else:
             p.add_argument("--output", default=None, help="directory (default: the result's)")
-        p.set_defaults(func=func)
+
+
+def _add_robustness(sub) -> None:
+    from drake_cito.robustness_cli import robustness_scale
+
     p = sub.add_parser("robustness", help="execute a result in perturbed worlds")
     p.add_argument("--result", required=True)
     p.add_argument("--controller", nargs="+", choices=("open-loop", "mpc", "push"),
@@ -133,9 +159,3 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output", default=None, help="directory (default: the result's)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON line last")
-    p.set_defaults(func=cli.cmd_robustness)
-    p = sub.add_parser("report", help="one static HTML page from a results directory")
-    p.add_argument("--from", dest="source", required=True)
-    p.add_argument("--output", required=True)
-    p.set_defaults(func=cli.cmd_report)
-    return parser

@@ -4,7 +4,8 @@ InputError: bad input found by validation (a field, a file, a directory, a scene
 cannot be built); the CLI prints it as one line and exits with 2. RunError: a run that
 ended without its result though nothing was wrong with the input or the code (cases of a
 reproduction that failed); one line, exit 1. Anything else is an internal error: the CLI
-writes the traceback to log_path() and exits with 1.
+writes the traceback to log_path() and exits with 1. A stage of a solve that raises is
+recorded and the solve goes on; its traceback goes to error.log in the result directory.
 """
 
 from __future__ import annotations
@@ -61,15 +62,21 @@ def log_path() -> Path:
 
 def log_internal_error(argv, error: BaseException) -> str:
     """Appends the command and its traceback to log_path(); where it went, for the user."""
+    return write_traceback(log_path(), f"drake-cito {' '.join(argv)}", error)
+
+
+def write_traceback(path: Path, heading: str, error: BaseException) -> str:
+    """Appends a time-stamped heading and the traceback of `error` to the file `path` (its
+    folder made if need be); returns where it went, for the user's one line: the path, or
+    "stderr (...)" when it could not be written (the caller prints the traceback)."""
     import time
     import traceback
 
-    path = log_path()
     try:
+        path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(path, "a") as f:
-            f.write(f"--- {time.strftime('%Y-%m-%dT%H:%M:%S%z')} drake-cito "
-                    f"{' '.join(argv)}\n")
+            f.write(f"--- {time.strftime('%Y-%m-%dT%H:%M:%S%z')} {heading}\n")
             f.write("".join(traceback.format_exception(error)))
         return str(path)
     except OSError:

@@ -5,7 +5,9 @@ the engine's own contacts (no force on the cube, no reaction on the arm). This
 module replays a plan's controls that way in a Drake Simulator (the controller
 of ``replay.py`` with gamma = 0) and in MuJoCo, and reports what happened to
 the cube. It is the honest test of a plan: the optimizer's own rollout, with
-its virtual force, is not.
+its virtual force, is not. Both engines clip the arm's torque at the joints'
+limits (``task.TORQUE_LIMITS_NM``), and each execution counts the simulation steps
+in which they did (clipped_steps).
 """
 
 from __future__ import annotations
@@ -30,7 +32,8 @@ def _summary(run: dict, goal: np.ndarray, h: float) -> dict:
                 "execution_orientation_error_rad": float("nan"),
                 "final_object_position_W": None, "final_object_rpy": None,
                 "first_contact_time_s": run["contact_time_s"],
-                "cube_moved_time_s": None, "contact_impulse_Ns": float("nan")}
+                "cube_moved_time_s": None, "contact_impulse_Ns": float("nan"),
+                "clipped_steps": int(run["clipped_steps"])}
     pose = object_pose_series(x)
     p, rpy = pose["p_WO"], pose["rpy_WO"]
     moved = np.flatnonzero(np.linalg.norm(p - p[0], axis=1) > MOVED_M)
@@ -46,6 +49,8 @@ def _summary(run: dict, goal: np.ndarray, h: float) -> dict:
         "cube_moved_time_s": round(float(run["t"][moved[0]]), 6) if moved.size else None,
         # The impulse real robot-cube contact delivered, h sum_k ||f_k|| [N s].
         "contact_impulse_Ns": float(h * np.linalg.norm(force, axis=1).sum()),
+        # Simulation steps in which a joint's torque u + C_hat exceeded its limit, clipped.
+        "clipped_steps": int(run["clipped_steps"]),
     }
 
 
@@ -71,7 +76,8 @@ def execute(*, task, settings, u: np.ndarray, x0: dict | None = None,
     Returns {engine: summary} with execution_error_m (cube centre to goal, m),
     execution_orientation_error_rad, the final cube pose, first_contact_time_s
     (first real robot-cube contact, None if never), cube_moved_time_s,
-    contact_impulse_Ns (real contact) and, if given, virtual_impulse_Ns (the
+    contact_impulse_Ns (real contact), clipped_steps (the simulation steps in which a
+    joint's torque was clipped at its limit) and, if given, virtual_impulse_Ns (the
     virtual force's impulse in the optimized rollout, for comparison).
     """
     bad = [e for e in engines if e not in ENGINES]

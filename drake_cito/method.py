@@ -8,7 +8,9 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
+from drake_cito.errors import log_path, write_traceback
 from drake_cito.stages.base import Plan, StageContext, StageRecord
 from drake_cito.stages.discovery import Discovery
 from drake_cito.stages.physical import assess, robust_stage, search_stages, within_tolerances
@@ -27,6 +29,8 @@ class MethodOutcome:
     interrupted: bool = False
     # The controls u (N, 7) each stage returned, by label ("discovery", "polish[1]", ...)
     stage_plans: dict = field(default_factory=dict)
+    # The file a stage that raises appends its traceback to (None: errors.log_path())
+    error_log: Path | None = None
 
     def stages_json(self) -> list[dict]:
         return [asdict(r) for r in self.records]
@@ -43,7 +47,8 @@ class MethodOutcome:
 
 
 def run_method(*, method: str, task, settings, engine: str, log_file=None,
-               progress=None, say: bool = True) -> MethodOutcome:
+               error_log: Path | None = None, progress=None,
+               say: bool = True) -> MethodOutcome:
     """Runs the method's stages on the engine ("drake" or "mujoco").
 
     physical: after discovery, `settings.physical.starts` independent starts of reach
@@ -60,13 +65,17 @@ def run_method(*, method: str, task, settings, engine: str, log_file=None,
     with ``interrupted`` and the best plan so far: an interrupted stage's plan counts as its
     start's (assessed like any other); before that evaluation there is no plan and the
     KeyboardInterrupt propagates.
+
+    A stage that raises (any Exception: a bug as much as a failed engine) is recorded as
+    failed and the method goes on from the plan it was given: one line on stderr names the
+    error and `error_log` (default errors.log_path()), which gets its traceback.
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     ctx = StageContext(task=task, settings=settings, engine=engine, progress=say)
     closing_interrupted = False
     try:
-        out = _run(method, ctx, log_file, progress)
+        out = _run(method, ctx, log_file, progress, error_log)
     finally:
         try:
             ctx.close()
@@ -76,12 +85,12 @@ def run_method(*, method: str, task, settings, engine: str, log_file=None,
     return out
 
 
-def _run(method: str, ctx: StageContext, log_file, progress) -> MethodOutcome:
+def _run(method: str, ctx: StageContext, log_file, progress, error_log) -> MethodOutcome:
     discovery = Discovery(log_file=log_file, progress=progress)
     plan, record = discovery.run(None, ctx)
     out = MethodOutcome(plan=plan, discovery=discovery, records=[record],
                         interrupted=record.status == "interrupted",
-                        stage_plans={"discovery": plan.u})
+                        stage_plans={"discovery": plan.u}, error_log=error_log)
     if method == "paper" or out.interrupted:
         return out
     try:
@@ -163,10 +172,10 @@ def _alternative_discovery(ctx: StageContext, out: MethodOutcome, seed: int):
     try:
         plan, record = stage.run(None, ctx)
     except Exception as e:  # noqa: BLE001  (no alternative; the other starts stand)
-        note = f"{type(e).__name__}: {e}"
+        note, line = _raised(ctx, out, "discovery_alt", e)
         out.records.append(StageRecord(name="discovery_alt", status="failed", raised=True,
                                        label="discovery_alt", note=note, start=seed))
-        ctx.warn(f"stage discovery_alt failed ({note}); the other starts stand")
+        ctx.warn(f"{line}; the other starts stand")
         return None, None
     record.start = seed
     out.records.append(record)
@@ -192,11 +201,11 @@ def _run_stage(stage, plan: Plan, produced_by: str, ctx: StageContext, out: Meth
     ctx.say(f"[{label}] from the plan of {produced_by}")
     try:
         new_plan, record = stage.run(plan, ctx)
-    except Exception as e:  # a stage that fails leaves the best plan so far
-        note = f"{type(e).__name__}: {e}"
+    except Exception as e:  # noqa: BLE001  (a stage that fails leaves the best plan so far)
+        note, line = _raised(ctx, out, label, e)
         record = StageRecord(name=stage.name, status="failed", note=note, raised=True)
         new_plan = None
-        ctx.warn(f"stage {label} failed ({note}); going on from the plan of {produced_by}")
+        ctx.warn(f"{line}; going on from the plan of {produced_by}")
     record.start, record.label = seed, label
     out.records.append(record)
     if record.status == "interrupted":
@@ -209,3 +218,21 @@ def _run_stage(stage, plan: Plan, produced_by: str, ctx: StageContext, out: Meth
         ctx.say(f"[{label}] {record.status} in {record.time_s:.1f} s: executed, the cube "
                 f"ends {errs} from the goal")
     return new_plan, label, record
+
+
+def _raised(ctx: StageContext, out: MethodOutcome, label: str, error: Exception):
+    """A stage that raised: its traceback appended to out.error_log (errors.log_path()
+    without one; on stderr if neither can be written). Returns (the record's note, the
+    one-line warning naming the error and where its traceback is)."""
+    import traceback
+
+    task = ctx.task
+    where = write_traceback(
+        out.error_log or log_path(),
+        f"stage {label} ({task.contact_model} beta={task.beta:g} on {ctx.engine_name})", error)
+    if where.startswith("stderr"):
+        traceback.print_exception(error)
+    note = f"{type(error).__name__}: {error}"
+    first = (str(error).strip().splitlines() or [""])[0]
+    return note, (f"stage {label} failed ({type(error).__name__}: {first}; the traceback is "
+                  f"in {where})")

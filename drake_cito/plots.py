@@ -116,12 +116,13 @@ def plot_result(arrays: dict, info: dict, out_dir: Path, contact_force=None) -> 
 def sweep_figure(rows: list[dict], engine: str):
     """The figure of plot_sweep: a panel per contact model (rows) and beta (columns), each
     case a point at its goal offset [m] coloured by its execution error in `engine` [m]
-    and labelled with it in mm (grey cross: failed). Axis labels are shared, on the outer
+    and labelled with it in mm (grey cross: failed; red diamond: an execution that did not
+    stay finite, left out of the colour scale). Axis labels are shared, on the outer
     panels only, so no label reaches into a neighbouring panel."""
     models = sorted({r["contact_model"] for r in rows})
     betas = sorted({r["beta"] for r in rows})
     key = f"execution_error_m_{engine}"
-    errs = [r[key] for r in rows if r.get(key) is not None]
+    errs = [r[key] for r in rows if r.get(key) is not None and np.isfinite(r[key])]
     vmax = max(errs) if errs else 1.0
     fig, axes = plt.subplots(len(models), len(betas), sharex=True, sharey=True,
                              squeeze=False, layout="constrained",
@@ -131,8 +132,9 @@ def sweep_figure(rows: list[dict], engine: str):
         for j, b in enumerate(betas):
             ax = axes[i][j]
             sub = [r for r in rows if r["contact_model"] == model and r["beta"] == b]
-            ok = [r for r in sub if r.get(key) is not None]
+            ok = [r for r in sub if r.get(key) is not None and np.isfinite(r[key])]
             bad = [r for r in sub if r.get(key) is None]
+            blown = [r for r in sub if r.get(key) is not None and not np.isfinite(r[key])]
             if ok:
                 sc = ax.scatter([r["goal_x_m"] for r in ok], [r["goal_y_m"] for r in ok],
                                 c=[r[key] for r in ok], vmin=0.0, vmax=vmax, cmap="viridis",
@@ -144,6 +146,10 @@ def sweep_figure(rows: list[dict], engine: str):
             if bad:
                 ax.scatter([r["goal_x_m"] for r in bad], [r["goal_y_m"] for r in bad],
                            c="0.5", marker="x", s=60, label="failed")
+            if blown:
+                ax.scatter([r["goal_x_m"] for r in blown], [r["goal_y_m"] for r in blown],
+                           c="tab:red", marker="D", s=50, label="not finite")
+            if bad or blown:
                 ax.legend(fontsize=7, loc="lower right")
             ax.set_title(f"{model.upper()}, beta = {b:g}", fontsize=9)
             ax.tick_params(labelsize=7)

@@ -4,12 +4,13 @@ Decision variables: u (N x 7, within the torque limits); VSCM: k_l in
 [0, k_max]; CCCM: gamma_l in [0, gamma_max] and slacks s_l >= 0 with
 phi_l >= 0 and phi_l gamma_l <= s_l. The cost, one binding over all of them:
 
-    c_f = w1 ||p_err / ||p_err,0|| ||^2 + w2 ||theta_err||^2
+    c_f = w1 ||p_err / s||^2 + w2 ||theta_err||^2
     c_i = (t_c / N) sum_l (w3 ||xdot_l||^2 + w4 gamma_l^2)
     c_s = w5 sum_l s_l^2                                   (CCCM only)
 
-p_err is the cube centre's error at t = 1 s, theta_err its roll-pitch-yaw
-(the goal has no rotation), xdot_l the end-effector candidate's velocity.
+p_err is the cube centre's error at t = 1 s, s = Task.position_scale_m(), theta_err
+its roll-pitch-yaw (the goal has no rotation), xdot_l the end-effector candidate's
+velocity: c_f and c_i are the task cost of ``cost.py``, c_s the program's own.
 Costs and constraints read one cached rollout per decision vector; gradients
 are the rollout's forward sensitivities, never finite differences of it.
 """
@@ -24,6 +25,7 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, Ini
 from pydrake.solvers import MathematicalProgram
 
 from drake_cito.contact import make_contact_model
+from drake_cito.cost import TaskCost
 from drake_cito.engines.base import Engine
 from drake_cito.rollout import Rollout, num_decision_variables, rollout
 from drake_cito.settings import Settings
@@ -78,8 +80,8 @@ class Problem:
         self.nz = num_decision_variables(self.contact, self.N)
         self.ns = self.N if self.contact.complementarity else 0
         self.w = task.weights()
-        self.p_goal = task.goal_position_W()
-        self.p0_norm = float(np.linalg.norm(self.p_goal - np.asarray(task.object_position_W)))
+        self.task_cost = TaskCost(task)
+        self.p_goal = self.task_cost.goal
         self.stats = Stats()
         self.progress = progress
         self.best: Evaluation | None = None
@@ -167,35 +169,27 @@ class Problem:
         return ev
 
     def _cost_only(self, r: Rollout, s: np.ndarray) -> float:
-        """The cost alone, term for term as _cost_and_gradient's."""
-        w = self.w
+        """The cost of a rollout r and slacks s (N_s,): E + c_i (``cost.TaskCost``) + c_s."""
         if not r.finite:
             return float("nan")
-        e = (r.p_WO - self.p_goal) / self.p0_norm
-        cost = w.w1 * e @ e + w.w2 * r.rpy_WO @ r.rpy_WO
-        a = self.task.control_period_s / self.N
-        cost += a * (w.w3 * np.sum(r.v_WE ** 2) + w.w4 * np.sum(r.gamma ** 2))
+        c = self.task_cost
+        cost = c.terminal(r.p_WO, r.rpy_WO) + c.running(r.v_WE, r.gamma)
         if self.ns:
-            cost += w.w5 * float(s @ s)
+            cost += self.w.w5 * float(s @ s)
         return float(cost)
 
     def _cost_and_gradient(self, r: Rollout, s: np.ndarray):
-        w, nz = self.w, self.nz
+        """(cost, d cost / d x (nz + N_s,)) of a rollout with derivatives and slacks s."""
+        nz = self.nz
         if not r.finite:
             return float("nan"), np.full(nz + self.ns, np.nan)
-        e = (r.p_WO - self.p_goal) / self.p0_norm
-        cost = w.w1 * e @ e + w.w2 * r.rpy_WO @ r.rpy_WO
-        g = 2 * w.w1 * (e @ r.dp_WO) / self.p0_norm + 2 * w.w2 * (r.rpy_WO @ r.drpy_WO)
-        a = self.task.control_period_s / self.N
-        cost += a * (w.w3 * np.sum(r.v_WE ** 2) + w.w4 * np.sum(r.gamma ** 2))
-        g = g + a * (2 * w.w3 * np.einsum("li,lij->j", r.v_WE, r.dv_WE)
-                     + 2 * w.w4 * r.gamma @ r.dgamma)
+        c = self.task_cost
         grad = np.zeros(nz + self.ns)
-        grad[:nz] = g
+        grad[:nz] = (c.terminal_gradient(r.p_WO, r.rpy_WO, r.dp_WO, r.drpy_WO)
+                     + c.running_gradient(r.v_WE, r.dv_WE, r.gamma, r.dgamma))
         if self.ns:
-            cost += w.w5 * float(s @ s)
-            grad[nz:] = 2 * w.w5 * s
-        return float(cost), grad
+            grad[nz:] = 2 * self.w.w5 * s
+        return self._cost_only(r, s), grad
 
     def _record(self, ev: Evaluation):
         st = self.stats

@@ -1,14 +1,14 @@
 """The ceiling of a push that lets go of the cube: a perfect launch, then friction alone.
 
-The paper's goal lies beyond what the arm can carry the cube to (README, "Pushes that keep
-contact"), so the cube slides the last stretch on its own and friction decides where it
-stops. This module measures how well that can go at best, in the perturbed worlds of the
-robustness test (``control/world.py``, ``perturbation.py``): the cube, settled and then
-shifted and turned by the sample as in the robustness test, is placed `release_m` (D)
-before the goal along the push and given the launch speed v along the push; the arm is
-held where the worlds park it (q0, tau = torque_factor * C_hat, u = 0); the world runs
-its horizon and the cube's end pose is judged by the robustness test's rule
-(``summarize``: within the task's 0.02 m and 0.05 rad of the goal at t = horizon).
+The paper's goal lies beyond what the arm can carry the cube to (docs/robustness.md, "Pushes
+that keep contact"), so the cube slides the last stretch on its own and friction decides
+where it stops. This module measures how well that can go at best, in the perturbed worlds
+of the robustness test (``control/world.py``, ``perturbation.py``): the cube, settled and
+then shifted and turned by the sample as in the robustness test, is placed `release_m` (D)
+before the goal along the push and given the launch speed v along the push; the arm is held
+where the worlds park it (q0, tau = torque_factor * C_hat, u = 0); the world runs its
+horizon and the cube's end pose is judged by the robustness test's rule (``summarize``:
+within the task's 0.02 m and 0.05 rad of the goal at t = horizon).
 
 The launch speed (``LAUNCHES``) is, with "nominal" (the default), the speed at which the
 NOMINAL world's cube stops at the goal, found by bisection on the slide distance, per
@@ -191,7 +191,19 @@ def ceiling(*, task, settings, samples, engines=ENGINES, releases=RELEASES_M,
     speed, the success rate, median and worst error (``robustness.aggregate``), the median
     orientation error, the highest hop, how many runs the arm touched the cube in and per
     sample the error, orientation error, success and hop; and Coulomb's rule on the same
-    samples. launch: one of LAUNCHES (module notes)."""
+    samples. launch: one of LAUNCHES (module notes). The runs (``ceiling_runs``), then
+    their record (``ceiling_record``); writes no file."""
+    return ceiling_record(ceiling_runs(task=task, settings=settings, samples=samples,
+                                       engines=engines, releases=releases, launch=launch,
+                                       say=say), task=task)
+
+
+def ceiling_runs(*, task, settings, samples, engines=ENGINES, releases=RELEASES_M,
+                 launch: str = "nominal", say=None) -> dict:
+    """The measurement of ``ceiling``: per release distance (rows) its Coulomb speed
+    [m/s] and Coulomb's rule, and per engine the nominal world's launch speed [m/s], its
+    slide error at Coulomb's speed [m] and each sample's run ("runs": ``summarize``'s
+    record with launch_speed_m_s, max_hop_m and arm_touched)."""
     if launch not in LAUNCHES:
         raise ValueError(f"launch must be one of {', '.join(LAUNCHES)}, got {launch!r}")
     say = say or (lambda _msg: None)
@@ -205,52 +217,74 @@ def ceiling(*, task, settings, samples, engines=ENGINES, releases=RELEASES_M,
     for engine in engines:
         nominal = make_world(engine, task=task, settings=settings, sample=NOMINAL)
         for row in rows:
-            d, v_c = row["release_m"], row["coulomb_speed_m_s"]
-            err = slide_distance(slide(nominal, task, release_m=d, speed_m_s=v_c), task) - d
-            v = calibrate_speed(nominal, task, release_m=d) if launch == "nominal" else v_c
-            row[engine] = {"launch_speed_m_s": v, "nominal_slide_error_at_coulomb_speed_m": err,
-                           "_runs": []}
-            say(f"[release] {engine} D = {d:g} m: at Coulomb's speed {v_c:.4f} m/s the "
-                f"nominal cube stops {err * 1e3:+.1f} mm from the goal along the push"
-                + ("; launch speed per sample" if launch == "sample"
-                   else f"; launch speed {v:.4f} m/s"))
+            row[engine] = _nominal_launch(nominal, task, row, launch=launch, say=say)
         for i, s in enumerate(samples):
             world = make_world(engine, task=task, settings=settings, sample=s)
             for row in rows:
-                e = row[engine]
                 v = (sample_speed(world, task, release_m=row["release_m"])
-                     if launch == "sample" else e["launch_speed_m_s"])
-                run = slide(world, task, release_m=row["release_m"], speed_m_s=v)
-                summ = summarize(run, task=task)
-                summ["launch_speed_m_s"] = v
-                summ["max_hop_m"] = max_hop_m(run)
-                summ["arm_touched"] = bool(np.any(run["touching"]))
-                e["_runs"].append(summ)
+                     if launch == "sample" else row[engine]["launch_speed_m_s"])
+                row[engine]["runs"].append(_launched(world, task, row["release_m"], v))
             say(f"[release] {engine} sample {i + 1}/{len(samples)}")
-        for row in rows:
-            e = row[engine]
-            runs = e.pop("_runs")
-            agg = aggregate(runs, control_period_s=task.control_period_s)
-            ori = [r["final_orientation_error_rad"] for r in runs]
-            e["per_sample"] = [{k: r[k] for k in ("final_error_m",
-                                                  "final_orientation_error_rad", "success",
-                                                  "max_hop_m", "launch_speed_m_s")}
-                               for r in runs]
-            if launch == "sample":
-                e["launch_speed_m_s"] = float(np.median([r["launch_speed_m_s"]
-                                                         for r in runs]))
-            e.update(success_rate=agg["success_rate"], median_error_m=agg["median_error_m"],
-                     worst_error_m=agg["worst_error_m"],
-                     median_orientation_error_rad=float(np.median(ori)),
-                     within_position=float(np.mean([r["final_error_m"]
-                                                    <= task.success_tolerance_m
-                                                    for r in runs])),
-                     max_hop_m=float(np.max([r["max_hop_m"] for r in runs])),
-                     arm_touched=int(sum(r["arm_touched"] for r in runs)))
     return {"engines": list(engines), "samples": len(samples), "launch": launch,
+            "rows": rows}
+
+
+def _nominal_launch(nominal, task, row: dict, *, launch: str, say) -> dict:
+    """The nominal world's part of a row of ``ceiling_runs``: the launch speed (the
+    calibrated one with launch="nominal", else Coulomb's), the slide error at Coulomb's
+    speed, and no runs yet."""
+    d, v_c = row["release_m"], row["coulomb_speed_m_s"]
+    err = slide_distance(slide(nominal, task, release_m=d, speed_m_s=v_c), task) - d
+    v = calibrate_speed(nominal, task, release_m=d) if launch == "nominal" else v_c
+    say(f"[release] {nominal.name} D = {d:g} m: at Coulomb's speed {v_c:.4f} m/s the "
+        f"nominal cube stops {err * 1e3:+.1f} mm from the goal along the push"
+        + ("; launch speed per sample" if launch == "sample"
+           else f"; launch speed {v:.4f} m/s"))
+    return {"launch_speed_m_s": v, "nominal_slide_error_at_coulomb_speed_m": err, "runs": []}
+
+
+def _launched(world, task, release_m: float, speed_m_s: float) -> dict:
+    """One launch in `world`: ``summarize``'s record of the slide, with the launch speed,
+    the highest hop and whether the arm touched the cube."""
+    run = slide(world, task, release_m=release_m, speed_m_s=speed_m_s)
+    summ = summarize(run, task=task)
+    summ["launch_speed_m_s"] = speed_m_s
+    summ["max_hop_m"] = max_hop_m(run)
+    summ["arm_touched"] = bool(np.any(run["touching"]))
+    return summ
+
+
+def ceiling_record(runs: dict, *, task) -> dict:
+    """``ceiling``'s record (what scripts/release_ceiling.py writes) of ``ceiling_runs``'s
+    runs: per row and engine the aggregates of the samples' runs and their per-sample
+    fields; the task's tolerances."""
+    rows = [{**{k: row[k] for k in ("release_m", "coulomb_speed_m_s", "coulomb")},
+             **{e: _engine_record(row[e], task, launch=runs["launch"])
+                for e in runs["engines"]}} for row in runs["rows"]]
+    return {"engines": runs["engines"], "samples": runs["samples"], "launch": runs["launch"],
             "tolerances": {"position_m": task.success_tolerance_m,
                            "orientation_rad": task.orientation_tolerance_rad},
             "rows": rows}
+
+
+def _engine_record(e: dict, task, *, launch: str) -> dict:
+    runs = e["runs"]
+    agg = aggregate(runs, control_period_s=task.control_period_s)
+    ori = [r["final_orientation_error_rad"] for r in runs]
+    return {
+        "launch_speed_m_s": (float(np.median([r["launch_speed_m_s"] for r in runs]))
+                             if launch == "sample" else e["launch_speed_m_s"]),
+        "nominal_slide_error_at_coulomb_speed_m": e["nominal_slide_error_at_coulomb_speed_m"],
+        "per_sample": [{k: r[k] for k in ("final_error_m", "final_orientation_error_rad",
+                                          "success", "max_hop_m", "launch_speed_m_s")}
+                       for r in runs],
+        "success_rate": agg["success_rate"], "median_error_m": agg["median_error_m"],
+        "worst_error_m": agg["worst_error_m"],
+        "median_orientation_error_rad": float(np.median(ori)),
+        "within_position": float(np.mean([r["final_error_m"] <= task.success_tolerance_m
+                                          for r in runs])),
+        "max_hop_m": float(np.max([r["max_hop_m"] for r in runs])),
+        "arm_touched": int(sum(r["arm_touched"] for r in runs))}
 
 
 def table(res: dict) -> str:
@@ -275,4 +309,4 @@ def table(res: dict) -> str:
 __all__ = ["GRAVITY_M_S2", "LAUNCHES", "RELEASES_M", "push_direction", "check_release",
            "coulomb_speed", "launch_state", "slide", "slide_distance", "max_hop_m",
            "calibrate_speed", "sample_speed", "check_sample_releases", "friction_ratio",
-           "coulomb_success", "ceiling", "table"]
+           "coulomb_success", "ceiling", "ceiling_runs", "ceiling_record", "table"]

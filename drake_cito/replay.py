@@ -6,6 +6,9 @@ u_l + C_hat - J_E^T lambda_c, and its "virtual_force" output applies
 lambda_c = gamma n_W to the cube at its candidate through the plant's
 externally-applied spatial force input. It shares no code path with the
 optimizer's engine (which writes generalized forces), so the replay checks it.
+The plant clamps the arm's torque at its actuators' effort limits
+(``task.TORQUE_LIMITS_NM``), as MuJoCo's joint force ranges do; each replay counts
+the simulation steps in which it clipped a joint (clipped_steps).
 """
 
 from __future__ import annotations
@@ -20,7 +23,8 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from drake_cito.contact import make_contact_model
 from drake_cito.engines.base import CANONICAL_SIZE
-from drake_cito.engines.drake_scene import add_scene
+from drake_cito.engines.drake import RobotOnCube
+from drake_cito.engines.drake_scene import add_scene, effort_limits
 
 
 class VirtualForceController(LeafSystem):
@@ -95,8 +99,9 @@ def drake_replay(task, settings, u, p, x0: np.ndarray, *, contact=None) -> dict:
     per simulation step k = 0 ... K-1 the robot-on-cube contact force
     contact_force_W (K, 3) N that step applies (from state k to state k + 1: the plant's
     contact results at state k; its impulse is h contact_force_W[k]) and its mean point
-    contact_point_W (K, 3) m (NaN without contact). ``mujoco_replay`` uses the same
-    rows.
+    contact_point_W (K, 3) m (NaN without contact), and clipped_steps: the number of
+    steps whose arm torque exceeded a joint's limit, which the plant clipped.
+    ``mujoco_replay`` uses the same rows and count.
     """
     builder = DiagramBuilder()
     scene = add_scene(builder, task, settings)
@@ -115,7 +120,10 @@ def drake_replay(task, settings, u, p, x0: np.ndarray, *, contact=None) -> dict:
     K = int(round(task.horizon_s / h))
     xs = np.empty((K + 1, CANONICAL_SIZE))
     xs[0] = x0
-    robot_bodies = {plant.get_body(b).name() for b in plant.GetBodyIndices(scene.robot)}
+    touch = RobotOnCube(scene)
+    limits = effort_limits(plant, scene.robot)
+    tau_port, ctrl_context = ctrl.GetOutputPort("tau"), ctrl.GetMyContextFromRoot(context)
+    clipped_steps = 0
     contact_time = None
     force = np.zeros((K, 3))   # robot-on-cube contact force, world [N]
     point = np.full((K, 3), np.nan)  # where it acts (mean contact point) [m]
@@ -126,21 +134,24 @@ def drake_replay(task, settings, u, p, x0: np.ndarray, *, contact=None) -> dict:
         pts = []
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
-            a = plant.get_body(info.bodyA_index()).name()
-            b = plant.get_body(info.bodyB_index()).name()
-            if {a, b} & {"cube"} and {a, b} & robot_bodies:
+            if touch.pair(info.bodyA_index(), info.bodyB_index()):
                 # contact_force() acts on body B; make it the force on the cube.
-                f = info.contact_force() if b == "cube" else -info.contact_force()
+                on_cube = int(info.bodyB_index()) == touch.cube
+                f = info.contact_force() if on_cube else -info.contact_force()
                 force[k - 1] += f
                 pts.append(info.contact_point())
         if pts:
             point[k - 1] = np.mean(pts, axis=0)
             if contact_time is None:
                 contact_time = (k - 1) * h
+        # The torque the step applies (the port's value at state k - 1, which the step
+        # reads), before the plant clamps it.
+        clipped_steps += bool(np.any(np.abs(tau_port.Eval(ctrl_context)) > limits))
         sim.AdvanceTo(k * h)
         xs[k] = plant.GetPositionsAndVelocities(plant_context)
     return {"t": np.arange(K + 1) * h, "x": xs, "contact_time_s": contact_time,
-            "contact_force_W": force, "contact_point_W": point}
+            "contact_force_W": force, "contact_point_W": point,
+            "clipped_steps": clipped_steps}
 
 
 def mujoco_replay(task, settings, u, p, x0: np.ndarray, *, contact=None) -> dict:
@@ -150,8 +161,10 @@ def mujoco_replay(task, settings, u, p, x0: np.ndarray, *, contact=None) -> dict
     contact_time_s and contact_force_W (K, 3) N with the rows of ``drake_replay``: row
     k is the force step k applies (from state k to state k + 1), read from that step's
     own contact list and constraint forces (``MujocoEngine.robot_cube_force``); NaN
-    from a diverged step on."""
+    from a diverged step on; clipped_steps as for ``drake_replay`` (the steps before a
+    diverged one)."""
     from drake_cito.engines.mujoco import MujocoEngine
+    from drake_cito.engines.mujoco_scene import clipped, torque_limits
 
     engine = MujocoEngine(task, settings)
     contact = make_contact_model(task) if contact is None else contact
@@ -163,6 +176,7 @@ def mujoco_replay(task, settings, u, p, x0: np.ndarray, *, contact=None) -> dict
     xs[0] = x0
     force = np.full((K, 3), np.nan)
     contact_time = None
+    limits, clipped_steps = torque_limits(engine.model), 0
     engine.reset()
     x = engine.from_canonical(x0)
     for k in range(K):
@@ -171,10 +185,11 @@ def mujoco_replay(task, settings, u, p, x0: np.ndarray, *, contact=None) -> dict
         res = engine.step(x, u[l], lambda phi: contact.gamma(phi, param)[0])
         if not np.all(np.isfinite(res.x_next)):
             break
+        clipped_steps += clipped(engine.data, limits)
         touching, force[k] = engine.robot_cube_force()
         if touching and contact_time is None:
             contact_time = k * h
         x = res.x_next
         xs[k + 1] = engine.to_canonical(x)
     return {"t": np.arange(K + 1) * h, "x": xs, "contact_time_s": contact_time,
-            "contact_force_W": force}
+            "contact_force_W": force, "clipped_steps": clipped_steps}

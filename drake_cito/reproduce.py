@@ -8,7 +8,6 @@ import dataclasses
 import io
 from pathlib import Path
 
-from drake_cito.errors import RunError
 from drake_cito.result import write_text
 from drake_cito.settings import ENGINES, Settings
 from drake_cito.task import Task
@@ -54,7 +53,9 @@ def case_tasks(base: Task | None = None) -> list[Task]:
 
 def run_cases(*, engine: str, output: Path, settings: Settings, task: Task | None = None,
               workers: int = 2, scheduler: str = "local") -> dict:
-    """The nine cases as a sweep (paper method); returns {(model, beta): result.json}."""
+    """The nine cases as a sweep (paper method); returns {(model, beta): result.json} of
+    the cases that did not fail (sweep.csv says why the others did). Raises RunError
+    (the sweep's) when all nine failed."""
     import json
 
     from drake_cito.sweep import case_name, sweep
@@ -62,13 +63,14 @@ def run_cases(*, engine: str, output: Path, settings: Settings, task: Task | Non
     tasks = case_tasks(task)
     rows = sweep(tasks=tasks, settings=settings, engine=engine, method="paper",
                  output=Path(output), scheduler=scheduler, workers=workers)
-    failed = [r for r in rows if r["status"] == "failed"]
-    if failed:
-        raise RunError(f"{len(failed)} of the nine cases failed: "
-                         f"{failed[0]['case']}: {failed[0]['error']}")
     return {(t.contact_model, t.beta): json.loads(
         (Path(output) / case_name(t, engine=engine, method="paper") / "result.json").read_text())
-        for t in tasks}
+        for t, row in zip(tasks, rows) if row["status"] != "failed"}
+
+
+def failed_cases(res: dict) -> list[tuple[str, float]]:
+    """The (model, beta) of the nine cases missing from `res`, in the paper's order."""
+    return [(m, b) for b in BETAS for m in MODELS if (m, b) not in res]
 
 
 def moved_toward_goal(task: Task, final_object_position_W) -> float:
@@ -131,42 +133,27 @@ def findings(res: dict, *, task: Task) -> list[tuple[str, str, str]]:
 
 def tables(res: dict, engine: str, *, task: Task | None = None) -> tuple[str, str]:
     """(table.md, table.csv) with the paper's values beside ours, cell by cell; task: the
-    cases' task (its start and goal; the paper's by default)."""
+    cases' task (its start and goal; the paper's by default). A case missing from `res`
+    (failed) is named at the top, its cells read "failed" (empty in the CSV), and the
+    findings, which compare all nine, are not judged."""
+    failed = failed_cases(res)
     md = [f"# Reproduction of the paper's Tables I-IV ({engine} engine)", ""]
-    rows = []
+    if failed:
+        md += [f"**{len(failed)} of the nine cases failed** (sweep.csv says why): "
+               + ", ".join(f"{m.upper()} beta = {b:g}" for m, b in failed) + ".", ""]
+    rows = []  # the CSV's: metric, beta, contact model, paper, ours
     for metric, title in TITLES.items():
-        md += [f"## {title}", "",
-               "| phi0 (paper) | beta | phi0 (ours) | " + " | ".join(
-                   f"{m.upper()} paper | {m.upper()} ours" for m in MODELS) + " |",
-               "|---" * (3 + 2 * len(MODELS)) + "|"]
-        for b in BETAS:
-            cells = []
-            for m in MODELS:
-                paper, ours = PAPER[metric][b][m], res[(m, b)][metric]
-                cells += [f"{paper:.4g}", f"{ours:.4g}"]
-                rows.append([metric, b, m, paper, ours])
-            phi0 = res[("vscm", b)]["phi0"]
-            md.append(f"| {PAPER_PHI0[b]} | {b:g} | {phi0:.3f} | " + " | ".join(cells) + " |")
+        md += _metric_table(res, metric, title, rows)
+    md += _execution_table(res, rows)
+    md += ["## The paper's findings", ""]
+    if failed:
+        md += [f"Not judged: they compare all nine cases, and {len(failed)} failed.", ""]
+    else:
+        md += ["| finding | held here | evidence |", "|---|---|---|"]
+        for claim, verdict, evidence in findings(res, task=task or Task()):
+            md.append(f"| {claim} | {verdict} | {evidence} |")
+            rows.append(["finding", "", claim, "", verdict])
         md.append("")
-    md += ["## Execution error [m]: the plan played with the virtual force off, Drake / MuJoCo",
-           "", "| beta | " + " | ".join(f"{m.upper()} Drake | {m.upper()} MuJoCo"
-                                       for m in MODELS) + " |",
-           "|---" * (1 + 2 * len(MODELS)) + "|"]
-    for b in BETAS:
-        cells = []
-        for m in MODELS:
-            ex = res[(m, b)].get("execution", {})
-            for e in ENGINES:
-                err = ex.get(e, {}).get("execution_error_m", float("nan"))
-                cells.append(f"{err:.4g}")
-                rows.append(["execution_error_m", b, f"{m} {e}", "", err])
-        md.append(f"| {b:g} | " + " | ".join(cells) + " |")
-    md.append("")
-    md += ["## The paper's findings", "", "| finding | held here | evidence |", "|---|---|---|"]
-    for claim, verdict, evidence in findings(res, task=task or Task()):
-        md.append(f"| {claim} | {verdict} | {evidence} |")
-        rows.append(["finding", "", claim, "", verdict])
-    md.append("")
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["metric", "beta", "contact_model", "paper", "ours"])
@@ -174,11 +161,55 @@ def tables(res: dict, engine: str, *, task: Task | None = None) -> tuple[str, st
     return "\n".join(md), buf.getvalue()
 
 
+def _metric_table(res: dict, metric: str, title: str, rows: list) -> list[str]:
+    """One of Tables I-IV as Markdown lines; appends its cells to the CSV's rows."""
+    md = [f"## {title}", "",
+          "| phi0 (paper) | beta | phi0 (ours) | " + " | ".join(
+              f"{m.upper()} paper | {m.upper()} ours" for m in MODELS) + " |",
+          "|---" * (3 + 2 * len(MODELS)) + "|"]
+    for b in BETAS:
+        cells = []
+        for m in MODELS:
+            paper, ours = PAPER[metric][b][m], res.get((m, b), {}).get(metric)
+            cells += [f"{paper:.4g}", "failed" if ours is None else f"{ours:.4g}"]
+            rows.append([metric, b, m, paper, "" if ours is None else ours])
+        # phi0 depends on beta alone: any solved case of this beta has it
+        phi0 = next((res[(m, b)]["phi0"] for m in MODELS if (m, b) in res), None)
+        md.append(f"| {PAPER_PHI0[b]} | {b:g} | {'failed' if phi0 is None else f'{phi0:.3f}'}"
+                  " | " + " | ".join(cells) + " |")
+    return md + [""]
+
+
+def _execution_table(res: dict, rows: list) -> list[str]:
+    """The execution errors per case and engine as Markdown lines; appends them to the
+    CSV's rows."""
+    md = ["## Execution error [m]: the plan played with the virtual force off, Drake / MuJoCo",
+          "", "| beta | " + " | ".join(f"{m.upper()} Drake | {m.upper()} MuJoCo"
+                                      for m in MODELS) + " |",
+          "|---" * (1 + 2 * len(MODELS)) + "|"]
+    for b in BETAS:
+        cells = []
+        for m in MODELS:
+            for e in ENGINES:
+                if (m, b) not in res:
+                    cells.append("failed")
+                    rows.append(["execution_error_m", b, f"{m} {e}", "", ""])
+                    continue
+                err = res[(m, b)].get("execution", {}).get(e, {}).get(
+                    "execution_error_m", float("nan"))
+                cells.append(f"{err:.4g}")
+                rows.append(["execution_error_m", b, f"{m} {e}", "", err])
+        md.append(f"| {b:g} | " + " | ".join(cells) + " |")
+    return md + [""]
+
+
 def reproduce(*, engine: str, output: Path, settings: Settings, task: Task | None = None,
               workers: int = 2, scheduler: str = "local") -> dict:
-    """Runs the nine cases and writes table.md and table.csv into `output`.
+    """Runs the nine cases and writes table.md and table.csv into `output` (with the
+    failed cases named, if any: ``tables``); returns run_cases's results.
 
     Every beta's start is checked first (joint limits, collision): ValueError names it.
+    When all nine cases fail, RunError (nothing but sweep.csv and sweep.png written).
     """
     from drake_cito.describe import describe
     from drake_cito.task import validate_task
@@ -192,12 +223,13 @@ def reproduce(*, engine: str, output: Path, settings: Settings, task: Task | Non
     md, table_csv = tables(res, engine, task=task)
     write_text(output / "table.md", md)
     write_text(output / "table.csv", table_csv)
-    figures(output, task, engine=engine)
+    figures(output, res, task, engine=engine)
     return res
 
 
-def figures(output: Path, task: Task | None = None, *, engine: str) -> None:
-    """The paper's Fig. 2 and Fig. 7 and each case's own figures, under `output`."""
+def figures(output: Path, res: dict, task: Task | None = None, *, engine: str) -> None:
+    """The paper's Fig. 2 and Fig. 7 and the own figures of each case in `res` (the
+    solved ones; run_cases's keys), under `output`."""
     import numpy as np
 
     from drake_cito.plots import plot_gamma_vs_phi, plot_k_trajectories, plot_result
@@ -210,13 +242,15 @@ def figures(output: Path, task: Task | None = None, *, engine: str) -> None:
     series = {}
     for beta in BETAS:
         for model in MODELS:
+            if (model, beta) not in res:
+                continue
             d = output / case_name(dataclasses.replace(task or Task(), beta=beta,
                                                        contact_model=model),
                                    engine=engine, method="paper")
-            info, arrays, task, settings = load_result(d)
-            rep = drake_replay(task, settings, arrays["u"],
-                               decision_parameter(task, arrays, info), arrays["x"][0],
-                               contact=plan_contact_model(task, info))
+            info, arrays, case_task, settings = load_result(d)
+            rep = drake_replay(case_task, settings, arrays["u"],
+                               decision_parameter(case_task, arrays, info), arrays["x"][0],
+                               contact=plan_contact_model(case_task, info))
             plot_result(arrays, info, d, contact_force=rep["contact_force_W"])
             if model == "vscm":
                 k = arrays["k"]

@@ -48,3 +48,16 @@ def collision_box_size(url: str, name: str) -> tuple[float, float, float]:
             x, y, z = (float(v) for v in box.get("size").split())
             return x, y, z
     raise ValueError(f"{url} has no collision box named {name!r}")
+
+
+def joint_efforts(url: str, joints) -> list[float]:
+    """The <limit effort=...> of each named <joint> of a URDF file, in the order given
+    [N m for a revolute joint]."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(resolve(url)).getroot()
+    limits = {e.get("name"): e.find("limit") for e in root.iter("joint")}
+    missing = [j for j in joints if limits.get(j) is None or limits[j].get("effort") is None]
+    if missing:
+        raise ValueError(f"{url} gives no effort limit for {', '.join(missing)}")
+    return [float(limits[j].get("effort")) for j in joints]

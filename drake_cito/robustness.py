@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,7 @@ import numpy as np
 from drake_cito.control import CONTROLLERS, make_controller
 from drake_cito.control.world import WORLDS, make_world, summarize
 from drake_cito.perturbation import Perturbations, sample_perturbations, validate_perturbations
+from drake_cito.result import plan_id, write_text
 
 #: The small set `solve` runs on its result (samples, controllers).
 SOLVE_SAMPLES = 8
@@ -71,7 +73,8 @@ def robustness_of_plans(*, task, settings, plans: dict, controllers=("open-loop"
                         perturbations: Perturbations | None = None,
                         planner_engine: str = "mujoco", scales=(1.0,), say=None) -> dict:
     """The test on several plans of one task, {name: u (N, 7) N m}, each world built once
-    for all of them; returns {name: robustness.json's content}.
+    for all of them; returns {name: robustness.json's content}, each naming its plan by
+    ``result.plan_id`` (of u and the task). Writes no file.
 
     scales: the perturbations' scales; the first is the main test (its per-sample rows
     and summary), every scale gets a success rate per engine and controller in
@@ -80,53 +83,17 @@ def robustness_of_plans(*, task, settings, plans: dict, controllers=("open-loop"
     controllers, engines = list(controllers), list(engines)
     _check(controllers, engines, planner_engine)
     perturbations = validate_perturbations(perturbations or Perturbations())
-    scales = [float(s) for s in scales]
-    if not scales or any(not np.isfinite(s) or s < 0 for s in scales):
-        raise ValueError(f"scales must be numbers >= 0, got {scales}")
-    plans = {k: np.asarray(u, dtype=float) for k, u in plans.items()}
-    for k, u in plans.items():
-        if u.shape != (task.num_control_steps, 7):
-            raise ValueError(f"plan {k}: u must have shape ({task.num_control_steps}, 7), "
-                             f"got {u.shape}")
-    say = say or (lambda _msg: None)
-    built = {}
-
-    def controller(name):
-        if name not in built:
-            built[name] = make_controller(name, task=task, settings=settings,
-                                          planner_engine=planner_engine, seed=seed)
-        return built[name]
-
+    scales = _checked_scales(scales)
+    plans = _checked_plans(plans, task)
+    test = _Test(task=task, settings=settings, controllers=controllers, engines=engines,
+                 samples=samples, seed=seed, planner_engine=planner_engine,
+                 say=say or (lambda _msg: None))
     curve, main = {k: [] for k in plans}, {}
     for scale in scales:
         draws = sample_perturbations(perturbations.scaled(scale), samples=samples, seed=seed)
-        rows = {k: [{"index": i, "perturbation": s.to_json()} for i, s in enumerate(draws)]
-                for k in plans}
-        for engine in engines:
-            for i, s in enumerate(draws):
-                world = make_world(engine, task=task, settings=settings, sample=s)
-                for k, u in plans.items():
-                    rows[k][i][engine] = {}
-                    for name in controllers:
-                        c = controller(name)
-                        if hasattr(c, "seed"):
-                            c.seed = seed * 100_003 + i  # each sample its own sampling noise
-                        run = world.execute(c, u)
-                        summ = summarize(run, task=task)
-                        summ["_planning_time_s"] = run["stats"].get("planning_time_s", [])
-                        rows[k][i][engine][name] = summ
-                        say(f"[robustness x{scale:g}] {k} {engine} sample {i + 1}/{samples} "
-                            f"{name}: {summ['final_error_m'] * 100:.1f} cm, "
-                            f"{summ['final_orientation_error_rad']:.3f} rad"
-                            f"{' ok' if summ['success'] else ''}")
+        rows = test.run(plans, draws, scale)
         for k in plans:
-            summary = {e: {c: aggregate([r[e][c] for r in rows[k]],
-                                        control_period_s=task.control_period_s)
-                           for c in controllers} for e in engines}
-            for r in rows[k]:
-                for e in engines:
-                    for c in controllers:
-                        r[e][c].pop("_planning_time_s")
+            summary = test.summarize(rows[k])
             curve[k].append({"scale": scale, **{e: {c: summary[e][c]["success_rate"]
                                                      for c in controllers} for e in engines}})
             main.setdefault(k, (rows[k], summary))
@@ -138,8 +105,83 @@ def robustness_of_plans(*, task, settings, plans: dict, controllers=("open-loop"
               "perturbations": {f: getattr(perturbations, f)
                                 for f in perturbations.__dataclass_fields__},
               "scale": scales[0]}
-    return {k: {**common, "summary": main[k][1], "scale_curve": curve[k],
-                "per_sample": main[k][0]} for k in plans}
+    return {k: {**common, "plan_id": plan_id(u, task), "summary": main[k][1],
+                "scale_curve": curve[k], "per_sample": main[k][0]} for k, u in plans.items()}
+
+
+def _checked_scales(scales) -> list[float]:
+    scales = [float(s) for s in scales]
+    if not scales or any(not np.isfinite(s) or s < 0 for s in scales):
+        raise ValueError(f"scales must be numbers >= 0, got {scales}")
+    return scales
+
+
+def _checked_plans(plans: dict, task) -> dict:
+    plans = {k: np.asarray(u, dtype=float) for k, u in plans.items()}
+    for k, u in plans.items():
+        if u.shape != (task.num_control_steps, 7):
+            raise ValueError(f"plan {k}: u must have shape ({task.num_control_steps}, 7), "
+                             f"got {u.shape}")
+    return plans
+
+
+@dataclass
+class _Test:
+    """One robustness test's fixed parts; its controllers are built once, on first use."""
+
+    task: object
+    settings: object
+    controllers: list
+    engines: list
+    samples: int
+    seed: int
+    planner_engine: str
+    say: object
+    built: dict = field(default_factory=dict)
+
+    def controller(self, name):
+        if name not in self.built:
+            self.built[name] = make_controller(name, task=self.task, settings=self.settings,
+                                               planner_engine=self.planner_engine,
+                                               seed=self.seed)
+        return self.built[name]
+
+    def run(self, plans: dict, draws: list, scale: float) -> dict:
+        """{plan: per-sample rows}: each sample's perturbation and, per engine and
+        controller, ``summarize``'s record of the plan executed in that sample's world
+        (with its planning times under "_planning_time_s", which ``summarize`` takes)."""
+        rows = {k: [{"index": i, "perturbation": s.to_json()} for i, s in enumerate(draws)]
+                for k in plans}
+        for engine in self.engines:
+            for i, s in enumerate(draws):
+                world = make_world(engine, task=self.task, settings=self.settings, sample=s)
+                for k, u in plans.items():
+                    rows[k][i][engine] = {}
+                    for name in self.controllers:
+                        c = self.controller(name)
+                        if hasattr(c, "seed"):
+                            c.seed = self.seed * 100_003 + i  # each sample its own noise
+                        run = world.execute(c, u)
+                        summ = summarize(run, task=self.task)
+                        summ["_planning_time_s"] = run["stats"].get("planning_time_s", [])
+                        rows[k][i][engine][name] = summ
+                        self.say(f"[robustness x{scale:g}] {k} {engine} sample {i + 1}/"
+                                 f"{self.samples} {name}: {summ['final_error_m'] * 100:.1f} "
+                                 f"cm, {summ['final_orientation_error_rad']:.3f} rad"
+                                 f"{' ok' if summ['success'] else ''}")
+        return rows
+
+    def summarize(self, rows: list) -> dict:
+        """Per engine and controller ``aggregate`` of the rows; takes the planning times
+        out of the rows."""
+        summary = {e: {c: aggregate([r[e][c] for r in rows],
+                                    control_period_s=self.task.control_period_s)
+                       for c in self.controllers} for e in self.engines}
+        for r in rows:
+            for e in self.engines:
+                for c in self.controllers:
+                    r[e][c].pop("_planning_time_s")
+        return summary
 
 
 def json_line(res: dict) -> str:
@@ -173,8 +215,6 @@ def table(res: dict) -> str:
 
 def write_robustness(out_dir: Path, res: dict) -> Path:
     """robustness.json in out_dir, written atomically."""
-    from drake_cito.result import write_text
-
     path = Path(out_dir) / "robustness.json"
     write_text(path, json.dumps(res, indent=1, allow_nan=True) + "\n")
     return path

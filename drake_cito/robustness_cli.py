@@ -10,7 +10,7 @@ from drake_cito.settings import ENGINES
 
 def solve_robustness(args, task, settings) -> None:
     """solve's small robustness set on its result (open loop, both engines; --no-robustness
-    skips it)."""
+    skips it): robustness.json beside it."""
     from drake_cito.result import load_result
     from drake_cito.robustness import SOLVE_SAMPLES, robustness, table, write_robustness
 
@@ -19,9 +19,30 @@ def solve_robustness(args, task, settings) -> None:
           f"(--no-robustness skips this)", flush=True)
     res = robustness(task=task, settings=settings, plan_u=arrays["u"],
                      controllers=["open-loop"], samples=SOLVE_SAMPLES, seed=0)
-    res["result"], res["produced_by"] = Path(args.output).name, info.get("produced_by")
+    res.update(_tested(args.output, info))
     write_robustness(Path(args.output), res)
     print(table(res))
+
+
+def _tested(result_dir, info: dict) -> dict:
+    """Which result robustness.json's plan came from (besides its plan_id): the result
+    directory's name and the stage that made the plan."""
+    return {"result": Path(result_dir).name, "produced_by": info.get("produced_by")}
+
+
+def write_robustness_files(out: Path, res: dict, *, markdown: str,
+                           tolerance_m: float) -> list[Path]:
+    """The robustness command's files in out: robustness.json (res), robustness.png (its
+    figure, the tolerance circle of radius tolerance_m [m]) and robustness.md (the text
+    markdown); returns their paths."""
+    from drake_cito.result import write_text
+    from drake_cito.robustness import write_robustness
+    from drake_cito.robustness_plot import plot_robustness
+
+    path = write_robustness(out, res)
+    png = plot_robustness(res, out / "robustness.png", tolerance_m=tolerance_m)
+    write_text(out / "robustness.md", markdown)
+    return [path, png, out / "robustness.md"]
 
 
 def robustness_scale(text: str) -> float:
@@ -41,7 +62,7 @@ def robustness_command(args) -> int:
     from drake_cito.errors import checking_input
     from drake_cito.perturbation import check_sampling, load_perturbations
     from drake_cito.result import load_result
-    from drake_cito.robustness import progress, robustness, table, write_robustness
+    from drake_cito.robustness import json_line, progress, robustness, table
 
     with checking_input():  # the ranges, the draw and the result: bad input, one line, exit 2
         perturbations = load_perturbations(args.perturbations)
@@ -56,22 +77,12 @@ def robustness_command(args) -> int:
                      seed=args.seed, perturbations=perturbations,
                      planner_engine=args.planner_engine, scales=args.scales,
                      say=None if args.quiet else progress)
-    # Which plan was tested (the push controller's rows ignore it).
-    res["result"] = Path(args.result).name
-    res["produced_by"] = info.get("produced_by")
-    path = write_robustness(out, res)
-    from drake_cito.robustness_plot import plot_robustness
-
-    png = plot_robustness(res, out / "robustness.png", tolerance_m=task.success_tolerance_m)
-    from drake_cito.result import write_text
-
+    res.update(_tested(args.result, info))  # the push controller's rows ignore the plan
     text = (f"Robustness of {Path(args.result).name}: {args.samples} perturbed worlds per "
             f"engine, seed {args.seed}\n\n{table(res)}\n")
-    write_text(out / "robustness.md", text)
+    paths = write_robustness_files(out, res, markdown=text, tolerance_m=task.success_tolerance_m)
     print(text)
-    print(f"-> {path}, {png}, {out / 'robustness.md'}")
+    print("-> " + ", ".join(str(p) for p in paths))
     if args.json:
-        from drake_cito.robustness import json_line
-
         print(json_line(res))
     return 0

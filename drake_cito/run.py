@@ -1,8 +1,10 @@
-"""One solve, start to finish: run the method's stages, execute the plan, write the result."""
+"""One solve, start to finish: run the method's stages, make the result (execute the plan,
+judge it: ``make_result``, no file written), write it (``result.write_result``)."""
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +13,7 @@ from drake_cito.contact import NoForce
 from drake_cito.execute import execute
 from drake_cito.interrupts import interrupts_deferred
 from drake_cito.method import run_method
-from drake_cito.result import write_result
+from drake_cito.result import clear_result_dir, write_result
 from drake_cito.rollout import rollout
 from drake_cito.settings import ENGINES, Settings
 from drake_cito.solve import metrics
@@ -46,27 +48,30 @@ def run(*, task: Task, settings: Settings, engine: str, output: Path,
     """Solves the task on the engine with the method, executes the plan in both engines
     (virtual force off) and writes the result to `output`; returns result.json.
 
-    An earlier run's result.json and solver.log in `output` are removed first: the files
-    there are this run's or none. Ctrl-C during the method ends it with the best plan so far
-    (``run_method``); from then on, while the result is made and written, a Ctrl-C is
-    noted and acted on (result.json with interrupted: true) once the result is written;
-    a second one abandons it.
+    The solve owns `output`: every file the package writes into a result directory
+    (``result.RESULT_DIR_FILES``: an earlier result, and the figures, recordings,
+    robustness and comparison made of it) is removed first, so what the directory holds
+    is this run's; other files stay. Ctrl-C during the method ends it with the best plan
+    so far (``run_method``); from then on, while the result is made and written, a Ctrl-C
+    is noted and acted on (result.json with interrupted: true) once the result is
+    written; a second one abandons it.
     """
     output = Path(output)
     output.mkdir(parents=True, exist_ok=True)
-    for stale in ("result.json", "solver.log"):  # an earlier run's
-        (output / stale).unlink(missing_ok=True)
+    clear_result_dir(output)
     t_start = time.perf_counter()
     label = f"{task.contact_model} beta={task.beta:g} {engine}"
     out = run_method(method=method, task=task, settings=settings, engine=engine,
-                     log_file=output / "solver.log",
+                     log_file=output / "solver.log", error_log=output / "error.log",
                      progress=Progress(label) if progress else None, say=progress)
     with interrupts_deferred("writing the result") as noted:
-        summary = _write(out, task=task, settings=settings, engine=engine, output=output,
-                         method=method, t_start=t_start, interrupted=lambda: noted["n"] > 0)
-    if noted["n"] and not summary["interrupted"]:  # after the result was made: it stands
+        made = make_result(out, task=task, settings=settings, engine=engine, method=method,
+                           t_start=t_start, interrupted=lambda: noted["n"] > 0)
+        write_result(output, task=task, settings=settings, engine=engine,
+                     summary=made.summary, arrays=made.arrays)
+    if noted["n"] and not made.summary["interrupted"]:  # after the result was made: it stands
         raise KeyboardInterrupt
-    return {"engine": engine, **summary}
+    return {"engine": engine, **made.summary}
 
 
 def task_criteria(task: Task, engine: str, execution: dict) -> dict:
@@ -147,27 +152,41 @@ def method_status(*, interrupted: bool, failed: list, success: bool) -> str:
     return "met" if success else "not_met"
 
 
-def _write(out, *, task, settings, engine, output, method, t_start, interrupted) -> dict:
+@dataclass(frozen=True)
+class Made:
+    """A solve's result, made and not yet written: result.json's content without the
+    version keys (summary) and trajectory.npz's arrays (``write_result``'s)."""
+
+    summary: dict
+    arrays: dict
+
+
+def _reported_rollout(out):
+    """The reported plan's rollout and its slack s: the paper's plan, its own optimized
+    rollout (virtual force on); a physical plan, its execution on the solving engine."""
     problem, sol = out.discovery.problem, out.discovery.solution
-    eng = problem.engine
-    plan = out.plan
-    if plan.virtual_force:  # the paper's plan: its own rollout, with the virtual force
-        r = sol.evaluation.rollout
-        _, _, s = problem.split(sol.evaluation.x)
-    else:  # a physical plan: its rollout is its execution on the solving engine
-        r = rollout(eng, NoForce(), plan.u, steps_per_control=problem.spc)
-        s = np.zeros(0)
+    if out.plan.virtual_force:
+        return sol.evaluation.rollout, problem.split(sol.evaluation.x)[2]
+    return rollout(problem.engine, NoForce(), out.plan.u, steps_per_control=problem.spc), \
+        np.zeros(0)
+
+
+def make_result(out, *, task, settings, engine, method, t_start, interrupted) -> Made:
+    """The result of the method's output `out` (``run_method``'s): the reported plan's
+    rollout and metrics, its execution in both engines, the task's criteria, success
+    and status, discovery's block and the arrays. interrupted: () -> bool, whether a
+    Ctrl-C came while the result was made. Writes no file."""
+    problem, sol = out.discovery.problem, out.discovery.solution
+    r, s = _reported_rollout(out)
     m = metrics(problem, r)
-    N = task.num_control_steps
     # Time split of discovery: a plain rollout, timed once, stands for the simulation share.
     t0 = time.perf_counter()
-    rollout(eng, problem.contact, *problem.split(sol.evaluation.x)[:2],
+    rollout(problem.engine, problem.contact, *problem.split(sol.evaluation.x)[:2],
             steps_per_control=problem.spc)
     discovery = _discovery_block(out, time.perf_counter() - t0)
-    h = settings.time_step_s
     # Each engine from its own settled state, as the stages judged it.
-    ex = execute(task=task, settings=settings, u=plan.u, engines=ENGINES,
-                 virtual_impulse_Ns=float(h * np.nansum(r.gamma_sim)))
+    ex = execute(task=task, settings=settings, u=out.plan.u, engines=ENGINES,
+                 virtual_impulse_Ns=float(settings.time_step_s * np.nansum(r.gamma_sim)))
     criteria = task_criteria(task, engine, ex)
     task_success = all(c["position_met"] and c["orientation_met"] for c in criteria.values())
     was_interrupted = out.interrupted or interrupted()
@@ -175,7 +194,7 @@ def _write(out, *, task, settings, engine, output, method, t_start, interrupted)
     # real progress, feasible); physical, a plan of its stages meeting every task criterion.
     failed = [{"stage": f.label or f.name, "note": f.note} for f in out.failed]
     success = method_success(method, solver_success=discovery["success"],
-                             task_success=task_success, virtual_force=plan.virtual_force,
+                             task_success=task_success, virtual_force=out.plan.virtual_force,
                              interrupted=was_interrupted, failed=bool(failed))
     summary = {
         "method": method, "contact_model": task.contact_model, "beta": task.beta,
@@ -184,7 +203,7 @@ def _write(out, *, task, settings, engine, output, method, t_start, interrupted)
         "success": success, "task_success": task_success, "task_criteria": criteria,
         "paper_success": m["position_error_m"] < PAPER_SUCCESS_POSITION_ERROR_M,
         "total_time_s": time.perf_counter() - t_start,
-        "virtual_force": plan.virtual_force, "produced_by": out.produced_by,
+        "virtual_force": out.plan.virtual_force, "produced_by": out.produced_by,
         "interrupted": was_interrupted, "failed_stages": failed,
         "phi0": float(r.phi_sim[0]), **m,
         "execution": ex,
@@ -194,11 +213,20 @@ def _write(out, *, task, settings, engine, output, method, t_start, interrupted)
         "final_object_rpy": [float(v) for v in r.rpy_WO],
         "goal_position_W": [float(v) for v in problem.p_goal],
     }
+    return Made(summary=summary, arrays=_arrays(out, task, r, s))
+
+
+def _arrays(out, task, r, s) -> dict:
+    """trajectory.npz's arrays: the reported rollout r, its slack s, the plan and its
+    decision parameter (k for VSCM, gamma for CCCM, NaN otherwise), discovery's history
+    and every stage's plan."""
+    problem, sol, plan = out.discovery.problem, out.discovery.solution, out.plan
+    N = task.num_control_steps
     p = plan.p if plan.virtual_force else None
     k = p if (p is not None and task.contact_model == "vscm") else np.full(N, np.nan)
     gamma_param = p if (p is not None and task.contact_model == "cccm") else np.full(N, np.nan)
     hist = np.array(problem.stats.history, dtype=float).reshape(-1, 4)
-    arrays = {
+    return {
         "t": r.t, "x": r.x, "q": r.x[:, :14], "v": r.x[:, 14:], "phi_sim": r.phi_sim,
         "gamma_sim": r.gamma_sim, "t_ctrl": np.arange(N + 1) * task.control_period_s,
         "x_ctrl": r.x_ctrl, "u": plan.u, "gamma": r.gamma, "phi": r.phi, "k": k,
@@ -211,6 +239,3 @@ def _write(out, *, task, settings, engine, output, method, t_start, interrupted)
         "stage_labels": np.array(list(out.stage_plans)),
         "stage_u": np.array(list(out.stage_plans.values())),
     }
-    write_result(output, task=task, settings=settings, engine=engine, summary=summary,
-                 arrays=arrays)
-    return summary

@@ -34,7 +34,8 @@ class SolverSettings:
     # Major (SQP) iteration limit for SNOPT; iteration limit for Ipopt; backward passes
     # for DDP.
     max_iterations: int = 150
-    # SNOPT major optimality tolerance / Ipopt tol (dimensionless).
+    # SNOPT major optimality tolerance / Ipopt tol (dimensionless) / DDP's bound on the
+    # projected gradient (cost per unit of control scaled by its bound, ddp.solve).
     optimality_tolerance: float = 1e-4
     # SNOPT major feasibility tolerance / Ipopt constr_viol_tol.
     feasibility_tolerance: float = 1e-5
@@ -47,7 +48,7 @@ class SolverSettings:
     # 0.9 never did, ended every other case at an equal or lower cost, and took a median
     # of 85 evaluations against 99 (0.5: 93). On Drake CCCM found two more pushes and SCM
     # at beta = 6 ended worse (0.065 against 0.025 m); the six physical cases all met
-    # their targets with it (README).
+    # their targets with it (docs/physical_method.md).
     snopt_linesearch_tolerance: float = 0.99
     # Scale the decision variables for the solver (Drake's SetVariableScaling): each
     # torque by its joint's limit, the contact parameter by its upper bound, so that the
@@ -102,7 +103,7 @@ class PhysicalSettings:
     reach_weight: float = 300.0
     # Weight of the end effector's speed in the execution cost (the paper's w3),
     # (t_c / N) w sum_l ||xdot_l||^2 [s^2/m^2 per s]. Costs on the cube's speed and spin
-    # were measured and left out (README, "Measured alternatives").
+    # were measured and left out (docs/alternatives.md).
     ee_speed_weight: float = 0.2
     # Cost of each control step that ends with a stray robot contact (any but the end
     # effector's body on the cube), dimensionless like the task cost (1e3 at the start).
@@ -184,9 +185,9 @@ class Settings:
     # literally); False applies lambda_c to the cube only.
     apply_reaction_on_robot: bool = True
     # Worker processes for batches of rollouts and the steps of sensitivity passes (0: one
-    # per available core; 1: none, all in this process). Drake's results do not depend
-    # on it; MuJoCo's agree to rounding (each worker's constraint solver starts its chunk
-    # of steps without the previous step's warm start).
+    # per available core; 1: none, all in this process). No result depends on it, to the
+    # bit: a worker's control steps start from the forward pass's states and MuJoCo warm
+    # starts (rollout.linearize_steps).
     workers: int = 0
     # Options of the nonlinear program solver.
     solver: SolverSettings = field(default_factory=SolverSettings)

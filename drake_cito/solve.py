@@ -20,6 +20,7 @@ from drake_cito.solvers.base import (  # noqa: F401  (importable from here, as b
     succeeded,
 )
 from drake_cito.solvers.program_ddp import solve_ddp
+from drake_cito.solvers.program_ddp import stopping_rule as ddp_stopping_rule
 
 # SNOPT's exit information codes (SNOPT 7 manual, section 8.6), by outcome.
 _SNOPT_CODES = {1: "converged", 2: "converged", 31: "iteration_limit", 32: "iteration_limit",
@@ -60,6 +61,28 @@ def classify(solver: str, code: int) -> str:
     """The outcome (one of STATUSES) of a solver's own exit code."""
     table = _SNOPT_CODES if solver == "snopt" else _IPOPT_CODES
     return table.get(int(code), "failed")
+
+
+def stopping_rule(cfg) -> str:
+    """How a solve with the SolverSettings cfg stops, in words, from the values the solve
+    uses (a benchmark states it beside its times): the solver's own tests, our stall
+    rule (``Problem.check_stall``), what max_iterations counts, and when a stall counts
+    as a success (``succeeded``)."""
+    if cfg.solver == "ddp":
+        rule = ddp_stopping_rule(cfg)
+    else:
+        own = "major optimality tolerance" if cfg.solver == "snopt" else "tol"
+        counted = "major iterations" if cfg.solver == "snopt" else "iterations"
+        stall = (f"stalled when the best cost gains less than {cfg.stall_tolerance:g} x "
+                 f"max(best, 1) over {cfg.stall_evaluations} evaluations (a longer window "
+                 f"until the cost is at most {PROGRESS_FRACTION:g} of the start's)"
+                 if cfg.stall_evaluations > 0 else "no stall rule")
+        rule = (f"{cfg.solver}: converged by its own test ({own} "
+                f"{cfg.optimality_tolerance:g}, feasibility {cfg.feasibility_tolerance:g}); "
+                f"{stall}; max_iterations ({cfg.max_iterations}) counts its {counted}, each "
+                f"of one or more evaluations with their derivatives")
+    return (f"{rule}; a stall is a success only once the cost is at most "
+            f"{PROGRESS_FRACTION:g} of the start's")
 
 
 def make_solver(name: str):

@@ -10,8 +10,11 @@ The sweep writes DIR/<case>/ (the result files of ``run``), DIR/sweep.csv (one r
 per case: inputs, status, the paper's metrics, execution errors, times) and
 DIR/sweep.png (execution error over the grid). A case that fails, a worker that dies
 (KilledWorker) or a scheduler that goes away does not stop the sweep: each such case is a
-row saying why, and sweep.csv is written. A case is not solved again when its directory
-holds a result of the same engine, method, task (and task version) and settings.
+row saying why (a case that raised leaves its traceback in DIR/<case>/error.log), and
+sweep.csv and sweep.png are written; only when every case failed does the sweep end with
+an error (RunError). A case is not solved again when its directory holds a finished result
+(status met or not_met) of the same engine, method, task, settings and versions (task
+format and drake_cito).
 
 The case directories are written by the workers, and reproduce reads them back: on a
 remote scheduler the workers and this process need a shared filesystem, with the output
@@ -29,7 +32,7 @@ import json
 import time
 from pathlib import Path
 
-from drake_cito.errors import InputError
+from drake_cito.errors import InputError, RunError, write_traceback
 from drake_cito.result import write_text
 from drake_cito.settings import ENGINES
 
@@ -46,10 +49,21 @@ INSTALL_HINT = "sweep needs Dask distributed: pip install \"drake_cito[cluster]\
                "(or pip install -e \".[cluster]\" in a clone)"
 
 
+#: The statuses (run.method_status) of a case that ran to its end; one that was
+#: interrupted or had a stage fail is solved again.
+FINISHED = ("met", "not_met")
+
+
 def case_name(task, *, engine: str, method: str) -> str:
-    """The case's directory name: contact model, beta, goal offset [m], engine, method."""
-    gx, gy = task.goal_offset_m
-    return f"{task.contact_model}_beta{task.beta:g}_goal{gx:+.3f}_{gy:+.3f}_{engine}_{method}"
+    """The case's directory name: contact model, beta, goal offset (x, y) [m], engine,
+    method, e.g. "vscm_beta7.0_goal0.25_0.0_mujoco_paper". The numbers are written
+    exactly (Python's shortest repr that reads back as the same float), so distinct cases
+    have distinct names."""
+    def exact(v) -> str:
+        return repr(float(v) + 0.0)  # + 0.0: -0.0 is 0.0
+
+    gx, gy = (exact(v) for v in task.goal_offset_m)
+    return (f"{task.contact_model}_beta{exact(task.beta)}_goal{gx}_{gy}_{engine}_{method}")
 
 
 def grid(base, *, betas, goal_offsets) -> list:
@@ -90,15 +104,19 @@ def _why(e: BaseException) -> str:
 
 
 def done_before(out: Path, task, settings, engine: str, method: str) -> dict | None:
-    """The result.json in `out` if it is this case's (same engine, method, task version,
-    task and settings, as written by run), else None: the case is solved again."""
+    """The result.json in `out` if it is this case's, finished (status in FINISHED), with
+    the same engine, method, task, settings, task format version and drake_cito version
+    (as written by run), else None: the case is solved again."""
+    from drake_cito import __version__
     from drake_cito.task import TASK_VERSION
     from drake_cito.yaml_io import dump_yaml
 
     try:
         info = json.loads((out / "result.json").read_text())
-        same = (info.get("engine") == engine and info.get("method") == method
+        same = (isinstance(info, dict) and info.get("status") in FINISHED
+                and info.get("engine") == engine and info.get("method") == method
                 and info.get("task_version") == TASK_VERSION
+                and info.get("drake_cito_version") == __version__
                 and (out / "task.yaml").read_text() == dump_yaml(task)
                 and (out / "settings.yaml").read_text() == dump_yaml(settings))
     except (OSError, ValueError):  # missing, unreadable or not JSON: solve again
@@ -107,7 +125,8 @@ def done_before(out: Path, task, settings, engine: str, method: str) -> dict | N
 
 
 def solve_case(task, settings, engine: str, method: str, output: str) -> dict:
-    """One case, as a Dask task runs it: never raises; the row says what happened."""
+    """One case, as a Dask task runs it: never raises; the row says what happened (and
+    output/error.log has the traceback of an error that is not bad input)."""
     try:
         import drake_cito  # noqa: F401  (BLAS threads)
         from drake_cito.run import run
@@ -121,7 +140,12 @@ def solve_case(task, settings, engine: str, method: str, output: str) -> dict:
                    progress=False)
         return _row(task, engine, method, "solved", info)
     except Exception as e:  # noqa: BLE001  (a failed case is a row, not the sweep's end)
-        return _row(task, engine, method, "failed", None, _why(e))
+        why = _why(e)
+        if not isinstance(e, InputError):
+            where = write_traceback(Path(output) / "error.log",
+                                    f"sweep case {Path(output).name}", e)
+            why += f" (traceback in {where})"
+        return _row(task, engine, method, "failed", None, why)
 
 
 def _client(scheduler: str, workers: int):
@@ -138,7 +162,9 @@ def _client(scheduler: str, workers: int):
 
 def sweep(*, tasks: list, settings, engine: str, method: str, output: Path,
           scheduler: str = "local", workers: int = 2, progress: bool = True) -> list[dict]:
-    """Solves every task; writes the case directories, sweep.csv and sweep.png."""
+    """Solves every task; writes the case directories, sweep.csv and sweep.png; returns
+    the rows (one per task, in order). Raises RunError, after writing both files, when
+    every case failed."""
     if workers < 1:
         raise InputError(f"--workers must be >= 1, got {workers}")
     output = Path(output)
@@ -194,6 +220,11 @@ def _sweep(tasks, settings, engine, method, output, scheduler, workers, progress
     from drake_cito.plots import plot_sweep
 
     plot_sweep(ordered, engine, output / "sweep")
+    failed = [r for r in ordered if r["status"] == "failed"]
+    if failed and len(failed) == len(ordered):
+        raise RunError(f"every case failed ({len(failed)} of {len(ordered)}; the first, "
+                       f"{failed[0]['case']}: {failed[0]['error']}) -> "
+                       f"{output / 'sweep.csv'}")
     return ordered
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_cito import resources
 from drake_cito.errors import InputError
 from drake_cito.yaml_io import dump_yaml, load_dataclass
 
@@ -28,8 +29,12 @@ JOINT_LIMITS_RAD = np.array(
     [[-3.0503, 3.0503], [-3.8095, 2.2736], [-3.0426, 3.0426], [-3.0439, 3.0439],
      [-2.9761, 2.9761], [-2.9761, 2.9761], [-4.7124, 4.7124]])
 
-#: Torque limits of right_j0 ... right_j6 [N m], as in models/urdf/sawyer.urdf.
-TORQUE_LIMITS_NM = np.array([80.0, 80.0, 40.0, 40.0, 9.0, 9.0, 9.0])
+#: Torque limits of right_j0 ... right_j6 [N m]: the <limit effort=...> of each joint in
+#: the arm's URDF, read from the file. The one definition: the optimizers bound u by it, and
+#: both scenes clip the arm's total torque u + C_hat (- J_E^T lambda_c) at it (Drake's
+#: actuators' effort limits, MuJoCo's joint actuator force ranges).
+TORQUE_LIMITS_NM = np.array(resources.joint_efforts(
+    resources.SAWYER_URL, [f"right_j{i}" for i in range(7)]))
 
 
 @dataclass
@@ -137,6 +142,14 @@ class Task:
         p[:2] += np.asarray(self.goal_offset_m, dtype=float)
         return p
 
+    def position_scale_m(self) -> float:
+        """The length the task cost divides the cube's position error by [m]: the start's
+        distance to the goal (the paper's normalisation), never less than
+        success_tolerance_m, so that no goal offset, however small, blows the cost up."""
+        start = np.asarray(self.object_position_W, dtype=float)
+        return max(float(np.linalg.norm(self.goal_position_W() - start)),
+                   float(self.success_tolerance_m))
+
 
 def initial_configuration(beta: float) -> np.ndarray:
     """The paper's q0(beta), shape (7,) [rad]."""
@@ -210,6 +223,24 @@ def _check_on_table(task: Task) -> None:
                 f"{top[1] + reach[1]:.3f}] m)")
 
 
+def _check_goal_not_met_at_start(task: Task) -> None:
+    """Refuses a goal the cube's start already meets by the success criterion of an
+    execution in the solving engine: within success_tolerance_m of the goal's position
+    and orientation_tolerance_rad of its orientation. Such a task asks for nothing.
+
+    The task's goal orientation is the start's (the goal only moves the cube), so today
+    the rule refuses every goal offset not longer than success_tolerance_m; a goal that
+    only turns the cube would be measured by the same rule and pass it.
+    """
+    distance = float(np.linalg.norm(np.asarray(task.goal_offset_m, dtype=float)))
+    turn = 0.0  # the goal's rotation of the cube from its start [rad]: none
+    if distance <= task.success_tolerance_m and turn <= task.orientation_tolerance_rad:
+        raise InputError(
+            f"goal_offset_m: the goal is {distance * 1e3:.1f} mm from the cube's start, "
+            f"within success_tolerance_m ({task.success_tolerance_m * 1e3:g} mm), and does "
+            f"not turn the cube: the start already meets it, so there is nothing to push")
+
+
 def validate_task(task: Task) -> Task:
     """Checks every field of a task; raises InputError (a ValueError) naming the first bad one."""
     from drake_cito import resources
@@ -259,6 +290,7 @@ def validate_task(task: Task) -> Task:
                  lo_open=True)
     check_number("orientation_tolerance_rad", task.orientation_tolerance_rad, lo=0,
                  lo_open=True)
+    _check_goal_not_met_at_start(task)
     for model in CONTACT_MODELS:
         w = getattr(task, f"{model}_weights")
         for key in ("w1", "w2", "w3", "w4", "w5"):

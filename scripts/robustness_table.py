@@ -4,7 +4,7 @@ Results of the same task (the same beta) share their perturbed worlds (each buil
 for all of them). Writes robustness.json into each result directory (or under
 --output/<name>/ if given) and prints the table: per result, world engine and controller
 the success rate, the median and worst error, the contact share and the MPC's planning
-time. The README's robustness tables come from this script.
+time. The robustness tables of docs/robustness.md come from this script.
 """
 
 import drake_cito  # noqa: F401, I001  (first: it limits BLAS threads before numpy loads)

@@ -30,6 +30,31 @@ def case():
     return Task(beta=7.0), Settings()
 
 
+@pytest.fixture(scope="module")
+def first_samples() -> list:
+    """The first four draws of the standard perturbations with seed 0 (Perturbations(),
+    as the robustness test draws them): the perturbed worlds the tests take, by this rule
+    and never one picked because it passes; a module's own list."""
+    from drake_cito.perturbation import Perturbations, sample_perturbations
+
+    return sample_perturbations(Perturbations(), samples=4, seed=0)
+
+
+def _task_cost(task, s: dict) -> float:
+    w = task.weights()
+    e = s["final_error_m"] / float(np.linalg.norm(task.goal_offset_m))
+    return w.w1 * e * e + w.w2 * s["final_orientation_error_rad"] ** 2
+
+
+@pytest.fixture
+def task_cost():
+    """The paper's task cost at the end of an execution, computed here from the task and
+    ``summarize``'s record s of that execution: task_cost(task, s) = w1 (e / d0)^2 +
+    w2 theta^2, e the cube centre's distance to the goal [m], d0 the start's [m] and theta
+    the norm of its roll-pitch-yaw [rad] (dimensionless)."""
+    return _task_cost
+
+
 @pytest.fixture
 def b7_plan() -> np.ndarray:
     """The physical method's VSCM beta = 7 plan solved on MuJoCo, u (20, 7) N m

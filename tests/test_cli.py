@@ -1,20 +1,51 @@
 import json
 import subprocess
 import sys
+from math import pi
 
+import numpy as np
 import pytest
 
 from drake_cito.cli import main
 
 
 @pytest.mark.parametrize("beta,phi0", [(5, 0.30), (6, 0.17), (7, 0.11)])
-def test_task_reports_the_papers_initial_distance(capsys, beta, phi0):
+def test_task_reports_the_papers_initial_distance(capsys, engines, beta, phi0):
+    """The paper's q0 = [-pi/12, -pi/b, 0, 3pi/b, -pi/6, -2pi/b, 0] and phi0 (to 0.02 m);
+    the cube and its candidate (the centre of its face toward the arm) where the
+    task puts them, the goal at start + offset, phi0 the candidates' distance, and the end
+    effector's candidate where MuJoCo's kinematics put it at that q0 (the command's numbers
+    are Drake's)."""
+    from drake_cito.resources import CUBE_URL, collision_box_size
+    from drake_cito.settings import Settings
+    from drake_cito.task import Task
+
     assert main(["task", "--beta", str(beta), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
+    b, task = float(beta), Task()
+    half_edge = collision_box_size(CUBE_URL, "cube_box")[0] / 2
+    q0 = [-pi / 12, -pi / b, 0.0, 3 * pi / b, -pi / 6, -2 * pi / b, 0.0]
+    assert info["beta"] == b and info["contact_model"] == "vscm"
+    np.testing.assert_allclose(info["q0"], q0, rtol=0, atol=1e-15)
+    start = np.array([0.979, 0.0, 0.097])  # the paper's cube, resting on the table
+    np.testing.assert_allclose(info["object_pose_W"]["position"], start, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(info["object_pose_W"]["rpy"], 0.0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(info["object_candidate_W"], start - [half_edge, 0.0, 0.0],
+                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(info["goal_position_W"], start + [*task.goal_offset_m, 0.0],
+                               rtol=0, atol=1e-15)
+    ee = np.array(info["ee_candidate_W"])
+    assert info["phi0"] == pytest.approx(np.linalg.norm(ee - info["object_candidate_W"]),
+                                         rel=1e-12)
     assert abs(info["phi0"] - phi0) <= 0.02
-    for key in ("beta", "q0", "ee_candidate_W", "object_candidate_W", "phi0", "object_pose_W",
-                "goal_position_W", "robot_base_W", "time_step_s"):
-        assert key in info
+    e = engines["mujoco"]
+    x = e.to_canonical(e.nominal_state())
+    x[:7] = q0
+    np.testing.assert_allclose(e.observe(e.from_canonical(x)).p_WE, ee, rtol=0, atol=1e-10)
+    assert info["robot_base_W"] == [0.0, 0.0, 0.0]
+    h = Settings().time_step_s
+    assert info["time_step_s"] == {"drake": h, "mujoco": h}
+    assert info["control_period_s"] == task.horizon_s / task.num_control_steps == 0.05
 
 
 def _run(*args):
@@ -40,6 +71,8 @@ def test_malformed_task_file(tmp_path):
     f.write_text("beta: [7\n")
     code, err = _run("task", "--task", str(f))
     assert code == 2 and "Traceback" not in err
+    (line,) = err.strip().splitlines()
+    assert line.startswith("drake-cito: error: ") and f"task file {f}" in line
 
 
 def test_start_in_collision(tmp_path):
@@ -105,4 +138,7 @@ def test_every_result_command_rejects_a_directory_without_a_result(tmp_path, cap
         args += ["--output", str(tmp_path / "x.html")]
     code = main(args)
     err = capsys.readouterr().err
-    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert code == 2
+    (line,) = err.strip().splitlines()
+    assert line.startswith("drake-cito: error: ") and f"{tmp_path} holds no result" in line
+    assert "Traceback" not in err and not (tmp_path / "x.html").exists()

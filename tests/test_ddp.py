@@ -148,7 +148,8 @@ def _solve_that_fails(cww: float):
 
     prob = ddp.DdpProblem(forward=forward, linearize=linearize,
                           difference=lambda x, r: x - r, lo=-np.ones(nw), hi=np.ones(nw))
-    return ddp.solve(prob, np.zeros((N, nw)), max_iterations=100, cost_tolerance=1e-9)
+    return ddp.solve(prob, np.zeros((N, nw)), max_iterations=100, cost_tolerance=1e-9,
+                     gradient_tolerance=1e-9)
 
 
 def test_a_solve_that_never_descends_stalls_after_trying_the_largest_mu():
@@ -157,7 +158,7 @@ def test_a_solve_that_never_descends_stalls_after_trying_the_largest_mu():
     and the solve ends as stalled once a step at MU_MAX has failed too, at the start."""
     res = _solve_that_fails(cww=1.0)
     assert res.status == "stalled"
-    tried = [mu for (_, mu, _, _, _) in res.log]
+    tried = [mu for (_, mu, *_) in res.log]
     assert max(tried) == ddp.MU_MAX and tried[-1] == ddp.MU_MAX
     assert all(a < b for a, b in zip(tried, tried[1:]))  # every iteration a failure
     assert res.derivative_passes == 1 and res.trajectory.cost == 0.0
@@ -169,21 +170,43 @@ def test_a_solve_whose_q_ww_is_never_positive_definite_stalls_after_the_largest_
     stalls without a rollout beyond the start's."""
     res = _solve_that_fails(cww=-2 * ddp.MU_MAX)
     assert res.status == "stalled"
-    assert [mu for (_, mu, _, _, _) in res.log] == [
+    assert [mu for (_, mu, *_) in res.log] == [
         ddp.MU_START * f for f in (1, 10, 1e3, 1e6, 1e8)]
     assert res.rollouts == 1
 
 
 def test_ddp_reaches_the_exact_optimum_of_a_box_constrained_lq_problem():
+    """With a cost tolerance of 0 only the first-order condition can stop the solve: it
+    converges, the projected gradient at most 1e-10, at the QP's optimum."""
     prob, data = _lq_problem()
     w_star, c_star = _exact(data)
     assert np.any(np.isclose(np.abs(w_star), 0.6, atol=1e-6)), "no bound active"
-    res = ddp.solve(prob, np.zeros_like(w_star), max_iterations=50, cost_tolerance=1e-12)
-    assert res.status == "converged"
+    res = ddp.solve(prob, np.zeros_like(w_star), max_iterations=50, cost_tolerance=0.0,
+                    gradient_tolerance=1e-10)
+    assert res.status == "converged" and res.gradient <= 1e-10
     assert res.trajectory.cost == pytest.approx(c_star, rel=1e-7)
     np.testing.assert_allclose(res.trajectory.w, w_star, atol=1e-5)
     # One derivative pass per accepted iterate; a linear model needs few.
     assert res.derivative_passes <= 10
+
+
+def test_the_projected_gradient_is_the_costs_gradient_by_finite_differences():
+    """Inside the box (bounds far away) the projected gradient is max |dJ/dw|, the
+    adjoint recursion's gradient: central differences of the LQ problem's cost agree."""
+    prob, data = _lq_problem(bound=1e3)
+    N, nw = data[-1], data[1].shape[1]
+    w = np.random.default_rng(2).uniform(-0.5, 0.5, (N, nw))
+    traj = prob.forward(lambda l, x: w[l])
+    h, fd = 1e-6, np.zeros_like(w)
+    for l in range(N):
+        for i in range(nw):
+            d = np.zeros_like(w)
+            d[l, i] = h
+            fd[l, i] = (prob.forward(lambda j, x: (w + d)[j]).cost
+                        - prob.forward(lambda j, x: (w - d)[j]).cost) / (2 * h)
+    g = ddp.projected_gradient(prob.linearize(traj), w, prob.lo, prob.hi)
+    assert np.abs(fd).max() > 1.0
+    assert g == pytest.approx(np.abs(fd).max(), rel=1e-7)
 
 
 def _program(model, beta=7.0, engine="mujoco", **solver):
@@ -228,25 +251,27 @@ def test_ddp_cost_and_derivatives_are_the_programs(model):
 
 def test_ddp_solves_vscm_on_mujoco_to_the_papers_criterion(tmp_path):
     """VSCM, beta = 7, MuJoCo, from zero torques, through run() as `solve --solver ddp
-    --method paper` does. SNOPT's plan on this case costs 0.0175 (bench_solve, this
-    session: 55 evaluations); DDP's 0.0014 in 10 iterations. The bound below is SNOPT's
-    cost: DDP must not end above it."""
+    --method paper` does. SNOPT's plan on this case costs 0.0175 (bench_solve: 55
+    evaluations); DDP's 0.0014 in 10 iterations. The bound below is SNOPT's cost: DDP
+    must not end above it. It stops as stalled, a success after its progress: the cost
+    stops falling while the projected gradient is still about 0.2, not below the
+    optimality tolerance."""
     from drake_cito.result import load_result
     from drake_cito.run import PAPER_SUCCESS_POSITION_ERROR_M, run
     from drake_cito.settings import Settings, SolverSettings
-    from drake_cito.solve import SUCCESS_STATUSES
     from drake_cito.task import Task
 
     settings = Settings(workers=1, solver=SolverSettings(solver="ddp"))
     res = run(task=Task(beta=7.0, contact_model="vscm"), settings=settings, engine="mujoco",
               output=tmp_path, method="paper", progress=False)
-    assert res["solver"] == "ddp" and res["solver_status"] in SUCCESS_STATUSES
+    assert res["solver"] == "ddp" and res["solver_status"] == "stalled"
     assert res["success"] and res["paper_success"]
     assert res["position_error_m"] < PAPER_SUCCESS_POSITION_ERROR_M
     assert res["cost"] < 0.0175
-    # What it cost: at most one derivative pass per iteration (none for the final
-    # evaluation, a plain rollout counted with the others); every rollout in the history.
-    assert 2 <= res["derivative_passes"] <= res["iterations"]
+    # What it cost: at most one derivative pass per iteration and one for the last plan
+    # (its gradient names the stop), none for the final evaluation (a plain rollout
+    # counted with the others); every rollout in the history.
+    assert 2 <= res["derivative_passes"] <= res["iterations"] + 1
     assert res["evaluations"] == res["plain_rollouts"]
     info, arrays, _, _ = load_result(tmp_path)
     assert info["cost"] == res["cost"]

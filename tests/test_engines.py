@@ -186,10 +186,10 @@ def test_derivatives_while_the_arm_pushes_the_cube(engines, name):
 def test_mujoco_jump_correction_across_a_joint_limit(engines, monkeypatch):
     """A state 5e-9 rad short of right_j6's limit, moving into it: mjd_transitionFD's step
     (1e-8) crosses the limit's activation, so its raw differences jump like 1/eps. The
-    correction must remove the jump and give the slope of the branch the state moves
-    onto: the one of a state 2e-8 rad past the limit.
+    correction must remove the jump and give the slope of the side of the limit the
+    state moves onto: the one of a state 2e-8 rad past the limit.
 
-    Where they disagree: the corrected Jacobian differs from that branch's by up to 0.95
+    Where they disagree: the corrected Jacobian differs from that side's by up to 0.95
     (entries of order 25), against 1e6 and more without the correction. (Contacts did
     not trigger the correction in any case we tried with the elliptic cone: strikes up
     to 20 N m kept entries below its 1e4 threshold.)"""

@@ -116,3 +116,81 @@ def test_an_output_file_must_be_a_file_in_an_existing_folder(tmp_path):
         check_output_file(tmp_path, name="--json")
     with pytest.raises(ValueError, match="^--json: no directory"):
         check_output_file(tmp_path / "missing" / "a.json", name="--json")
+
+
+def test_a_bug_in_a_stage_leaves_its_traceback_in_the_result_directory(tmp_path, monkeypatch,
+                                                                       capsys):
+    """A TypeError in the reach stage (a bug, not bad input): the solve goes on from
+    discovery's plan (stage_failed, exit 1, not 2), the one line on stderr names the error
+    and <output>/error.log, and error.log holds the stage's label and the traceback down to
+    the function that raised."""
+    from drake_cito.stages import physical
+
+    def reach_with_a_bug(self, plan, ctx):
+        return len(plan.u) + None  # TypeError
+
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))
+    monkeypatch.setattr(physical.Reach, "run", reach_with_a_bug)
+    (tmp_path / "s.yaml").write_text("workers: 1\nsolver:\n  max_iterations: 1\n"
+                                     "physical:\n  starts: 1\n  robust: false\n")
+    out = tmp_path / "out"
+    code = main(["solve", "--contact-model", "vscm", "--beta", "7", "--engine", "mujoco",
+                 "--no-robustness", "--settings", str(tmp_path / "s.yaml"),
+                 "--output", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    log = out / "error.log"
+    assert code == 1
+    line = [e for e in err if "stage reach[0] failed (" in e]  # as it happened
+    assert len(line) == 1, err
+    assert "TypeError: unsupported operand" in line[0] and f"traceback is in {log}" in line[0]
+    text = log.read_text()
+    assert "stage reach[0] (vscm beta=7 on mujoco)" in text
+    assert "Traceback (most recent call last)" in text and "in reach_with_a_bug" in text
+    assert text.rstrip().splitlines()[-1].startswith("TypeError: unsupported operand")
+    assert not (tmp_path / "state").exists()  # not the internal-error log: the solve went on
+
+
+@pytest.mark.parametrize("bug", [AttributeError, TypeError, KeyError])
+def test_a_bug_in_the_yaml_loader_is_not_bad_input(tmp_path, monkeypatch, capsys, bug):
+    """A well-formed task file, and the loader itself breaks: an internal error (exit 1,
+    the traceback in the log), where every exception of the loader used to be bad input."""
+    import pydrake.common.yaml
+
+    def broken_loader(**kwargs):
+        raise bug("the loader's own bug")
+
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))
+    monkeypatch.setattr(pydrake.common.yaml, "yaml_load_typed", broken_loader)
+    f = tmp_path / "t.yaml"
+    f.write_text("beta: 6.0\n")
+    assert main(["task", "--task", str(f)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"drake-cito: internal error ({bug.__name__}")
+    assert "in broken_loader" in (tmp_path / "state" / "drake-cito" / "error.log").read_text()
+
+
+@pytest.mark.parametrize("option, text, message", [
+    ("--task", "beta: [6.0\n", "task file {f}: line 2, column 1: expected ',' or ']'"),
+    ("--task", "goal_offset_m: 0.25\n",
+     "task file {f}: goal_offset_m: expected a list, got the single value 0.25"),
+    ("--task", "ee_candidate: right_hand\n",
+     "task file {f}: ee_candidate: expected a mapping of Candidate's fields"),
+    ("--task", "goal_offset_m: [{x: 0.25}, 0.0]\n",
+     "task file {f}: goal_offset_m[0]: expected a single value, got a mapping"),
+    ("--task", "ee_candidate:\n  fram: right_hand\n",
+     "task file {f}: unknown key 'ee_candidate.fram' (the keys of Candidate: frame, p_FC)"),
+    ("--task", "num_control_steps: 2.5\n", "task file {f}: Expected a <class 'int'> value"),
+    ("--task", "beta: six\n", "task file {f}: could not convert string to float: 'six'"),
+    ("--task", "", "task file {f}: expected a mapping of Task's fields, got nothing"),
+    ("--settings", "physical:\n  polish: 3\n",
+     "settings file {f}: physical.polish: expected a mapping of SearchSettings's fields"),
+])
+def test_what_is_wrong_with_a_file_is_bad_input(tmp_path, capsys, option, text, message):
+    """A parse error, an unknown key, a mapping, list or single value where the field
+    wants another, a value of the wrong type: one line naming the file and the field, exit
+    2 (a scalar for a list was a TypeError inside Drake's loader)."""
+    f = tmp_path / "f.yaml"
+    f.write_text(text)
+    assert main(["task", option, str(f)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("drake-cito: error: " + message.format(f=f)), err

@@ -11,15 +11,15 @@ from drake_cito.control.mpc import PredictiveSampling
 from drake_cito.control.open_loop import OpenLoop
 from drake_cito.control.world import make_world
 from drake_cito.engines.base import Engine
-from drake_cito.perturbation import Perturbations, sample_perturbations
 from drake_cito.task import TORQUE_LIMITS_NM
 
 
 @pytest.fixture(scope="module")
-def world(case):
+def worlds(case, first_samples):
+    """The MuJoCo worlds of the first four samples of seed 0 (conftest.first_samples)."""
     task, settings = case
-    (s,) = sample_perturbations(Perturbations(), samples=1, seed=2)
-    return make_world("mujoco", task=task, settings=settings, sample=s)
+    return [make_world("mujoco", task=task, settings=settings, sample=s)
+            for s in first_samples]
 
 
 def _variations_by_loop(mpc: PredictiveSampling, nominal: np.ndarray) -> np.ndarray:
@@ -38,31 +38,34 @@ def _variations_by_loop(mpc: PredictiveSampling, nominal: np.ndarray) -> np.ndar
     return np.clip(nominal + dU, -TORQUE_LIMITS_NM, TORQUE_LIMITS_NM)
 
 
-def test_final_pose_is_the_end_pose_of_execute_bit_for_bit(case, world, b7_plan):
-    """From states the plan reaches in a perturbed world (the arm moving, the cube pushed),
-    random remaining plans: final_pose's p_WO and rpy_WO equal execute's to the last bit,
-    with a fresh MjData and with one a previous rollout left dirty."""
+def test_final_pose_is_the_end_pose_of_execute_bit_for_bit(case, worlds, b7_plan):
+    """From states the plan reaches in each perturbed world (the arm moving, the cube
+    pushed), random remaining plans: final_pose's p_WO and rpy_WO equal execute's to the
+    last bit, with a fresh MjData and with one a previous rollout left dirty."""
     import mujoco
 
     task, settings = case
-    e = world.engine  # a perturbed model: the planner's physics is not special here
     u = b7_plan
-    xs = world.execute(OpenLoop(), u)["x"]
-    rng = np.random.default_rng(5)
-    data = mujoco.MjData(e.model)
-    moved = []
-    for l in (0, 4, 9, 15, 19):
-        x0 = e.from_canonical(xs[l * 5])
-        U = np.clip(u[l:] + rng.normal(size=u[l:].shape) * 0.1 * TORQUE_LIMITS_NM,
-                    -TORQUE_LIMITS_NM, TORQUE_LIMITS_NM)
-        ref = e.execute(U, steps_per_control=5, x0=x0)
-        for d in (None, data):
-            fast = e.final_pose(U, steps_per_control=5, x0=x0, data=d)
-            assert fast.keys() == {"p_WO", "rpy_WO"}
-            np.testing.assert_array_equal(fast["p_WO"], ref["p_WO"])
-            np.testing.assert_array_equal(fast["rpy_WO"], ref["rpy_WO"])
-        moved.append(np.linalg.norm(ref["p_WO"] - xs[l * 5, 11:14]))
-    assert np.isfinite(moved).all() and max(moved) > 0.01  # the cube pushed: not trivial
+    spc = settings.steps_per_control(task.control_period_s)
+    for world in worlds:
+        e = world.engine  # a perturbed model: the planner's physics is not special here
+        xs = world.execute(OpenLoop(), u)["x"]
+        rng = np.random.default_rng(5)
+        data = mujoco.MjData(e.model)
+        moved = []
+        for l in (0, 4, 9, 15, 19):
+            x0 = e.from_canonical(xs[l * spc])
+            U = np.clip(u[l:] + rng.normal(size=u[l:].shape) * 0.1 * TORQUE_LIMITS_NM,
+                        -TORQUE_LIMITS_NM, TORQUE_LIMITS_NM)
+            ref = e.execute(U, steps_per_control=spc, x0=x0)
+            for d in (None, data):
+                fast = e.final_pose(U, steps_per_control=spc, x0=x0, data=d)
+                assert fast.keys() == {"p_WO", "rpy_WO"}
+                np.testing.assert_array_equal(fast["p_WO"], ref["p_WO"])
+                np.testing.assert_array_equal(fast["rpy_WO"], ref["rpy_WO"])
+            moved.append(np.linalg.norm(ref["p_WO"] - xs[l * spc, 11:14]))
+        # the cube pushed (measured: 0.21-0.30 m from the first of these states): not trivial
+        assert np.isfinite(moved).all() and max(moved) > 0.01
 
 
 def test_final_pose_of_a_diverging_plan_is_nan_like_execute(engines):
@@ -93,20 +96,25 @@ def test_variations_are_the_loop_of_np_interp_bit_for_bit(case, knot_steps, b7_p
     assert clipped > 0  # large offsets: the clipping is part of what is compared
 
 
-def test_mpc_execution_is_the_one_planned_through_execute(case, world, b7_plan):
+def test_mpc_execution_is_the_one_planned_through_execute(case, worlds, b7_plan):
     """The whole closed loop with the fast paths against the same controller planning
     through Engine.final_pose's generic form (execute, then its end pose) and the np.interp
-    loop: the same states to the last bit, and the planner did replace its plan."""
+    loop, in each world (the MPC seeded i in sample i, as the robustness test seeds it with
+    seed 0): the same states to the last bit, and the planner did replace its plan."""
     task, settings = case
     u = b7_plan
-    fast = PredictiveSampling(task=task, settings=settings, seed=3)
-    a = world.execute(fast, u)
-    slow = PredictiveSampling(task=task, settings=settings, seed=3)
-    slow.planner.final_pose = types.MethodType(Engine.final_pose, slow.planner)
-    slow.variations = types.MethodType(_variations_by_loop, slow)
-    b = world.execute(slow, u)
-    assert np.array_equal(a["x"], b["x"]) and np.array_equal(a["touching"], b["touching"])
-    assert fast.improvements == slow.improvements > 0
+    improvements = 0
+    for i, world in enumerate(worlds):
+        fast = PredictiveSampling(task=task, settings=settings, seed=i)
+        a = world.execute(fast, u)
+        slow = PredictiveSampling(task=task, settings=settings, seed=i)
+        slow.planner.final_pose = types.MethodType(Engine.final_pose, slow.planner)
+        slow.variations = types.MethodType(_variations_by_loop, slow)
+        b = world.execute(slow, u)
+        assert np.array_equal(a["x"], b["x"]) and np.array_equal(a["touching"], b["touching"])
+        assert fast.improvements == slow.improvements, i
+        improvements += fast.improvements
+    assert improvements > 0  # replaced plans are part of what is compared
 
 
 def test_the_torque_factor_is_estimated_from_the_arm_apart_from_the_cube(case, b7_plan):
@@ -128,7 +136,8 @@ def test_the_torque_factor_is_estimated_from_the_arm_apart_from_the_cube(case, b
 
 def test_the_rest_filter_averages_until_the_cube_is_disturbed():
     """Noisy observations of a cube at rest, tipped and turned (roll 0.1, pitch -0.2, yaw
-    3.1 rad: the yaw near the wrap-around): the filtered x, y and yaw approach the truth as
+    3.1 rad: the yaw near the wrap-around; the noise's first seed, 0): the raw x, y and yaw
+    scatter by their standard deviations, the filtered ones approach the truth as
     1 / sqrt(n), roll and pitch stay; once disturbed, the observations pass unchanged, for
     good."""
     from drake_cito.control.estimation import RestFilter
@@ -146,19 +155,26 @@ def test_the_rest_filter_averages_until_the_cube_is_disturbed():
     x_true[11:14] = [0.979, 0.0, 0.097]
     noise = ObservationNoise(Sample(observation_position_noise_m=1e-3,
                                     observation_orientation_noise_rad=1e-2,
-                                    observation_seed=4))
+                                    observation_seed=0))
     filt = RestFilter()
-    for _ in range(400):
+    raw = []  # each observation's x, y [m] and yaw [rad] error
+    n = 400
+    for _ in range(n):
         obs = noise(x_true)
         est = filt.update(obs, is_disturbed=False)
-    assert filt.count == 400
-    bound = 3 / np.sqrt(400)  # three standard deviations of the mean
-    assert np.max(np.abs(est[11:13] - x_true[11:13])) < bound * 1e-3
+        yaw = rpy_from_matrix(quat_to_matrix(obs[7:11]))[2]
+        raw.append([*(obs[11:13] - x_true[11:13]), np.angle(np.exp(1j * (yaw - 3.1)))])
+    assert filt.count == n
+    # the raw errors' RMS is their standard deviation (within 10 %, three times the RMS's
+    # own relative spread 1 / sqrt(2 n)); the mean of n within three standard deviations
+    # of a mean, 3 / sqrt(n) of theirs
+    sigma = np.array([1e-3, 1e-3, 1e-2])
+    np.testing.assert_allclose(np.sqrt(np.mean(np.square(raw), axis=0)), sigma, rtol=0.1)
+    bound = 3 / np.sqrt(n)
+    assert np.all(np.abs(est[11:13] - x_true[11:13]) < bound * sigma[:2])
     rpy = rpy_from_matrix(quat_to_matrix(est[7:11]))
     np.testing.assert_allclose(rpy[:2], [0.1, -0.2], atol=1e-9)
-    assert abs(np.angle(np.exp(1j * (rpy[2] - 3.1)))) < bound * 1e-2
-    raw = rpy_from_matrix(quat_to_matrix(obs[7:11]))[2]
-    assert abs(np.angle(np.exp(1j * (raw - 3.1)))) > bound * 1e-2  # the last raw one: not
+    assert abs(np.angle(np.exp(1j * (rpy[2] - 3.1)))) < bound * sigma[2]
     np.testing.assert_array_equal(est[13:], obs[13:])  # height and the rest as observed
     assert np.array_equal(filt.update(obs, is_disturbed=True), obs)
     later = noise(x_true)  # disturbed once: for good, whatever it says now
@@ -178,13 +194,14 @@ def test_a_moving_cube_or_a_near_arm_disturbs_the_rest(case):
     assert disturbed(planner, moving)
 
 
-def test_a_repeat_only_mpc_reports_no_estimate(case, world, b7_plan):
+def test_a_repeat_only_mpc_reports_no_estimate(case, worlds, b7_plan):
     task, settings = case
-    mpc = PredictiveSampling(task=task, settings=settings, samples=0)
-    world.execute(mpc, b7_plan)
-    st = mpc.stats()
-    assert st["torque_factor_estimate"] is None and st["torque_factor_updates"] == 0
-    assert st["rest_observations"] == 0
+    for world in worlds:
+        mpc = PredictiveSampling(task=task, settings=settings, samples=0)
+        world.execute(mpc, b7_plan)
+        st = mpc.stats()
+        assert st["torque_factor_estimate"] is None and st["torque_factor_updates"] == 0
+        assert st["rest_observations"] == 0 and st["improvements"] == 0
 
 
 def test_an_engine_without_torque_factors_refuses_one(engines):
@@ -214,18 +231,24 @@ def test_torque_factor_in_the_planner_is_the_worlds(case, b7_plan):
     assert np.linalg.norm(plain["p_WO"] - xc[11:14]) > 1e-3
 
 
-def test_the_robustness_record_holds_the_estimate_of_each_samples_torques(case, b7_plan):
-    """robustness.json's MPC row carries the torque factor the controller estimated; in a
-    MuJoCo world with every default perturbation (friction, mass, start too) it is within
-    5e-3 of the sample's own factors, which the open-loop row has no estimate of."""
+def test_the_robustness_record_holds_the_estimate_of_each_samples_torques(
+        case, b7_plan, first_samples):
+    """robustness.json's MPC row carries the torque factor the controller estimated; in
+    the MuJoCo worlds of the first four samples of seed 0, with every default perturbation
+    (friction, mass, start, observation noise too), it is within 1e-3 of each sample's own
+    factors (measured: at most 1.7e-4), which lie up to 3e-2 from 1; the open-loop row has
+    no estimate."""
     from drake_cito.robustness import robustness
 
     task, settings = case
     res = robustness(task=task, settings=settings, plan_u=b7_plan,
-                     controllers=("open-loop", "mpc"), engines=("mujoco",), samples=2, seed=5)
+                     controllers=("open-loop", "mpc"), engines=("mujoco",),
+                     samples=len(first_samples), seed=0)
+    assert [row["perturbation"] for row in res["per_sample"]] == [
+        s.to_json() for s in first_samples]
     for row in res["per_sample"]:
         est = row["mujoco"]["mpc"]["torque_factor_estimate"]
         true = row["perturbation"]["torque_factor"]
-        assert len(est) == 7 and np.max(np.abs(np.subtract(est, true))) < 5e-3
-        assert np.max(np.abs(np.subtract(true, 1.0))) > 5e-3  # the factors are not 1
+        assert len(est) == 7 and np.max(np.abs(np.subtract(est, true))) < 1e-3
+        assert np.max(np.abs(np.subtract(true, 1.0))) > 1e-2  # the factors are not 1
         assert "torque_factor_estimate" not in row["mujoco"]["open-loop"]

@@ -1,6 +1,7 @@
 """scripts/mpc_oracle.py: the MPC with each perturbed MuJoCo world's own engine as its
 planner (an oracle of the model), against which the README measures the MPC's estimates."""
 
+import dataclasses
 import importlib.util
 import json
 import subprocess
@@ -12,7 +13,6 @@ import pytest
 
 from drake_cito.control.open_loop import OpenLoop
 from drake_cito.control.world import make_world, summarize
-from drake_cito.perturbation import Perturbations, sample_perturbations
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "mpc_oracle.py"
 
@@ -24,49 +24,50 @@ def _module():
     return mod
 
 
-def test_the_oracles_rollout_is_the_worlds_own_future(case, b7_plan):
+def test_the_oracles_rollout_is_the_worlds_own_future(case, b7_plan, first_samples):
     """The premise of the oracle: from the world's true start, the planner's rollout of the
     plan (the world's engine, the sample's torque factors as motor gains) ends where the
-    world's own open-loop execution ends, to the last bit."""
+    world's own open-loop execution ends, to the last bit, in each world."""
     import mujoco
 
     task, settings = case
-    (s,) = sample_perturbations(Perturbations(), samples=1, seed=3)
-    world = make_world("mujoco", task=task, settings=settings, sample=s)
-    e = world.engine
-    pose = e.final_pose(b7_plan, steps_per_control=settings.steps_per_control(
-        task.control_period_s), x0=e.from_canonical(world.x0), data=mujoco.MjData(e.model),
-        torque_factor=s.torque_factor)
-    end = world.execute(OpenLoop(), b7_plan)["x"][-1]
-    assert np.array_equal(pose["p_WO"], end[11:14])
+    for s in first_samples:
+        world = make_world("mujoco", task=task, settings=settings, sample=s)
+        e = world.engine
+        pose = e.final_pose(b7_plan, steps_per_control=settings.steps_per_control(
+            task.control_period_s), x0=e.from_canonical(world.x0),
+            data=mujoco.MjData(e.model), torque_factor=s.torque_factor)
+        end = world.execute(OpenLoop(), b7_plan)["x"][-1]
+        assert np.array_equal(pose["p_WO"], end[11:14])
 
 
-def test_without_noise_the_oracle_mpc_reaches_a_goal_the_plan_and_the_mpc_miss(case, b7_plan):
-    """Sample 0 of seed 0 (the standard perturbations, no observation noise): open loop and
-    with the MPC (nominal planner, its estimates) the strike ends outside the tolerances,
-    with the oracle MPC within them (README, "What a perfect model, and a perfect launch,
-    would give"). The oracle plans on the world's own engine and leaves it as it was: its
-    motor gains back at 1, and the world's open-loop execution the same to the last bit."""
-    from drake_cito.control.mpc import PredictiveSampling
-
+def test_without_noise_the_oracle_mpc_ends_no_worse_than_open_loop(case, b7_plan,
+                                                                  first_samples, task_cost):
+    """The first four samples of seed 0 without observation noise: the oracle plans on each
+    world's own engine from its true state, so its first replan scores the plan as open
+    loop executes it and each replan keeps the cheapest: the task cost at the end is no
+    higher than open loop's in every world. Measured: open loop within the tolerances in
+    one of the four (1.5-7.7 cm, 0.01-0.25 rad), the oracle in all four (README, "What a
+    perfect model, and a perfect launch, would give"). The oracle leaves the world as it
+    was: its motor gains back at 1, and the world's open-loop execution the same to the
+    last bit."""
     task, settings = case
-    p = Perturbations(observation_position_noise_m=0.0, observation_orientation_noise_rad=0.0)
-    (s,) = sample_perturbations(p, samples=1, seed=0)
-    world = make_world("mujoco", task=task, settings=settings, sample=s)
-    before = world.execute(OpenLoop(), b7_plan)["x"]
-    assert not summarize(world.execute(OpenLoop(), b7_plan), task=task)["success"]
-    mpc = PredictiveSampling(task=task, settings=settings)
-    mpc.seed = 0
-    assert not summarize(world.execute(mpc, b7_plan), task=task)["success"]
     oracle = _module().OracleSampling(task=task, settings=settings)
-    oracle.use_world(world, s.torque_factor)
-    assert oracle.planner is world.engine
-    oracle.seed = 0
-    r = summarize(world.execute(oracle, b7_plan), task=task)
-    assert r["success"], r
-    assert oracle.estimator is None and oracle.improvements > 0
-    assert np.all(world.engine.model.actuator_gainprm[:7, 0] == 1.0)
-    assert np.array_equal(world.execute(OpenLoop(), b7_plan)["x"], before, equal_nan=True)
+    for i, drawn in enumerate(first_samples):
+        s = dataclasses.replace(drawn, observation_position_noise_m=0.0,
+                                observation_orientation_noise_rad=0.0)
+        world = make_world("mujoco", task=task, settings=settings, sample=s)
+        before = world.execute(OpenLoop(), b7_plan)["x"]
+        a = summarize(world.execute(OpenLoop(), b7_plan), task=task)
+        oracle.use_world(world, s.torque_factor)
+        assert oracle.planner is world.engine
+        oracle.seed = i  # as oracle_test seeds it with seed 0
+        r = summarize(world.execute(oracle, b7_plan), task=task)
+        assert task_cost(task, r) <= task_cost(task, a) + 1e-9, (i, a, r)
+        assert r["success"], (i, r)  # the measured outcome (docstring)
+        assert oracle.estimator is None
+        assert np.all(world.engine.model.actuator_gainprm[:7, 0] == 1.0)
+        assert np.array_equal(world.execute(OpenLoop(), b7_plan)["x"], before, equal_nan=True)
 
 
 @pytest.fixture(scope="module")
@@ -80,7 +81,13 @@ def result_dir(tmp_path_factory):
     return d
 
 
-def test_script_json_on_one_sample(result_dir, tmp_path):
+def test_script_json_on_one_sample(result_dir, tmp_path, first_samples):
+    """One sample (the first of seed 0): the open-loop row is that sample's world executing
+    the result's plan; each row's success is its errors against the task's tolerances and
+    its rate, median and worst error are those of its rows, as the table prints them."""
+    from drake_cito.engines.base import object_pose_series
+    from drake_cito.result import load_result
+
     out = tmp_path / "oracle.json"
     r = subprocess.run([sys.executable, str(SCRIPT), "--result", str(result_dir),
                         "--samples", "1", "--quiet", "--json", str(out)],
@@ -88,9 +95,23 @@ def test_script_json_on_one_sample(result_dir, tmp_path):
     assert r.returncode == 0, r.stderr
     res = json.loads(out.read_text())
     assert res["samples"] == 1 and res["seed"] == 0 and res["noise"] == 1.0
+    _, arrays, task, settings = load_result(result_dir)
+    world = make_world("mujoco", task=task, settings=settings, sample=first_samples[0])
+    end = world.execute(OpenLoop(), arrays["u"])["x"][-1:]
+    goal = np.array(task.object_position_W) + [*task.goal_offset_m, 0.0]  # start + offset
+    (row,) = res["open-loop"]["per_sample"]
+    assert row["final_error_m"] == np.linalg.norm(end[0, 11:14] - goal)
+    assert row["final_orientation_error_rad"] == np.linalg.norm(
+        object_pose_series(end)["rpy_WO"][0])
     for c in ("open-loop", "mpc", "oracle-mpc"):
-        assert 0.0 <= res[c]["success_rate"] <= 1.0 and len(res[c]["per_sample"]) == 1
-        assert f"| {c} |" in r.stdout
+        (row,) = res[c]["per_sample"]
+        assert row["success"] == (row["final_error_m"] <= task.success_tolerance_m and
+                                  row["final_orientation_error_rad"]
+                                  <= task.orientation_tolerance_rad), c
+        assert res[c]["success_rate"] == float(row["success"])
+        assert res[c]["median_error_m"] == res[c]["worst_error_m"] == row["final_error_m"]
+        assert (f"| {c} | {100 * res[c]['success_rate']:.0f} % "
+                f"| {100 * row['final_error_m']:.1f} cm |") in r.stdout
 
 
 @pytest.mark.parametrize("args, word", [

@@ -1,13 +1,14 @@
 """The paper's headline result: VSCM pushes the cube to the goal from zero torques.
 
-Regression values come from `python scripts/bench_solve.py --method paper` on the development
-machine (2 cores, Drake 1.51.1, MuJoCo 4.0.1, two worker processes): VSCM final position error
-1.7e-3 / 2.2e-3 / 2.6e-2 m on MuJoCo for beta = 7 / 6 / 5 (optimized rollout, virtual force
-on), 1e-4 / 1e-4 / 6e-4 m with the variables scaled. The slow tests ask for the paper's
-success criterion (0.10 m) and a regression bound from this test's own measured values
-(_MEASURED_M, which differ from the README's bench table). The physical method's
-slow tests ask for the issue's execution targets; measured (bench_solve.py --method
-physical): all six cases meet them (one run; Drake beta = 5 only on its third robust run).
+_MEASURED_M holds the optimizer's final position error (its own rollout, virtual force on)
+of `drake-cito solve --method paper --contact-model vscm --beta B --engine E
+--no-robustness` (result.json position_error_m), measured with the code of this test's
+commit on a 2-core machine (Drake 1.51.1, MuJoCo 4.1.0, two worker processes). A solve
+gives the same plan for any number of workers (tests/test_determinism.py), so the value is
+also that of this test's serial solve. The slow tests ask for the paper's success
+criterion (0.10 m) and a regression bound of three times the measured value, at least
+2 mm. The physical method's slow tests ask for the task's execution targets (measured:
+PHYSICAL_RESULTS).
 """
 
 import pytest
@@ -60,18 +61,19 @@ def test_scaled_variables_give_the_solver_numbers_of_order_one():
     assert sol.success and m["position_error_m"] < 0.01
 
 
-# The optimizer's VSCM position error [m] of this test's solve (discovery alone, the default
-# settings), measured on this branch (4a724bc's solver code) in one run: (engine, beta) ->
-# value. The regression bound is three times it, at least 2 mm. MuJoCo at beta = 5 stalls at
-# 0.159 m, outside even the paper's criterion (the README's bench table, from
-# bench_solve.py, reports 0.0034 m there): a known miss, marked as such.
+# The optimizer's VSCM position error [m] of the paper's program (module notes): (engine,
+# beta) -> value. MuJoCo at beta = 5 stalls at 0.159 m, outside the paper's criterion: a
+# known miss. (While each worker's part of a derivative pass started from a reset MuJoCo
+# engine, pooled solves of that case happened to find the push, 1e-4 m with 2 workers and
+# 1.3e-3 m with 3; a serial one stalled as every solve does now.)
 _MEASURED_M = {("mujoco", 7.0): 0.00012, ("mujoco", 6.0): 0.00303, ("mujoco", 5.0): 0.15866,
-               ("drake", 7.0): 0.00005, ("drake", 6.0): 0.01492, ("drake", 5.0): 0.00035}
+               ("drake", 7.0): 0.00015, ("drake", 6.0): 0.00659, ("drake", 5.0): 0.00931}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("engine, beta", [
-    pytest.param(e, b, marks=pytest.mark.xfail(strict=True, reason="measured 0.159 m"))
+    pytest.param(e, b, marks=pytest.mark.xfail(
+        strict=True, reason="the paper's program stalls at 0.159 m (module notes)"))
     if (e, b) == ("mujoco", 5.0) else (e, b)
     for e in ("mujoco", "drake") for b in (5.0, 6.0, 7.0)])
 def test_vscm_meets_the_papers_success_criterion(engine, beta):

@@ -7,7 +7,7 @@ import numpy as np
 
 from drake_cito.contact.scm import Scm
 from drake_cito.engines import make_engine
-from drake_cito.rollout import linearize_control_steps
+from drake_cito.rollout import forward_pass, linearize_control_steps
 from drake_cito.settings import Settings
 from drake_cito.stages.pool import RolloutPool, _built
 from drake_cito.task import Task
@@ -24,11 +24,8 @@ def test_start_builds_the_engine_in_a_worker_and_changes_no_result():
     engine = make_engine("mujoco", task, settings)
     contact = Scm(stiffness_N=task.stiffness_N, curvature_c=task.curvature_c)
     m = settings.steps_per_control(task.control_period_s)
-    x = engine.initial_state()
-    states = [x]
-    for u in U[0]:
-        states += list(engine.steps(states[-1], u, lambda ph: contact.gamma(ph, 0.0)[0], m))
-    states = np.array(states)
+    N = task.num_control_steps
+    states, warm = forward_pass(engine, contact, U[0], np.zeros(N), m, engine.initial_state())
     runs, lins = [], []
     for start in (True, False):
         pool = RolloutPool(task, settings, 2)
@@ -52,7 +49,8 @@ def test_start_builds_the_engine_in_a_worker_and_changes_no_result():
                 assert pool._pool.submit(_built).result()[1] == []
             runs.append(pool.execute("mujoco", U, steps_per_control=m))
             lins.append(linearize_control_steps(engine, contact, states, U[0],
-                                                steps_per_control=m, pool=pool))
+                                                warm_starts=warm, steps_per_control=m,
+                                                pool=pool))
         finally:
             pool.close()
         assert pool._starting == {}
@@ -64,9 +62,7 @@ def test_start_builds_the_engine_in_a_worker_and_changes_no_result():
 def test_discovery_through_the_started_pool_solves_as_before(monkeypatch):
     """Discovery starts the pool's worker before it builds its engine and waits for it
     before the solve: two DDP iterations give the same plan, to the last bit, as with the
-    start left out (the worker then built on the first pass, as before). (The pool's
-    passes are not bit-equal to a serial solve's: MuJoCo's chunks start from a reset
-    engine, about 1e-6 apart here, with or without the start.)"""
+    start left out (the worker then built on the first pass, as before)."""
     from drake_cito.stages.base import StageContext
     from drake_cito.stages.discovery import Discovery
 

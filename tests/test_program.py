@@ -151,18 +151,23 @@ def test_interrupt_keeps_the_best_iterate(mujoco7):
 
 def test_nan_rollout_is_an_undefined_point_not_a_crash(mujoco7, monkeypatch):
     problem = _problem(mujoco7, "scm", iterations=5)
-    original = problem.engine.step
-    count = {"n": 0}
+    # A step with a torque above 3 N m diverges, in the forward passes (steps) and in
+    # the plain rollouts (step) alike (measured: 10 of the 18 evaluations go bad, the
+    # cost still falls from 787 to 187).
+    engine = problem.engine
+    steps, step = engine.steps, engine.step
 
-    def sometimes_nan(x, u, g, derivatives=False):
-        res = original(x, u, g, derivatives=derivatives)
-        if derivatives and np.abs(u).max() > 0.0:
-            count["n"] += 1
-            if count["n"] % 200 == 150:  # one rollout in a few goes bad
-                res.x_next = res.x_next * np.nan
+    def nan_steps(x, u, g, count):
+        return steps(x, u, g, count) * (np.nan if np.abs(u).max() > 3.0 else 1.0)
+
+    def nan_step(x, u, g, derivatives=False):
+        res = step(x, u, g, derivatives=derivatives)
+        if np.abs(u).max() > 3.0:
+            res.x_next = res.x_next * np.nan
         return res
 
-    monkeypatch.setattr(problem.engine, "step", sometimes_nan)
+    monkeypatch.setattr(engine, "steps", nan_steps)
+    monkeypatch.setattr(engine, "step", nan_step)
     sol = solve(problem)
     assert any(np.isnan(c) for (_, _, c, _) in problem.stats.history)  # it did go bad
     assert np.isfinite(sol.cost)
@@ -283,3 +288,115 @@ def test_two_identical_solves_give_identical_files(tmp_path):
         {k: v for k, v in infos[1].items() if k not in timing}
     assert {k: v for k, v in infos[0]["discovery"].items() if k not in timing} == \
         {k: v for k, v in infos[1]["discovery"].items() if k not in timing}
+
+
+def _paper_cost(task, p_WO, rpy, v_WE, gamma) -> float:
+    """Paper Section II-D's c_f + c_i written out here: w1 ||(p - p_goal) / d0||^2 +
+    w2 ||rpy||^2 + (t_c / N) sum_l (w3 ||v_l||^2 + w4 gamma_l^2), d0 the start's distance
+    to the goal."""
+    w = task.weights()
+    d0 = np.linalg.norm(np.asarray(task.goal_offset_m))
+    e = (np.asarray(p_WO) - task.goal_position_W()) / d0
+    a = task.control_period_s / task.num_control_steps
+    return float(w.w1 * np.sum(e ** 2) + w.w2 * np.sum(np.asarray(rpy) ** 2)
+                 + a * (w.w3 * np.sum(np.asarray(v_WE) ** 2)
+                        + w.w4 * np.sum(np.asarray(gamma) ** 2)))
+
+
+def test_the_task_cost_is_the_papers_and_its_derivatives_are_exact():
+    """cost.TaskCost on observations affine in n variables z (so that the cost is a
+    quadratic in z): its value is the paper's formula, its gradients are central
+    differences of it (exact for a quadratic, to rounding) and its Gauss-Newton Hessians
+    the central differences of the gradients (the exact Hessian of affine residuals)."""
+    from drake_cito.cost import TaskCost
+
+    task = Task(beta=7.0, contact_model="vscm", goal_offset_m=[0.2, -0.1])
+    c = TaskCost(task)
+    assert c.scale == pytest.approx(np.hypot(0.2, 0.1), rel=1e-15)
+    rng = np.random.default_rng(7)
+    n, L = 5, task.num_control_steps
+    p0, Jp = task.goal_position_W() + rng.normal(0, 0.05, 3), rng.normal(0, 0.1, (3, n))
+    r0, Jr = rng.normal(0, 0.1, 3), rng.normal(0, 0.1, (3, n))
+    v0, Jv = rng.normal(0, 0.5, (L, 3)), rng.normal(0, 0.5, (L, 3, n))
+    g0, Jg = rng.uniform(0, 50, L), rng.normal(0, 10, (L, n))
+
+    def observed(z):
+        return p0 + Jp @ z, r0 + Jr @ z, v0 + Jv @ z, g0 + Jg @ z
+
+    def cost(z):
+        p, r, v, g = observed(z)
+        return c.terminal(p, r) + c.running(v, g)
+
+    def gradient(z):
+        p, r, v, g = observed(z)
+        return c.terminal_gradient(p, r, Jp, Jr) + c.running_gradient(v, Jv, g, Jg)
+
+    z = rng.normal(0, 0.3, n)
+    assert cost(z) == pytest.approx(_paper_cost(task, *observed(z)), rel=1e-13)
+    h, eye = 1e-4, np.eye(n)
+    fd = np.array([(cost(z + h * d) - cost(z - h * d)) / (2 * h) for d in eye])
+    np.testing.assert_allclose(gradient(z), fd, rtol=1e-7, atol=1e-9 * np.abs(fd).max())
+    hess = c.terminal_hessian(Jp, Jr) + c.running_hessian(Jv, Jg)
+    fd = np.array([(gradient(z + h * d) - gradient(z - h * d)) / (2 * h) for d in eye])
+    np.testing.assert_allclose(hess, fd, rtol=1e-7, atol=1e-9 * np.abs(fd).max())
+    # Poses in a batch cost what each costs alone, to the last bit.
+    P, R = p0 + rng.normal(0, 0.05, (4, 2, 3)), rng.normal(0, 0.1, (4, 2, 3))
+    assert np.array_equal(c.terminal(P, R), [[c.terminal(p, r) for p, r in zip(ps, rs)]
+                                             for ps, rs in zip(P, R)])
+
+
+def test_every_user_of_the_task_cost_is_the_one_definition(mujoco7, b7_plan, settings):
+    """One rollout (a real push, VSCM beta = 7 on MuJoCo) costed by each of the task
+    cost's users: the program, DDP's forward pass and its cost derivatives, the physical
+    method's objective (its extra terms weighted 0) over the nominal and a batch of
+    scene poses, and the MPC. Each is cost.TaskCost's number to the last bit, and that
+    is the paper's formula."""
+    from drake_cito.control.mpc import PredictiveSampling
+    from drake_cito.cost import TaskCost
+    from drake_cito.solvers.program_ddp import ProgramDdp
+    from drake_cito.stages.objective import ExecutionObjective
+
+    task = Task(beta=7.0, contact_model="vscm")
+    c = TaskCost(task)
+    problem = Problem(task, Settings(workers=1), mujoco7)
+    k = np.linspace(30.0, 90.0, problem.N)
+    ev = problem.evaluate(np.concatenate([b7_plan.ravel(), k]))
+    r = ev.rollout
+    assert np.linalg.norm(r.p_WO - r.x[0, 11:14]) > 0.1  # the cube was pushed
+    E = c.terminal(r.p_WO, r.rpy_WO)
+    assert ev.cost == E + c.running(r.v_WE, r.gamma)
+    assert ev.cost == pytest.approx(_paper_cost(task, r.p_WO, r.rpy_WO, r.v_WE, r.gamma),
+                                    rel=1e-13)
+    np.testing.assert_array_equal(
+        ev.grad, c.terminal_gradient(r.p_WO, r.rpy_WO, r.dp_WO, r.drpy_WO)
+        + c.running_gradient(r.v_WE, r.dv_WE, r.gamma, r.dgamma))
+
+    adapter = ProgramDdp(problem)
+    w = adapter.scaled(b7_plan, k)
+    traj = adapter.forward(lambda l, x: w[l])
+    seen = [mujoco7.observe(x) for x in traj.xs[1:]]  # its own states, at the steps' ends
+    gamma = [problem.contact.gamma(o.phi, k_l)[0] for o, k_l in zip(seen, k)]
+    assert traj.cost == c.terminal(seen[-1].p_WO, seen[-1].rpy_WO) + c.running(
+        np.array([o.v_WE for o in seen]), np.array(gamma))
+    assert traj.cost == pytest.approx(ev.cost, rel=1e-12)  # the same physics, stepped apart
+    lin = adapter.linearize(traj)
+    obs = mujoco7.observe(traj.xs[-1], derivatives=True)
+    np.testing.assert_array_equal(lin.cx, c.terminal_gradient(
+        obs.p_WO, obs.rpy_WO, obs.p_WO_x, obs.rpy_WO_x))
+    np.testing.assert_array_equal(lin.cxx, c.terminal_hessian(obs.p_WO_x, obs.rpy_WO_x))
+
+    off = dataclasses.replace(settings, physical=dataclasses.replace(
+        settings.physical, ee_speed_weight=0.0, stray_contact_weight=0.0))
+    objective = ExecutionObjective(task, off, [mujoco7])
+    executed = {"p_WO": r.p_WO, "rpy_WO": r.rpy_WO, "v_WE": r.v_WE, "phi": r.phi,
+                "stray_contacts": np.zeros(problem.N, dtype=int)}
+    terms = objective._terms(executed, 0)
+    assert terms["task_cost"] == terms["cost"] == E
+    poses = np.stack([r.p_WO, r.p_WO + [0.01, -0.02, 0.0]])[None]
+    turns = np.stack([r.rpy_WO, r.rpy_WO + [0.0, 0.0, 0.1]])[None]
+    scene = objective._scene_costs(poses, turns, 0)
+    assert scene[0, 0] == E
+    assert scene[0, 1] == c.terminal(poses[0, 1], turns[0, 1])
+
+    mpc = PredictiveSampling(task=task, settings=settings, samples=0)
+    assert mpc.cost(executed) == E

@@ -423,9 +423,10 @@ def test_ctrl_c_at_the_first_evaluation_keeps_the_initial_guess():
     np.testing.assert_array_equal(sol.evaluation.x, problem.initial_guess)
 
 
-def _interrupt_after(tmp_path, line: str, *, discovery_iterations: int = 4):
+def _interrupt_after(tmp_path, line: str, *, discovery_iterations: int = 4, skip: int = 0):
     """Runs the tiny physical solve in a subprocess, sends SIGINT once stdout shows a line
-    starting with `line` (the stage's own progress, whatever the machine's speed)."""
+    starting with `line` (the stage's own progress, whatever the machine's speed), after
+    letting `skip` such lines pass."""
     # Searches long enough that the signal always comes before the stage ends.
     text = TINY_YAML.replace(" iterations: 12", " iterations: 400")
     (tmp_path / "s.yaml").write_text(text.replace(
@@ -443,8 +444,10 @@ def _interrupt_after(tmp_path, line: str, *, discovery_iterations: int = 4):
     for text in proc.stdout:
         seen.append(text)
         if text.startswith(line):
-            proc.send_signal(signal.SIGINT)
-            break
+            if skip == 0:
+                proc.send_signal(signal.SIGINT)
+                break
+            skip -= 1
     rest, err = proc.communicate(timeout=300)
     assert any(t.startswith(line) for t in seen), "".join(seen) + rest + err
     assert proc.returncode == 130, err
@@ -456,14 +459,23 @@ def _interrupt_after(tmp_path, line: str, *, discovery_iterations: int = 4):
 
 
 def test_ctrl_c_during_discovery_writes_its_best_iterate(tmp_path):
+    """The signal at discovery's second progress line (the first is the initial guess's,
+    printed before SNOPT starts; the second 2 s later, within SNOPT): SNOPT's print file is
+    in place and ends with its exit for the interrupt, the iterations reported are the
+    major iterations it counts, the evaluations those of the cost history (two at least),
+    and the cost the best of them."""
+    import re
+
     out, info, _ = _interrupt_after(tmp_path, "[vscm beta=7 mujoco] eval",
-                                    discovery_iterations=150)
+                                    discovery_iterations=150, skip=1)
     assert info["produced_by"] == "discovery"
     assert info["solver_status"] == "interrupted"
-    # SNOPT's print file is renamed into place once it has started (a signal right after
-    # the initial guess's evaluation comes before it does).
-    assert (out / "solver.log").is_file() or info["iterations"] == -1
+    log = (out / "solver.log").read_text(errors="replace")
+    assert "SNOPTA EXIT  70 -- user requested termination" in log
+    (majors,) = re.findall(r"No\. of major iterations\s+(\d+)", log)
+    assert info["iterations"] == int(majors) >= 0
     hist = np.load(out / "trajectory.npz")["discovery_cost_history"]
+    assert info["discovery"]["evaluations"] == hist.shape[0] >= 2
     assert info["cost"] == pytest.approx(np.nanmin(hist[:, 2]))  # the best iterate
 
 

@@ -108,7 +108,11 @@ def _script(*args):
                           capture_output=True, text=True, timeout=300)
 
 
-def test_script_json_on_two_samples(tmp_path):
+def test_script_json_on_two_samples(tmp_path, first_samples):
+    """The first two samples of seed 0 at D = 0.12 m: Coulomb's rule and speed for them;
+    per engine the nominal slide at Coulomb's speed v h / 2 short (within the hops), the
+    calibrated launch for every sample, the first sample's end where its world's slide
+    ends, and the rates, median, worst and highest hop those of the per-sample rows."""
     out = tmp_path / "ceiling.json"
     r = _script("--samples", "2", "--releases", "0.12", "--json", str(out))
     assert r.returncode == 0, r.stderr
@@ -116,19 +120,35 @@ def test_script_json_on_two_samples(tmp_path):
     assert res["samples"] == 2 and res["seed"] == 0 and res["launch"] == "nominal"
     assert res["engines"] == ["drake", "mujoco"]
     (row,) = res["rows"]
-    assert row["release_m"] == 0.12
-    assert set(row["coulomb"]) == {"friction_only", "with_pose"}
+    s, d, samples = Settings(), 0.12, first_samples[:2]
+    assert row["release_m"] == d and row["coulomb_speed_m_s"] == coulomb_speed(s, d)
+    assert row["coulomb"] == coulomb_success(TASK, s, samples, release_m=d)
+    tol_p, tol_o = TASK.success_tolerance_m, TASK.orientation_tolerance_rad
     for e in ("drake", "mujoco"):
         got = row[e]
-        for k in ("launch_speed_m_s", "nominal_slide_error_at_coulomb_speed_m",
-                  "success_rate", "within_position", "median_error_m", "worst_error_m",
-                  "median_orientation_error_rad", "max_hop_m", "arm_touched", "per_sample"):
-            assert k in got, (e, k)
-        assert 0.0 <= got["success_rate"] <= 1.0 and got["arm_touched"] == 0
-        assert len(got["per_sample"]) == 2
+        v = got["launch_speed_m_s"]
+        assert got["nominal_slide_error_at_coulomb_speed_m"] == pytest.approx(
+            -row["coulomb_speed_m_s"] * s.time_step_s / 2, abs=HOP_TOLERANCE_M)
         # the calibrated launch is faster than Coulomb's: the step's v h / 2 is made up
-        assert got["launch_speed_m_s"] > row["coulomb_speed_m_s"]
-    assert "| 0.12 |" in r.stdout
+        assert v > row["coulomb_speed_m_s"]
+        world = make_world(e, task=TASK, settings=s, sample=samples[0])
+        end = slide(world, TASK, release_m=d, speed_m_s=v)["x"][-1, 11:14]
+        per = got["per_sample"]
+        assert per[0]["final_error_m"] == pytest.approx(
+            np.linalg.norm(end - TASK.goal_position_W()), rel=0, abs=1e-12)
+        assert [p["launch_speed_m_s"] for p in per] == [v, v]
+        err = np.array([p["final_error_m"] for p in per])
+        ori = np.array([p["final_orientation_error_rad"] for p in per])
+        ok = [p["success"] for p in per]
+        assert ok == [bool(a <= tol_p and b <= tol_o) for a, b in zip(err, ori)]
+        assert got["success_rate"] == np.mean(ok)
+        assert got["within_position"] == np.mean(err <= tol_p)
+        assert got["median_error_m"] == np.median(err) and got["worst_error_m"] == err.max()
+        assert got["median_orientation_error_rad"] == np.median(ori)
+        assert got["max_hop_m"] == max(p["max_hop_m"] for p in per) and got["arm_touched"] == 0
+        assert (f"| 0.12 | {100 * row['coulomb']['friction_only']:.0f} % / "
+                f"{100 * row['coulomb']['with_pose']:.0f} % | {e} | {v:.3f} "
+                f"| {100 * got['success_rate']:.0f} % |") in r.stdout
 
 
 @pytest.mark.parametrize("engine", ["drake", "mujoco"])
@@ -242,10 +262,10 @@ def test_script_bad_input_is_one_line_and_exit_2(args, word):
 
 @pytest.mark.slow
 def test_a_perfect_release_at_the_braking_limit_stays_below_90_percent():
-    """The README's conclusion for issue 16: launched perfectly for the nominal world
-    0.179 m before the goal (where the plate can still brake), the cube ends within the
-    tolerances in fewer than 90 % of the standard samples in both engines (measured 81 %
-    with seed 0), while from 0.12 m it does in at least 90 % (measured 97 %)."""
+    """The README's conclusion on the release ceiling: launched perfectly for the nominal
+    world 0.179 m before the goal (where the plate can still brake), the cube ends within
+    the tolerances in fewer than 90 % of the standard samples in both engines (measured
+    81 % with seed 0), while from 0.12 m it does in at least 90 % (measured 97 %)."""
     from drake_cito.perturbation import Perturbations, sample_perturbations
     from drake_cito.release import ceiling
 

@@ -25,9 +25,31 @@ def solved(tmp_path_factory):
     return out
 
 
-def test_simulator_replay_matches_the_optimizer_rollout(solved, tmp_path):
+def _figures(monkeypatch) -> dict:
+    """{file stem: figure} of every figure plots.py saves from now on (read back from its
+    matplotlib objects once written)."""
+    import drake_cito.plots as plots
+
+    saved, save = {}, plots._save
+
+    def spy(fig, stem):
+        saved[Path(stem).name] = fig
+        return save(fig, stem)
+
+    monkeypatch.setattr(plots, "_save", spy)
+    return saved
+
+
+def _yaw(x: np.ndarray) -> np.ndarray:
+    """The cube's yaw (K,) [rad] from the canonical states' unit quaternions (w, x, y, z)."""
+    w, a, b, c = x[:, 7:11].T
+    return np.arctan2(2 * (w * c + a * b), 1 - 2 * (b * b + c * c))
+
+
+def test_simulator_replay_matches_the_optimizer_rollout(solved, tmp_path, monkeypatch):
     from drake_cito.compare import compare
 
+    figures = _figures(monkeypatch)
     c = compare(solved, tmp_path)
     # Same physics, different code path (LeafSystem + spatial force vs generalized forces).
     assert c["replay_gap_m"] < 1e-3
@@ -50,10 +72,20 @@ def test_simulator_replay_matches_the_optimizer_rollout(solved, tmp_path):
             c["engines"][name]["final_object_position_W"], abs=1e-12)
         # A paper plan (virtual force on) is replayed as solved: from the result's x[0].
         np.testing.assert_allclose(z[f"x_{name}"][0], arrays["x"][0], rtol=0, atol=1e-12)
-    from matplotlib.image import imread
-
-    png = imread(tmp_path / "comparison.png")[..., :3]
-    assert png.shape[0] > 200 and png.shape[1] > 300 and png.std() > 0.02
+    # The figure draws these runs: per engine the cube's x, y and yaw over the replay's
+    # time, and the goal's x.
+    x_axis, y_axis, yaw_axis = figures["comparison"].axes
+    for i, name in enumerate(("drake", "mujoco")):
+        x = z[f"x_{name}"]
+        for ax, want in ((x_axis, x[:, 11]), (y_axis, x[:, 12]), (yaw_axis, _yaw(x))):
+            line = ax.get_lines()[i]
+            assert line.get_label() == name
+            np.testing.assert_array_equal(line.get_xdata(), z["t"])
+            np.testing.assert_allclose(line.get_ydata(), want, rtol=0, atol=1e-12)
+    goal = x_axis.get_lines()[-1]
+    assert goal.get_label() == "goal"
+    assert goal.get_ydata()[0] == Task(beta=7.0).goal_position_W()[0]
+    assert (tmp_path / "comparison.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_the_no_force_simulator_is_the_engines_execution(engines):
@@ -106,19 +138,53 @@ def test_recording_is_self_contained_html(solved, tmp_path):
     assert b"set_animation" in commands
 
 
-def test_plots_and_report(solved, tmp_path):
+def test_plots_and_report(solved, tmp_path, monkeypatch):
+    """plot draws the result's own arrays (the figures read back from their matplotlib
+    objects): gamma over time, the cube's position and yaw, discovery's cost per evaluation
+    and its running best, the paper's Fig. 2 from its formula; report embeds them."""
+    import base64
+
     from drake_cito.cli import main
+    from drake_cito.result import load_result
 
     case = tmp_path / "case"
     shutil.copytree(solved, case)
+    figures = _figures(monkeypatch)
     assert main(["plot", "--result", str(case)]) == 0
-    import base64
-
-    from matplotlib.image import imread
-
-    for stem in ("forces", "cube_pose", "cost", "fig2_gamma_vs_phi"):
-        pixels = imread(case / f"{stem}.png")[..., :3]  # a figure, drawn: not one colour
-        assert pixels.shape[0] > 200 and pixels.std() > 0.02, stem
+    info, arrays, _, _ = load_result(case)
+    t, x = arrays["t"], arrays["x"]
+    assert sorted(figures) == ["cost", "cube_pose", "fig2_gamma_vs_phi", "forces"]
+    (ax,) = figures["forces"].axes
+    gamma, contact = ax.get_lines()
+    np.testing.assert_array_equal(gamma.get_xdata(), t[:-1])
+    np.testing.assert_array_equal(gamma.get_ydata(), arrays["gamma_sim"])
+    assert contact.get_ydata().shape == t[:-1].shape and contact.get_ydata().min() >= 0
+    assert ax.get_title() == "VSCM beta = 7 (drake)"
+    position, orientation = figures["cube_pose"].axes
+    for i, line in enumerate(position.get_lines()):
+        np.testing.assert_array_equal(line.get_ydata(), x[:, 11 + i])
+    assert [ln.get_label() for ln in position.get_lines()] == ["x", "y", "z"]
+    yaw = orientation.get_lines()[2]
+    assert yaw.get_label() == "yaw"
+    np.testing.assert_allclose(yaw.get_ydata(), _yaw(x), rtol=0, atol=1e-12)
+    (ax,) = figures["cost"].axes
+    hist = arrays["discovery_cost_history"]
+    costs, best = ax.get_lines()
+    np.testing.assert_array_equal(costs.get_xdata(), hist[:, 0])
+    np.testing.assert_array_equal(costs.get_ydata(), hist[:, 2])
+    running = [min(hist[: i + 1, 2]) for i in range(len(hist))]
+    np.testing.assert_array_equal(best.get_ydata(), running)
+    assert ax.get_title().startswith(f"discovery ({info['discovery']['solver']})")
+    (ax,) = figures["fig2_gamma_vs_phi"].axes
+    curves = ax.get_lines()
+    assert len(curves) == 6  # k = 10, 50, 100 N for c = 1e3 and 5e3 N/m
+    for line in curves:  # gamma = k exp(-(c / k) phi), labelled "k = .. N, c = .. N/m"
+        k, c = (float(s.split(" = ")[1].split()[0]) for s in line.get_label().split(", "))
+        np.testing.assert_allclose(line.get_ydata(), k * np.exp(-(c / k) *
+                                                                line.get_xdata()),
+                                   rtol=1e-12)
+    for stem in figures:
+        assert (case / f"{stem}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert (case / f"{stem}.pdf").read_bytes()[:5] == b"%PDF-"
     assert not [p for p in case.iterdir() if p.name.endswith(".tmp")]
     assert main(["report", "--from", str(tmp_path), "--output", str(tmp_path / "r.html")]) == 0

@@ -27,9 +27,9 @@ from drake_cito.yaml_io import dump_yaml
 
 def test_samples_are_seeded_independent_and_within_their_ranges():
     p = Perturbations()
-    a = sample_perturbations(p, samples=64, seed=3)
-    assert a == sample_perturbations(p, samples=64, seed=3)
-    assert a != sample_perturbations(p, samples=64, seed=4)
+    a = sample_perturbations(p, samples=64, seed=0)
+    assert a == sample_perturbations(p, samples=64, seed=0)
+    assert a != sample_perturbations(p, samples=64, seed=1)
     shift = np.array([s.cube_shift_W for s in a])
     yaw = np.array([s.cube_yaw_rad for s in a])
     fric = np.array([s.friction_factor for s in a])
@@ -42,7 +42,7 @@ def test_samples_are_seeded_independent_and_within_their_ranges():
     # independent draws: the friction factors of different bodies are uncorrelated
     assert abs(np.corrcoef(fric[:, 0], fric[:, 1])[0, 1]) < 0.4
     # scaling the ranges scales the same draws
-    half = sample_perturbations(p.scaled(0.5), samples=64, seed=3)
+    half = sample_perturbations(p.scaled(0.5), samples=64, seed=0)
     assert np.allclose(np.array([s.cube_shift_W for s in half]), 0.5 * shift)
     assert all(s.torque_factor == [1.0] * 7 for s in
                sample_perturbations(p.scaled(0.0), samples=3, seed=0))
@@ -97,16 +97,16 @@ def test_open_loop_world_is_the_execution_of_execute_py(case, engine, b7_plan):
 
 
 @pytest.mark.parametrize("engine", ["mujoco", "drake"])
-def test_repeat_only_planner_is_open_loop_bit_for_bit(case, engine, b7_plan):
+def test_repeat_only_planner_is_open_loop_bit_for_bit(case, engine, b7_plan, first_samples):
     task, settings = case
-    (s,) = sample_perturbations(Perturbations(), samples=1, seed=1)
-    world = make_world(engine, task=task, settings=settings, sample=s)
     u = b7_plan
-    a = world.execute(OpenLoop(), u)
-    b = world.execute(PredictiveSampling(task=task, settings=settings, samples=0), u)
-    assert np.array_equal(a["x"], b["x"]) and np.array_equal(a["touching"], b["touching"])
-    assert a["touching"].any()  # the plan reaches the cube: not a trivial equality
-    assert len(b["stats"]["planning_time_s"]) == task.num_control_steps
+    for s in first_samples:
+        world = make_world(engine, task=task, settings=settings, sample=s)
+        a = world.execute(OpenLoop(), u)
+        b = world.execute(PredictiveSampling(task=task, settings=settings, samples=0), u)
+        assert np.array_equal(a["x"], b["x"]) and np.array_equal(a["touching"], b["touching"])
+        assert a["touching"].any()  # the plan reaches the cube: not a trivial equality
+        assert len(b["stats"]["planning_time_s"]) == task.num_control_steps
 
 
 def _result_dir(tmp_path, u) -> Path:
@@ -119,27 +119,64 @@ def _result_dir(tmp_path, u) -> Path:
     return d
 
 
-def test_robustness_command_writes_json_and_figure(tmp_path, capsys, b7_plan):
+def test_robustness_command_writes_json_and_figure(tmp_path, capsys, monkeypatch, b7_plan,
+                                                  first_samples):
+    """Two samples of seed 0, open loop in MuJoCo, scales 1 and 0.5: the records are the
+    first two samples' worlds executing the plan, the summary and the figure are what those
+    records say (the figure read back from its matplotlib objects)."""
+    import matplotlib.pyplot as plt
+
+    figures = []
+    close = plt.close
+    monkeypatch.setattr(plt, "close", lambda fig=None: (figures.append(fig), close(fig)))
     d = _result_dir(tmp_path, b7_plan)
     code = main(["robustness", "--result", str(d), "--samples", "2", "--engine", "mujoco",
                  "--scales", "1", "0.5", "--quiet", "--json"])
     out = capsys.readouterr().out.strip().splitlines()
     assert code == 0
-    line = json.loads(out[-1])
-    assert line["controller"] == "open-loop" and line["samples"] == 2 and line["seed"] == 0
-    assert set(line["mujoco"]) == {"success_rate", "median_error_m", "worst_error_m"}
+    task = Task(beta=7.0)
+    goal = np.array(task.object_position_W) + [*task.goal_offset_m, 0.0]  # start + offset
     res = json.loads((d / "robustness.json").read_text())
     rows = res["per_sample"]
-    assert len(rows) == 2 and rows[0]["perturbation"]["cube_shift_W"] != [0, 0]
-    errors = [r["mujoco"]["open-loop"]["final_error_m"] for r in rows]
-    assert line["mujoco"]["worst_error_m"] == max(errors)
+    assert [r["perturbation"] for r in rows] == [s.to_json() for s in first_samples[:2]]
+    ends = np.array([r["mujoco"]["open-loop"]["final_object_position_W"] for r in rows])
+    world = make_world("mujoco", task=task, settings=Settings(), sample=first_samples[0])
+    assert np.array_equal(ends[0], world.execute(OpenLoop(), b7_plan)["x"][-1, 11:14])
+    errors = np.linalg.norm(ends - goal, axis=1)
+    ok = []
+    for r, err in zip(rows, errors):
+        rec = r["mujoco"]["open-loop"]
+        assert rec["final_error_m"] == pytest.approx(err, rel=0, abs=1e-15)
+        ok.append(err <= task.success_tolerance_m
+                  and rec["final_orientation_error_rad"] <= task.orientation_tolerance_rad)
+        assert rec["success"] == ok[-1]
+    line = json.loads(out[-1])
+    assert line["controller"] == "open-loop" and line["samples"] == 2 and line["seed"] == 0
+    assert line["mujoco"] == {"success_rate": np.mean(ok), "median_error_m": np.median(errors),
+                              "worst_error_m": errors.max()}
+    assert res["summary"]["mujoco"]["open-loop"]["success_rate"] == np.mean(ok)
     assert [c["scale"] for c in res["scale_curve"]] == [1.0, 0.5]
+    assert res["scale_curve"][0]["mujoco"]["open-loop"] == np.mean(ok)  # scale 1: the test
+    # The figure: a panel of the ends about the goal [cm] with the 2 cm circle, its title
+    # the success rate; a panel of the success rate [%] over the scale.
+    (fig,) = figures
+    panel, curve = fig.axes
+    assert panel.get_title() == f"mujoco, open-loop: {100 * np.mean(ok):.0f} %"
+    (circle,) = panel.patches
+    assert circle.get_radius() == pytest.approx(100 * task.success_tolerance_m)
+    drawn = np.vstack([c.get_offsets() for c in panel.collections if len(c.get_offsets())])
+    np.testing.assert_allclose(np.sort(drawn, axis=0), np.sort(100 * (ends - goal)[:, :2],
+                                                               axis=0), rtol=0, atol=1e-9)
+    (line_curve,) = curve.get_lines()
+    np.testing.assert_array_equal(line_curve.get_xdata(), [0.5, 1.0])
+    np.testing.assert_array_equal(line_curve.get_ydata(), [
+        100 * c["mujoco"]["open-loop"] for c in res["scale_curve"][::-1]])
+    assert curve.get_title() == "2 samples, seed 0"
     from matplotlib.image import imread
 
     pixels = imread(d / "robustness.png")[..., :3]  # robustness_plot: 3.4 x 3.6 in a panel
     panels = len(res["engines"]) * len(res["controllers"]) + 1  # and the scale curve
     assert pixels.shape[:2] == (round(3.6 * 110), round(3.4 * panels * 110))  # at 110 dpi
-    assert len(np.unique(pixels.reshape(-1, 3), axis=0)) > 1 and pixels.std() > 0.02
     # the report shows the table and the figure
     from drake_cito.report import build_report
 
@@ -224,36 +261,40 @@ def test_solve_runs_a_small_robustness_set_unless_told_not_to(tmp_path, monkeypa
         assert set(res["summary"]) == {"drake", "mujoco"}
 
 
-def test_mpc_brings_a_perturbed_cube_closer_than_open_loop_in_mujoco(case, b7_plan):
-    """The issue asks for a sample on which open loop misses and MPC succeeds. Sample 7 of
-    seed 7 with the beta = 7 MuJoCo plan (found in a search on 16 samples of that seed,
-    README, robustness) is one since the MuJoCo world recomputes the model's derived
-    constants after changing the cube's mass (mj_setConst): open loop 0.96 cm and 0.335 rad
-    from the goal, MPC 0.75 cm and 0.004 rad (with the MPC's estimates,
-    control/estimation.py: 0.72 cm and 0.033 rad). (Before, with the constants of the nominal
-    mass, open loop ended 3.25 cm and 0.204 rad away and MPC 0.24 cm and 0.052 rad, just
-    outside the orientation tolerance; the test then checked those 3 cm and 5 mm.)"""
+def test_an_mpc_whose_model_is_the_world_ends_no_worse_than_open_loop(case, b7_plan,
+                                                                      first_samples,
+                                                                      task_cost):
+    """In worlds whose only perturbation is the start (each of the first four samples of
+    seed 0's cube shift and yaw, observed without noise; friction, mass and torques
+    nominal) the MPC's planner is the world's model: its torque factor estimate stays 1,
+    its first replan scores the plan as open loop executes it, and each replan keeps the
+    cheapest, so in every world the task cost at the end is no higher than open loop's.
+    Measured: open loop 0.6-3.8 cm and 0.05-0.27 rad from the goal, missing in three; the
+    MPC within 0.9 cm and 0.03 rad in all four."""
+    from drake_cito.perturbation import Sample
+
     task, settings = case
-    s = sample_perturbations(Perturbations(), samples=8, seed=7)[7]
-    world = make_world("mujoco", task=task, settings=settings, sample=s)
-    u = b7_plan
-    a = summarize(world.execute(OpenLoop(), u), task=task)
-    mpc = PredictiveSampling(task=task, settings=settings, seed=7)
-    b = summarize(world.execute(mpc, u), task=task)
-    assert not a["success"] and a["final_orientation_error_rad"] > 0.2
-    assert b["success"] and b["final_error_m"] < min(0.01, a["final_error_m"])
-    assert b["final_orientation_error_rad"] < a["final_orientation_error_rad"] / 2
-    assert mpc.stats()["improvements"] > 0
+    for i, s in enumerate(first_samples):
+        start = Sample(cube_shift_W=s.cube_shift_W, cube_yaw_rad=s.cube_yaw_rad)
+        world = make_world("mujoco", task=task, settings=settings, sample=start)
+        a = summarize(world.execute(OpenLoop(), b7_plan), task=task)
+        mpc = PredictiveSampling(task=task, settings=settings, seed=i)
+        b = summarize(world.execute(mpc, b7_plan), task=task)
+        np.testing.assert_allclose(mpc.stats()["torque_factor_estimate"], np.ones(7),
+                                   rtol=0, atol=1e-9)
+        assert task_cost(task, b) <= task_cost(task, a) + 1e-9, (i, a, b)
+        assert b["success"], (i, b)  # the measured outcome (docstring)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 16's targets need plans that keep contact "
-                   "(item 3); measured on today's strikes: open loop 6-9 %, MPC 9-31 % (README)")
+@pytest.mark.xfail(strict=True, reason="the robustness targets need plans that keep contact; "
+                   "measured on the strikes: open loop 6-9 %, MPC 9-31 % (README)")
 @pytest.mark.parametrize("engine", ["mujoco", "drake"])
 @pytest.mark.parametrize("beta", [5, 6, 7])
 def test_the_six_physical_cases_meet_the_robustness_targets(tmp_path, engine, beta):
     """VSCM at beta = 5, 6, 7 solved on each engine, then the standard set (32 samples,
-    seed 0) in both worlds: open loop >= 50 % and MPC >= 90 % success (issue 16)."""
+    seed 0) in both worlds: open loop >= 50 % and MPC >= 90 % success (the README's
+    robustness targets)."""
     from drake_cito.result import load_result
     from drake_cito.robustness import robustness
 

@@ -29,8 +29,8 @@ def test_a_two_case_sweep_on_a_local_cluster(tmp_path):
                  output=tmp_path, scheduler="local", workers=2, progress=False)
     assert [r["status"] for r in rows] == ["solved", "solved"]
     table = _read(tmp_path / "sweep.csv")
-    assert [r["case"] for r in table] == ["vscm_beta7_goal+0.250_+0.000_mujoco_paper",
-                                          "vscm_beta7_goal+0.200_+0.050_mujoco_paper"]
+    assert [r["case"] for r in table] == ["vscm_beta7.0_goal0.25_0.0_mujoco_paper",
+                                          "vscm_beta7.0_goal0.2_0.05_mujoco_paper"]
     for task, row in zip(tasks, table):
         info = json.loads((tmp_path / row["case"] / "result.json").read_text())
         goal = task.goal_position_W()
@@ -67,6 +67,7 @@ def test_a_two_case_sweep_on_a_local_cluster(tmp_path):
 def test_done_before_only_for_the_same_engine_method_task_and_settings(tmp_path):
     import dataclasses
 
+    from drake_cito import __version__
     from drake_cito.result import write_text
     from drake_cito.sweep import case_name, done_before
     from drake_cito.task import TASK_VERSION
@@ -75,9 +76,20 @@ def test_done_before_only_for_the_same_engine_method_task_and_settings(tmp_path)
     task, settings = Task(), Settings(workers=1)
     write_text(tmp_path / "task.yaml", dump_yaml(task))
     write_text(tmp_path / "settings.yaml", dump_yaml(settings))
-    info = {"engine": "mujoco", "method": "paper", "task_version": TASK_VERSION}
+    info = {"engine": "mujoco", "method": "paper", "task_version": TASK_VERSION,
+            "drake_cito_version": __version__, "status": "not_met"}
     write_text(tmp_path / "result.json", json.dumps(info))
     assert done_before(tmp_path, task, settings, "mujoco", "paper") == info
+    # Only a finished case of this drake_cito counts: an interrupted one, one whose stage
+    # raised, one of another version (or none recorded) is solved again.
+    for changed in ({"status": "interrupted"}, {"status": "stage_failed"},
+                    {"status": None}, {"drake_cito_version": "0.0.1"},
+                    {"drake_cito_version": None}):
+        write_text(tmp_path / "result.json", json.dumps({**info, **changed}))
+        assert done_before(tmp_path, task, settings, "mujoco", "paper") is None, changed
+    write_text(tmp_path / "result.json", json.dumps({**info, "status": "met"}))
+    assert done_before(tmp_path, task, settings, "mujoco", "paper")["status"] == "met"
+    write_text(tmp_path / "result.json", json.dumps(info))
     assert done_before(tmp_path, task, settings, "drake", "paper") is None
     assert done_before(tmp_path, task, settings, "mujoco", "physical") is None
     assert done_before(tmp_path, dataclasses.replace(task, beta=6.0), settings, "mujoco",
@@ -127,7 +139,103 @@ def test_an_error_inside_a_case_is_its_row(tmp_path):
 
     row = solve_case(Task(contact_model="lcp"), Settings(), "mujoco", "paper", str(tmp_path))
     assert row["status"] == "failed" and "contact_model" in row["error"]
-    assert row["case"] == "lcp_beta7_goal+0.250_+0.000_mujoco_paper"
+    assert row["case"] == "lcp_beta7.0_goal0.25_0.0_mujoco_paper"
+
+
+def test_case_names_tell_apart_cases_that_rounding_merged():
+    """Beta was written with :g (six digits) and the offsets to the millimetre, so these
+    pairs of cases shared a directory (and the sweep refused them as one case twice)."""
+    from drake_cito.sweep import case_name
+
+    def name(**kw):
+        return case_name(Task(**kw), engine="mujoco", method="paper")
+
+    pairs = [({"beta": 7.0}, {"beta": 7.0000001}),
+             ({"beta": 5.5}, {"beta": 5.5 + 1e-12}),
+             ({"goal_offset_m": [0.25, 0.0]}, {"goal_offset_m": [0.2504, 0.0]}),
+             ({"goal_offset_m": [0.25, 0.0]}, {"goal_offset_m": [0.25, 0.0004]}),
+             ({"goal_offset_m": [0.25, 0.0]}, {"goal_offset_m": [0.25, -0.0004]})]
+    for a, b in pairs:
+        assert name(**a) != name(**b), (a, b)
+    # The numbers are exact and read back; equal values (an int, -0.0) name one case.
+    assert name(beta=7.0000001, goal_offset_m=[0.2504, -0.0004]) == \
+        "vscm_beta7.0000001_goal0.2504_-0.0004_mujoco_paper"
+    assert name(goal_offset_m=[0.25, -0.0]) == name(goal_offset_m=[0.25, 0])
+    parts = name(beta=5.5 + 1e-12).split("_")
+    assert float(parts[1].removeprefix("beta")) == 5.5 + 1e-12
+
+
+def test_the_sweep_command_exits_1_when_every_case_failed(tmp_path, monkeypatch, capsys):
+    """Every case failed (it exited 0): sweep.csv and sweep.png are written, then one line
+    naming the count and the first case's error, and exit 1. (A sweep some of whose cases
+    failed is no error: test_a_killed_worker_is_a_row_not_the_end.)"""
+    import drake_cito.sweep as sweep_module
+    from drake_cito.cli import main
+
+    def no_engine(task, settings, engine, method, output):  # solve_case, on the workers
+        from drake_cito.sweep import _row
+
+        return _row(task, engine, method, "failed", None, "RuntimeError: no engine")
+
+    monkeypatch.setattr(sweep_module, "solve_case", no_engine)
+    out = tmp_path / "sweep"
+    assert main(["sweep", "--goal-offsets", "0.25,0", "0.2,0.05", "--method", "paper",
+                 "--workers", "1", "--output", str(out)]) == 1
+    ours = [e for e in capsys.readouterr().err.splitlines() if e.startswith("drake-cito:")]
+    assert ours == ["drake-cito: every case failed (2 of 2; the first, "
+                    "vscm_beta7.0_goal0.25_0.0_mujoco_paper: RuntimeError: no engine) "
+                    f"-> {out / 'sweep.csv'}"]
+    assert [r["status"] for r in _read(out / "sweep.csv")] == ["failed", "failed"]
+    assert (out / "sweep.png").is_file()
+
+
+def test_a_bug_in_a_case_leaves_its_traceback_in_the_case_directory(tmp_path, monkeypatch):
+    """A case whose solve raises a KeyError (a bug) is a failed row naming the error and
+    error.log, and the case's error.log holds the traceback (it was lost)."""
+    import drake_cito.run
+    from drake_cito.sweep import solve_case
+
+    def run_with_a_bug(**kwargs):
+        return {}["no such key"] + 1
+
+    monkeypatch.setattr(drake_cito.run, "run", run_with_a_bug)
+    row = solve_case(Task(), Settings(), "mujoco", "paper", str(tmp_path / "case"))
+    log = tmp_path / "case" / "error.log"
+    assert row["status"] == "failed"
+    assert row["error"] == f"KeyError: 'no such key' (traceback in {log})"
+    text = log.read_text()
+    assert "sweep case case" in text and "in run_with_a_bug" in text
+    # Bad input is a one-line row, without a traceback.
+    from drake_cito.errors import InputError
+
+    def refused(**kwargs):
+        raise InputError("object_position_W: the cube must rest on the table top")
+
+    monkeypatch.setattr(drake_cito.run, "run", refused)
+    bad = solve_case(Task(), Settings(), "mujoco", "paper", str(tmp_path / "bad"))
+    assert bad["error"] == "InputError: object_position_W: the cube must rest on the table top"
+    assert not (tmp_path / "bad" / "error.log").exists()
+
+
+def test_a_non_finite_error_keeps_the_colour_scale_and_is_drawn_apart():
+    """A case whose execution blew up (error NaN) came first and made the scale's top NaN
+    (and its point took the colour map's invisible NaN colour): the scale spans the
+    finite errors, and the case is its own red marker, without a value."""
+    from drake_cito.plots import sweep_figure
+
+    errors = [float("nan"), 0.004, 0.03, None]
+    rows = [{"contact_model": "vscm", "beta": 7.0, "goal_x_m": x, "goal_y_m": 0.0,
+             "execution_error_m_mujoco": e} for x, e in zip((0.1, 0.15, 0.2, 0.25), errors)]
+    fig = sweep_figure(rows, "mujoco")
+    (ax,) = [a for a in fig.axes if a.get_label() != "<colorbar>"]
+    scale = [c for c in ax.collections if c.get_array() is not None]
+    assert len(scale) == 1
+    assert (scale[0].norm.vmin, scale[0].norm.vmax) == (0.0, 0.03)
+    assert scale[0].get_offsets().tolist() == [[0.15, 0.0], [0.2, 0.0]]
+    by_label = {c.get_label(): c.get_offsets().tolist() for c in ax.collections
+                if c.get_array() is None}
+    assert by_label == {"not finite": [[0.1, 0.0]], "failed": [[0.25, 0.0]]}
+    assert sorted(t.get_text() for t in ax.texts) == ["30.0 mm", "4.0 mm"]
 
 
 def test_sweep_figure_shows_every_case_and_keeps_labels_apart():

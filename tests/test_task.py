@@ -93,3 +93,57 @@ def test_the_table_check_uses_the_models_extent():
     from drake_cito.task import _check_on_table
 
     _check_on_table(raised)  # rests (it starts in collision with the arm: describe says so)
+
+
+@pytest.mark.parametrize("offset, distance_mm", [([0.0, 0.0], "0.0"), ([0.01, 0.0], "10.0"),
+                                                 ([0.012, -0.016], "20.0")])
+@pytest.mark.parametrize("command", [
+    ["task"],
+    ["solve", "--engine", "mujoco", "--method", "paper", "--max-iterations", "1",
+     "--no-robustness"]])
+def test_a_goal_the_start_already_meets_is_bad_input(tmp_path, capsys, offset, distance_mm,
+                                                     command):
+    """A goal no farther from the cube's start than success_tolerance_m (20 mm) asks for
+    nothing (and [0, 0] divided the cost by zero): one line naming the field, the distance
+    and the tolerance, exit 2, before any solve (no output directory)."""
+    from drake_cito.cli import main
+
+    f = tmp_path / "t.yaml"
+    f.write_text(f"goal_offset_m: [{offset[0]}, {offset[1]}]\n")
+    out = tmp_path / "out"
+    args = [*command, "--task", str(f)] + (["--output", str(out)] if command[0] == "solve"
+                                           else [])
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("drake-cito: error: goal_offset_m: ")
+    assert f"is {distance_mm} mm from the cube's start" in err[0]
+    assert "success_tolerance_m (20 mm)" in err[0] and "nothing to push" in err[0]
+    assert not out.exists()
+
+
+def test_the_nearest_goal_follows_the_success_tolerance():
+    """The rule is the execution's success criterion applied to the start: a goal just
+    beyond success_tolerance_m passes, one at it does not, whatever the tolerance."""
+    from drake_cito.errors import InputError
+    from drake_cito.task import validate_task
+
+    for tol in (0.02, 0.06):
+        validate_task(Task(goal_offset_m=[0.0, tol + 1e-4], success_tolerance_m=tol))
+        with pytest.raises(InputError, match="nothing to push"):
+            validate_task(Task(goal_offset_m=[0.0, tol], success_tolerance_m=tol))
+    with pytest.raises(InputError, match="nothing to push"):  # 250 mm, the paper's goal
+        validate_task(Task(success_tolerance_m=0.25))
+
+
+def test_a_sweep_refuses_a_goal_the_start_already_meets(tmp_path, capsys):
+    """--goal-offsets 0,0 among good offsets: one line, exit 2, before any case runs."""
+    from drake_cito.cli import main
+
+    code = main(["sweep", "--goal-offsets", "0.25,0", "0,0", "--betas", "7", "--method",
+                 "paper", "--max-iterations", "1", "--workers", "1",
+                 "--output", str(tmp_path / "sweep")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert err[0].startswith("drake-cito: error: goal_offset_m: the goal is 0.0 mm")
+    assert not (tmp_path / "sweep").exists()

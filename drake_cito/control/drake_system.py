@@ -2,7 +2,8 @@
 
 The system reads the plant's state, shows the controller the state with the cube's pose
 made noisy, and outputs tau = torque_factor * (u + C_hat(q, v)) for the arm's actuation
-input (C_hat = C(q, v) v - tau_g(q) from the true state, as in ``replay.py``). The
+input (C_hat = C(q, v) v - tau_g(q) from the true state, as in ``replay.py``), which the
+plant clamps at its actuators' effort limits (``task.TORQUE_LIMITS_NM``). The
 controller is asked once per simulation step: the output is held for the step, so the
 Simulator evaluating the port more than once in a step changes nothing.
 """

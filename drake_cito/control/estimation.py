@@ -91,8 +91,8 @@ class TorqueFactorEstimator:
     """f (7,) [-] by recursive least squares on the control steps spent apart from the cube.
 
     planner: an Engine whose rollouts take a torque factor (``takes_torque_factor``);
-    steps_per_control: simulation steps per control step; data: the planner's scratch
-    (MuJoCo: an MjData) or None.
+    steps_per_control: simulation steps per control step; data: the planner's working
+    data (MuJoCo: an MjData) or None.
     """
 
     def __init__(self, planner, *, steps_per_control: int, data=None):

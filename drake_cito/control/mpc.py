@@ -19,14 +19,14 @@ Before planning, the observed state passes through the estimates of
 (``RestFilter``), and, on a planner whose rollouts take one (MuJoCo), each joint's torque
 factor estimated from the control steps the arm spends apart from the cube
 (``TorqueFactorEstimator``); the planner's rollouts then apply it. Without them (measured
-in the README, "MPC with estimates") the replans chase the observation noise, and the
+in docs/robustness.md, "MPC with estimates") the replans chase the observation noise, and the
 torque error of the world goes uncorrected.
 
-The cost is the paper's task cost at the end of the horizon (as in
-``stages/objective.py``): w1 ||p_err|| ^2 / ||p_err,0||^2 + w2 ||theta_err||^2 with the
-task's weights, p_err the cube centre to the goal and theta_err its roll-pitch-yaw. The
-torque of a step is held between replans. With samples = 0 the controller only repeats
-the plan and its execution is the open-loop execution, bit for bit.
+The cost is the paper's task cost at the end of the horizon (``cost.TaskCost.terminal``,
+as in ``stages/objective.py``): w1 ||p_err / s||^2 + w2 ||theta_err||^2 with the task's
+weights, p_err the cube centre to the goal, s = Task.position_scale_m() and theta_err
+its roll-pitch-yaw. The torque of a step is held between replans. With samples = 0 the
+controller only repeats the plan and its execution is the open-loop execution, bit for bit.
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ import numpy as np
 
 from drake_cito.control.base import Controller, control_index
 from drake_cito.control.estimation import RestFilter, TorqueFactorEstimator, disturbed
+from drake_cito.cost import TaskCost
 from drake_cito.settings import ENGINES
 from drake_cito.task import TORQUE_LIMITS_NM
 
@@ -81,10 +82,7 @@ class PredictiveSampling(Controller):
         self.seed, self.samples = int(seed), samples
         self.noise_fraction, self.knot_steps = float(noise_fraction), knot_steps
         self.spc = settings.steps_per_control(task.control_period_s)
-        self.goal = task.goal_position_W()
-        self.p0 = float(np.linalg.norm(self.goal - np.asarray(task.object_position_W)))
-        w = task.weights()
-        self.w1, self.w2 = w.w1, w.w2
+        self.task_cost = TaskCost(task)
 
     def reset(self, *, task, settings, plan_u: np.ndarray) -> None:
         plan_u = np.asarray(plan_u, dtype=float)
@@ -145,9 +143,7 @@ class PredictiveSampling(Controller):
         diverged."""
         if not np.all(np.isfinite(r["p_WO"])):
             return float("inf")
-        e = np.linalg.norm(r["p_WO"] - self.goal) / self.p0
-        rpy = r["rpy_WO"]
-        return float(self.w1 * e * e + self.w2 * rpy @ rpy)
+        return self.task_cost.terminal(r["p_WO"], r["rpy_WO"])
 
     def variations(self, nominal: np.ndarray) -> np.ndarray:
         """`samples` smooth variations of nominal (M, 7): (samples, M, 7) N m."""

@@ -15,7 +15,7 @@ out of the cube's way sideways instead of braking along the push, which the arm
 cannot do that far out (``push_path.py``). Measured, the arm saturates before the
 release (from about 1.02 m on) and the cube leaves the plate on its own, 0.06 to
 0.08 s before the exit starts; for the paper's 0.25 m push this succeeds in 0-2
-of 32 perturbed worlds (README, "Pushes that keep contact").
+of 32 perturbed worlds (docs/robustness.md, "Pushes that keep contact").
 
 The law is operational-space control of the end-effector candidate (position,
 and the plate's normal along the push direction) on a model of the arm, plus a

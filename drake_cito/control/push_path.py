@@ -2,14 +2,14 @@
 push and, for a goal beyond reach, its exit from the cube's way.
 
 For a goal beyond reach the plate cannot brake along the push where it has to let the
-cube go (README, "Pushes that keep contact": the arm decelerates the plate along the
+cube go (docs/robustness.md, "Pushes that keep contact": the arm decelerates the plate along the
 push faster than friction decelerates the cube only up to about 1.00 m; the cube has to
 be let go within about 0.13 m of its goal). So the plate carries the cube at a moderate
 acceleration to the launch speed v_r = sqrt(2 mu g D) at the release point s_r and
 then moves sideways out of the cube's way (``exit_offset``), while its motion along the
 push brakes as far as the arm can. (Measured: near full extension the carry saturates
 the joints and the cube leaves the plate before the exit starts, so the exit changes
-nothing in the runs of the README; it keeps the plate off a cube it would catch up with.)
+nothing in the runs of docs/robustness.md; it keeps the plate off a cube it would catch up with.)
 """
 
 from __future__ import annotations

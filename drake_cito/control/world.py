@@ -9,12 +9,15 @@ recomputed with mj_setConst), then settles the cube on the table for
 Engine.settle_time_s with the arm held at q0, puts the arm back at q0 at rest and moves
 the settled cube by the sample's shift and yaw (``perturbation.shifted_start``). The
 goal stays the task's. Executing runs the horizon at the simulation step with
-tau = torque_factor * (u + C_hat) and no virtual force; the controller sees the state
-with the cube's pose noisy (``perturbation.ObservationNoise``).
+tau = torque_factor * (u + C_hat) and no virtual force, clipped at the joints' torque
+limits (``task.TORQUE_LIMITS_NM``: Drake's actuators' effort limits, MuJoCo's joint
+force ranges); the controller sees the state with the cube's pose noisy
+(``perturbation.ObservationNoise``).
 
 ``execute`` returns t (K+1,) s, x (K+1, 27) canonical states, touching (K,) bool (a robot
-geometry on the cube at the start of step k), first_contact_time_s and the controller's
-stats; ``summarize`` turns that into the numbers the robustness test reports.
+geometry on the cube at the start of step k), first_contact_time_s, clipped_steps (the
+steps in which a joint's torque was clipped) and the controller's stats; ``summarize``
+turns that into the numbers the robustness test reports.
 """
 
 from __future__ import annotations
@@ -76,6 +79,7 @@ class MujocoWorld(_World):
         import mujoco
 
         from drake_cito.engines.mujoco import MujocoEngine
+        from drake_cito.engines.mujoco_scene import torque_limits
 
         super().__init__(task, settings, sample)
         self._mj = mujoco
@@ -89,11 +93,11 @@ class MujocoWorld(_World):
         self.engine = engine
         xc = _settled(engine.to_canonical(engine.initial_state()), task.q0())
         self.x0 = shifted_start(xc, sample)
-        # _touch[g1, g2]: a contact of g1, g2 is a robot geometry on the cube's box (the
-        # engine's own mask, which its robot_touches_cube reads).
-        self._touch = engine._touch_pair
+        self._limits = torque_limits(m)
 
     def _run(self, controller, noise, x0, K) -> dict:
+        from drake_cito.engines.mujoco_scene import clipped
+
         mj, e = self._mj, self.engine
         m, d = e.model, e.data
         mj.mj_resetData(m, d)
@@ -103,14 +107,12 @@ class MujocoWorld(_World):
         xs = np.full((K + 1, 27), np.nan)
         xs[0] = x0
         touching = np.zeros(K, dtype=bool)
+        clipped_steps = 0
         d.ctrl[7] = 0.0
         for k in range(K):
             e._clear_warnings(d)
             mj.mj_step1(m, d)
-            n = d.ncon
-            if n:
-                g = d.contact.geom[:n]
-                touching[k] = bool(np.any(self._touch[g[:, 0], g[:, 1]] & (d.contact.dist[:n] < 0)))
+            touching[k] = e.touching(d)  # the contacts of the state the step starts from
             xc = xs[k]
             u = controller.control(t=k * self.h, x_observed=noise(xc))
             d.ctrl[:7] = factor * (np.asarray(u, dtype=float) + d.qfrc_bias[:7])
@@ -118,8 +120,9 @@ class MujocoWorld(_World):
             x_next = e._next_state(d)
             if not np.all(np.isfinite(x_next)):
                 break
+            clipped_steps += clipped(d, self._limits)
             xs[k + 1] = e.to_canonical(x_next)
-        return _trajectory(xs, touching, self.h)
+        return _trajectory(xs, touching, self.h, clipped_steps)
 
     def _final(self, controller, plan_u: np.ndarray) -> np.ndarray:
         """The engine's final_state of plan_u with the sample's torque factor: _run's
@@ -143,7 +146,8 @@ class DrakeWorld(_World):
         from pydrake.systems.framework import DiagramBuilder
 
         from drake_cito.control.drake_system import ControllerSystem
-        from drake_cito.engines.drake_scene import add_scene
+        from drake_cito.engines.drake import RobotOnCube
+        from drake_cito.engines.drake_scene import add_scene, effort_limits
 
         super().__init__(task, settings, sample)
         builder = DiagramBuilder()
@@ -154,13 +158,13 @@ class DrakeWorld(_World):
         builder.Connect(self.system.GetOutputPort("tau"), plant.get_actuation_input_port())
         self.diagram = builder.Build()
         self.plant, self.scene = plant, scene
+        self._limits = effort_limits(plant, scene.robot)
         self.sim = Simulator(self.diagram)
         cube = plant.GetBodyByName("cube", scene.cube)
         M = cube.default_spatial_inertia()
         self._inertia = (cube, SpatialInertia(M.get_mass() * sample.cube_mass_factor,
                                               M.get_com(), M.get_unit_inertia()))
-        self._robot = {int(b) for b in plant.GetBodyIndices(scene.robot)}
-        self._cube = int(cube.index())
+        self._touch = RobotOnCube(scene)
         x = plant.GetPositionsAndVelocities(plant.CreateDefaultContext())
         x[:7] = task.q0()
         from drake_cito.control.open_loop import OpenLoop
@@ -191,25 +195,21 @@ class DrakeWorld(_World):
         xs = np.full((K + 1, 27), np.nan)
         xs[0] = x0
         touching = np.zeros(K, dtype=bool)
+        clipped_steps = 0
         port = self.plant.get_contact_results_output_port()
+        tau = self.system.GetOutputPort("tau")
+        tau_context = self.system.GetMyContextFromRoot(self.sim.get_context())
         for k in range(1, K + 1):
             if records:
-                touching[k - 1] = self._touching(port.Eval(pc))
+                touching[k - 1] = self._touch.touching(port.Eval(pc))
+            # The torque step k - 1 applies (held for the step), before the plant clamps it.
+            clipped_steps += bool(np.any(np.abs(tau.Eval(tau_context)) > self._limits))
             self.sim.AdvanceTo(k * self.h)
             xs[k] = self.plant.GetPositionsAndVelocities(pc)
             if not np.all(np.isfinite(xs[k])):
                 xs[k:] = np.nan
                 break
-        return _trajectory(xs, touching, self.h)
-
-    def _touching(self, results) -> bool:
-        """Whether the contact results hold a robot body on the cube."""
-        for i in range(results.num_point_pair_contacts()):
-            info = results.point_pair_contact_info(i)
-            pair = {int(info.bodyA_index()), int(info.bodyB_index())}
-            if self._cube in pair and pair & self._robot:
-                return True
-        return False
+        return _trajectory(xs, touching, self.h, clipped_steps)
 
     def _run(self, controller, noise, x0, K) -> dict:
         return self._simulate(controller, noise, x0, K)
@@ -220,10 +220,11 @@ class DrakeWorld(_World):
         return x if np.all(np.isfinite(x)) else np.full(27, np.nan)
 
 
-def _trajectory(xs: np.ndarray, touching: np.ndarray, h: float) -> dict:
+def _trajectory(xs: np.ndarray, touching: np.ndarray, h: float, clipped_steps: int) -> dict:
     hits = np.flatnonzero(touching)
     return {"t": np.arange(len(xs)) * h, "x": xs, "touching": touching,
-            "first_contact_time_s": round(float(hits[0] * h), 6) if hits.size else None}
+            "first_contact_time_s": round(float(hits[0] * h), 6) if hits.size else None,
+            "clipped_steps": int(clipped_steps)}
 
 
 def make_world(name: str, *, task, settings, sample: Sample):
@@ -257,11 +258,12 @@ def summarize(run: dict, *, task) -> dict:
     """The robustness numbers of one execution: final_error_m (cube centre to the goal),
     final_orientation_error_rad (norm of its roll-pitch-yaw), success (both within the
     task's tolerances), the final position (3,) m, first_contact_time_s, contact_time_s
-    (time the arm touched the cube), contact_share and, for an MPC, its planning times and
-    its torque factor estimate."""
+    (time the arm touched the cube), contact_share, clipped_steps and, for an MPC, its
+    planning times and its torque factor estimate."""
     x, h = run["x"], float(run["t"][1] - run["t"][0])
     out = {"first_contact_time_s": run["first_contact_time_s"],
-           "contact_time_s": round(float(np.count_nonzero(run["touching"]) * h), 6)}
+           "contact_time_s": round(float(np.count_nonzero(run["touching"]) * h), 6),
+           "clipped_steps": run["clipped_steps"]}
     if not np.all(np.isfinite(x)):
         out.update(finite=False, final_error_m=float("nan"),
                    final_orientation_error_rad=float("nan"), success=False,

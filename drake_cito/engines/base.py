@@ -43,8 +43,8 @@ class StepResult:
     Jacobians are with respect to the engine's state coordinates, of size ndx:
     A (ndx, ndx) = dx_next/dx, B (ndx, 7) = dx_next/du [per N m],
     G (ndx,) = dx_next/dgamma [per N], phi_x (ndx,) = dphi/dx [m per unit].
-    observation: x_next observed with derivatives, where a pool's worker was asked to
-    (the end of a control step; ``stages/pool.py``).
+    observation: x_next observed with derivatives, at the end of a control step of a
+    derivative pass (``rollout.linearize_steps``).
     """
 
     x_next: np.ndarray
@@ -129,6 +129,17 @@ class Engine(ABC):
         """Clears any state a step can inherit from earlier steps (solver warm starts,
         time); rollouts call it first so equal inputs give bit-identical results."""
 
+    def warm_start(self) -> np.ndarray | None:
+        """What the next ``step`` inherits from the steps before it besides the state it
+        is given: MuJoCo's constraint solver warm start (nv,) [rad/s^2, m/s^2]; None for
+        an engine whose step depends on its inputs alone (Drake). A forward pass records
+        it at each control step's start, so that a derivative pass can start that control
+        step from the same engine state in any process (``rollout.linearize_steps``)."""
+        return None
+
+    def set_warm_start(self, w: np.ndarray | None) -> None:
+        """The next ``step`` starts from w, a value ``warm_start`` returned."""
+
     @abstractmethod
     def step(self, x: np.ndarray, u: np.ndarray, gamma_of_phi: GammaFn, *,
              derivatives: bool = False) -> StepResult:
@@ -162,7 +173,7 @@ class Engine(ABC):
         stray_contacts (N,) (``stray_contacts``) at the end of each control step,
         the final p_WO (3,) [m] and rpy_WO (3,) [rad]; NaN if the rollout diverged.
         Engines may override this with a faster path of the same physics; data is
-        the override's per-thread scratch and is ignored here. torque_factor (7,) [-]:
+        the override's per-thread working data and is ignored here. torque_factor (7,) [-]:
         tau = torque_factor (u + C_hat), for the engines that take it
         (``takes_torque_factor``; here: None only).
         """

@@ -9,7 +9,13 @@ where C_hat = C(q, v) v - tau_g(q) is the plant's own bias and gravity for the
 robot's velocities. Its gravity part cancels the plant's gravity on the arm
 exactly, so this plant leaves gravity off the arm and compensates C(q, v) v
 only: the same step, a quarter less AutoDiffXd work (the Simulator replay in
-``replay.py`` keeps both and checks the equivalence). J_E and J_O are the
+``replay.py`` keeps both and checks the equivalence). The arm's actuators give
+at most their torque limits (``task.TORQUE_LIMITS_NM``, the plant's effort
+limits): where the actuator torque u + C_hat - J_E^T lambda_c of a joint
+exceeds its limit, the joint gets the limit (with its sign) plus the gravity
+the plant leaves off, tau_g(q), as MuJoCo's actuator force range and the
+Simulator's plant clamp it; such an entry's derivatives are tau_g's alone, none
+with respect to u or what C_hat and lambda_c depend on. J_E and J_O are the
 translational Jacobians of the two contact candidates and n_W the cube face's
 inward normal. The step itself is
 the plant's discrete update (``CalcForcedDiscreteVariableUpdate``), with its
@@ -27,7 +33,7 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_cito.engines.base import CANONICAL_SIZE, NQ_ROBOT, Engine, Observation, StepResult
-from drake_cito.engines.drake_scene import add_scene
+from drake_cito.engines.drake_scene import add_scene, effort_limits
 from drake_cito.settings import Settings
 from drake_cito.task import Task
 
@@ -56,7 +62,7 @@ class DrakeEngine(Engine):
     """The scene of one task in Drake."""
 
     name = "drake"
-    execute_cost = 6.0  # about 25 ms an execute
+    execute_cost = 6.0  # about 25-30 ms an execute
 
     def __init__(self, task: Task, settings: Settings):
         builder = DiagramBuilder()
@@ -64,6 +70,7 @@ class DrakeEngine(Engine):
         diagram = builder.Build()
         plant = scene.plant
         self.scene = scene
+        self._touch = RobotOnCube(scene)
         self.time_step = settings.time_step_s
         self.reaction = settings.apply_reaction_on_robot
         self.n_O = np.asarray(task.object_normal_O, dtype=float)
@@ -73,6 +80,13 @@ class DrakeEngine(Engine):
                                  for i in range(NQ_ROBOT)])
         if not np.array_equal(self.robot_v, np.arange(NQ_ROBOT)):
             raise RuntimeError("expected the robot's velocities first in the plant")
+        #: The arm's torque limits (NQ_ROBOT,) [N m], from the plant's actuators.
+        self.torque_limits = effort_limits(plant, scene.robot)
+        # m_arm g (3,) [N], for tau_g = J_com^T m_arm g: the gravity the plant leaves off
+        # the arm.
+        self._arm = [scene.robot]
+        self._arm_weight_W = (plant.CalcTotalMass(plant.CreateDefaultContext(), self._arm)
+                              * np.asarray(plant.gravity_field().gravity_vector(), dtype=float))
         # The plant's state is the canonical one (base.py); its sizes come from the plant.
         self.nx = self.ndx = plant.num_multibody_states()
         self._nq = plant.num_positions()
@@ -95,9 +109,9 @@ class DrakeEngine(Engine):
         return np.array(xc, dtype=float)
 
     def step(self, x, u, gamma_of_phi, *, derivatives=False) -> StepResult:
+        s = self._double
+        s.plant.SetPositionsAndVelocities(s.plant_context, x)  # _clipped reads it
         if not derivatives:
-            s = self._double
-            s.plant.SetPositionsAndVelocities(s.plant_context, x)
             phi = float(np.linalg.norm(self._candidate_gap(s)))
             gamma = float(gamma_of_phi(phi))
             f = self._generalized_forces(s, np.asarray(u, dtype=float), gamma)
@@ -134,7 +148,7 @@ class DrakeEngine(Engine):
         plant.SetPositionsAndVelocities(ctx, x)
         f = np.zeros(plant.num_velocities())
         f[:NQ_ROBOT] = u + plant.CalcBiasTerm(ctx)[:NQ_ROBOT]
-        s.force_port.FixValue(ctx, f)
+        s.force_port.FixValue(ctx, self._clipped(s, f))
         s.diagram.CalcForcedDiscreteVariableUpdate(s.context, s.discrete)
         return s.discrete.get_vector().CopyToVector()
 
@@ -184,32 +198,88 @@ class DrakeEngine(Engine):
                 ctx, JacobianWrtVariable.kV, s.ee_frame, s.p_EC, s.world, s.world)
             f = f - J_E.T @ lam_W
         f[:NQ_ROBOT] = f[:NQ_ROBOT] + u + bias[:NQ_ROBOT]
+        return self._clipped(s, f)
+
+    def _clipped(self, s: _Side, f):
+        """f (plant.num_velocities(),) of s's scalar type with each arm joint's actuator
+        torque f_j - tau_g,j (= u + C_hat - J_E^T lambda_c) clipped at its limit: there f_j
+        = tau_g,j +- limit_j, whose derivatives are tau_g's alone; f itself (the same
+        numbers) where no joint exceeds its limit. The double side must hold s's state:
+        the test is made in double."""
+        double = s is self._double
+        tau_g = self._arm_gravity(self._double)
+        motor = (f[:NQ_ROBOT] if double else np.array([v.value() for v in f[:NQ_ROBOT]])) - tau_g
+        over = np.abs(motor) > self.torque_limits
+        if not over.any():
+            return f
+        if not double:
+            tau_g = self._arm_gravity(s)  # with its derivatives
+        f = f.copy()
+        f[:NQ_ROBOT][over] = tau_g[over] + np.copysign(self.torque_limits, motor)[over]
         return f
+
+    def _arm_gravity(self, s: _Side):
+        """tau_g(q) (NQ_ROBOT,) [N m] of s's scalar type: the generalized gravity force on
+        the arm's joints, J_com^T m_arm g (this plant leaves it off the arm; the plant's own
+        gravity forces on a scene with it on, to 1e-14 N m)."""
+        J = s.plant.CalcJacobianCenterOfMassTranslationalVelocity(
+            s.plant_context, self._arm, JacobianWrtVariable.kV, s.world, s.world)
+        return J[:, :NQ_ROBOT].T @ self._arm_weight_W
 
     def stray_contacts(self, x) -> int:
         ee = self._double.ee_frame.body().name()
         return sum(1 for a, b in self.robot_contacts(x) if (a, b) != (ee, "cube"))
 
     def robot_touches_cube(self, x) -> bool:
-        """Whether a robot geometry penetrates the cube at x (actual contact)."""
-        return any(other == "cube" for _, other in self.robot_contacts(x))
+        """Whether a robot geometry penetrates the cube at x (actual contact): a
+        penetrating pair that is ``RobotOnCube``'s."""
+        return any(self._touch.pair(a.index(), b.index()) for a, b in self._penetrations(x))
 
     def robot_contacts(self, x) -> list[tuple[str, str]]:
         """Robot geometry contacts at x, as (robot body, other body) names."""
-        s = self._double
-        s.plant.SetPositionsAndVelocities(s.plant_context, x)
-        query = s.plant.get_geometry_query_input_port().Eval(s.plant_context)
-        inspector = query.inspector()
-        robot_bodies = {int(b) for b in s.plant.GetBodyIndices(self.scene.robot)}
+        robot_bodies = {int(b) for b in self._double.plant.GetBodyIndices(self.scene.robot)}
         found = []
-        for pair in query.ComputePointPairPenetration():
-            a = s.plant.GetBodyFromFrameId(inspector.GetFrameId(pair.id_A))
-            b = s.plant.GetBodyFromFrameId(inspector.GetFrameId(pair.id_B))
+        for a, b in self._penetrations(x):
             if int(b.index()) in robot_bodies:
                 a, b = b, a
             if int(a.index()) in robot_bodies:
                 found.append((a.name(), b.name()))
         return found
+
+    def _penetrations(self, x) -> list:
+        """The (body A, body B) of each penetrating geometry pair at x."""
+        s = self._double
+        s.plant.SetPositionsAndVelocities(s.plant_context, x)
+        query = s.plant.get_geometry_query_input_port().Eval(s.plant_context)
+        inspector = query.inspector()
+        return [(s.plant.GetBodyFromFrameId(inspector.GetFrameId(pair.id_A)),
+                 s.plant.GetBodyFromFrameId(inspector.GetFrameId(pair.id_B)))
+                for pair in query.ComputePointPairPenetration()]
+
+
+class RobotOnCube:
+    """The one definition of the arm touching the cube in a Drake scene (``add_scene``'s
+    DrakeScene): a contact pair of a robot body and the cube's body. The engine reads it
+    at a state (``DrakeEngine.robot_touches_cube``: the geometries' penetrations), the
+    Simulator's worlds and replays in their plant's contact results."""
+
+    def __init__(self, scene):
+        plant = scene.plant
+        self.robot = {int(b) for b in plant.GetBodyIndices(scene.robot)}
+        #: The cube's body index.
+        self.cube = int(plant.GetBodyByName("cube", scene.cube).index())
+
+    def pair(self, a, b) -> bool:
+        """Whether bodies a and b (BodyIndex or int) are a robot body and the cube."""
+        a, b = int(a), int(b)
+        return (a == self.cube and b in self.robot) or (b == self.cube and a in self.robot)
+
+    def touching(self, results) -> bool:
+        """Whether a plant's ContactResults hold a point pair of a robot body and the
+        cube."""
+        return any(self.pair(info.bodyA_index(), info.bodyB_index())
+                   for info in map(results.point_pair_contact_info,
+                                   range(results.num_point_pair_contacts())))
 
 
 def _norm(d):

@@ -24,7 +24,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, Multibod
 
 from drake_cito import resources as models
 from drake_cito.settings import Settings
-from drake_cito.task import Task
+from drake_cito.task import TORQUE_LIMITS_NM, Task
 
 
 @dataclass
@@ -42,9 +42,11 @@ def add_scene(builder, task: Task, settings: Settings,
               offset_W: np.ndarray | None = None, robot_gravity: bool = True) -> DrakeScene:
     """Adds the plant and scene graph to a DiagramBuilder and finalises the plant.
 
-    Each arm joint gets an actuator only to carry its reflected rotor inertia;
-    all torques enter through the applied generalized force port, and the
-    actuation port must be fixed to zero by the caller. offset_W [m] shifts the
+    Each arm joint gets an actuator carrying its reflected rotor inertia and its torque
+    limit (``TORQUE_LIMITS_NM``): the plant clamps the actuation input at it, which the
+    Simulator worlds drive with the whole arm torque; the optimizer's engine fixes the
+    actuation to zero, applies its torques through the generalized force port and clips
+    them itself at the same limits (``effort_limits``). offset_W [m] shifts the
     arm base and the table (recordings show two engines side by side with it).
     robot_gravity=False leaves gravity off the arm (the cube keeps it), for a
     caller that would otherwise cancel it exactly with its own compensation.
@@ -67,9 +69,10 @@ def add_scene(builder, task: Task, settings: Settings,
     plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("cube", cube),
                                  RigidTransform(np.asarray(task.object_position_W, dtype=float)))
 
-    for i, armature in enumerate(settings.joint_armature_kg_m2):
+    for i, (armature, limit) in enumerate(zip(settings.joint_armature_kg_m2,
+                                              TORQUE_LIMITS_NM, strict=True)):
         joint = plant.GetJointByName(f"right_j{i}", robot)
-        actuator = plant.AddJointActuator(f"right_j{i}", joint)
+        actuator = plant.AddJointActuator(f"right_j{i}", joint, float(limit))
         actuator.set_default_rotor_inertia(armature)
         actuator.set_default_gear_ratio(1.0)
 
@@ -103,3 +106,10 @@ def add_scene(builder, task: Task, settings: Settings,
         .ExcludeBetween(GeometrySet(cube_box), GeometrySet(groups["table"][0]))
         .ExcludeWithin(GeometrySet(groups["robot"][0])))
     return DrakeScene(plant=plant, scene_graph=scene_graph, robot=robot, cube=cube, table=table)
+
+
+def effort_limits(plant, robot) -> np.ndarray:
+    """The torque limits of the arm's actuators in a built scene, shape (7,) [N m], in the
+    order of the joints right_j0 ... right_j6 (the plant's robot velocities)."""
+    return np.array([plant.GetJointActuatorByName(f"right_j{i}", robot).effort_limit()
+                     for i in range(len(TORQUE_LIMITS_NM))])

@@ -59,7 +59,7 @@ class MujocoEngine(Derivatives, Rollouts, Engine):
         if (self.model.jnt_qposadr[cube_joint], self.model.jnt_dofadr[cube_joint]) != (7, 7):
             raise RuntimeError("expected the robot's 7 joints first, then the cube's")
         self.data = mujoco.MjData(self.model)
-        self._scratch = mujoco.MjData(self.model)
+        self._query = mujoco.MjData(self.model)  # for queries at a given state x
         self.time_step = settings.time_step_s
         self.reaction = settings.apply_reaction_on_robot
         self.ee_site = self.model.site(EE_SITE).id
@@ -104,7 +104,16 @@ class MujocoEngine(Derivatives, Rollouts, Engine):
         """Clears everything a step can inherit from the previous one (time, the
         constraint solver's warm start, warnings), so equal inputs give equal steps."""
         mujoco.mj_resetData(self.model, self.data)
-        mujoco.mj_resetData(self.model, self._scratch)
+        mujoco.mj_resetData(self.model, self._query)
+
+    def warm_start(self) -> np.ndarray:
+        """The constraint solver's warm start of the next step, qacc_warmstart (nv,): the
+        last step's accelerations. With it a step's result depends on the steps before
+        it: their derivatives by about 1e-6, their states by up to about 1e-9 (contact)."""
+        return self.data.qacc_warmstart.copy()
+
+    def set_warm_start(self, w) -> None:
+        self.data.qacc_warmstart[:] = w
 
     # -- state conversions ----------------------------------------------------
 
@@ -247,7 +256,7 @@ class MujocoEngine(Derivatives, Rollouts, Engine):
                                d.xpos[self.cube_body], rpy_from_matrix(R)])
 
     def observe(self, x, *, derivatives=False) -> Observation:
-        d = self._scratch
+        d = self._query
         y = self._obs_vector(d, x)
         obs = Observation(phi=float(y[0]), p_WE=y[1:4], v_WE=y[4:7], p_WO=y[7:10],
                           rpy_WO=y[10:13])
@@ -260,9 +269,9 @@ class MujocoEngine(Derivatives, Rollouts, Engine):
         on the cube (3,) in world [N]), from MuJoCo's constraint solve at x with the
         controls left at zero: the force is not that of a step under eq. 2 (for that,
         ``robot_cube_force`` after the step)."""
-        self._set(self._scratch, x)
-        mujoco.mj_forward(self.model, self._scratch)
-        return self.robot_cube_force(self._scratch)
+        self._set(self._query, x)
+        mujoco.mj_forward(self.model, self._query)
+        return self.robot_cube_force(self._query)
 
     def robot_cube_force(self, d=None) -> tuple[bool, np.ndarray]:
         """(whether a robot geometry penetrates the cube, the robot's contact force on
@@ -270,33 +279,38 @@ class MujocoEngine(Derivatives, Rollouts, Engine):
         the engine's data). After ``step``, these are the step's own: its contacts are
         those of the state it started from, its forces those it applied over the step."""
         m, d = self.model, (self.data if d is None else d)
-        touching, f_W = False, np.zeros(3)
-        f_C = np.zeros(6)
+        f_W, f_C = np.zeros(3), np.zeros(6)
         for i, c in enumerate(d.contact[:d.ncon]):
             g = (int(c.geom1), int(c.geom2))
-            if not (set(g) & self._cube_box
-                    and {int(m.geom_bodyid[j]) for j in g} & self._robot_bodies):
+            if not self._touch_pair[g]:  # (within the margin too: its force counts)
                 continue
-            touching = touching or c.dist < 0
             mujoco.mj_contactForce(m, d, i, f_C)
             # f_C is in the contact frame (rows of c.frame), acting on geom2 from geom1.
             f = c.frame.reshape(3, 3).T @ f_C[:3]
             f_W += f if g[1] in self._cube_box else -f
-        return touching, f_W
+        return self.touching(d), f_W
 
-    def robot_touches_cube(self, x) -> bool:
-        """Whether a robot geometry penetrates the cube at x (actual contact): the flag of
-        ``robot_cube_contact`` from the collision stage alone (the contacts depend on the
-        geometries' poses only; no constraint solve)."""
-        m, d = self.model, self._scratch
-        self._set(d, x)
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_collision(m, d)
+    def touching(self, d=None) -> bool:
+        """Whether d's contact list (default: the engine's data) holds a robot geometry
+        penetrating the cube's box: the one definition of the arm touching the cube in
+        MuJoCo (``robot_touches_cube``, ``robot_cube_force`` and the world's executions
+        read it)."""
+        d = self.data if d is None else d
         n = d.ncon
         if n == 0:
             return False
         g = d.contact.geom[:n]
         return bool(np.any(self._touch_pair[g[:, 0], g[:, 1]] & (d.contact.dist[:n] < 0)))
+
+    def robot_touches_cube(self, x) -> bool:
+        """Whether a robot geometry penetrates the cube at x (actual contact): the flag of
+        ``robot_cube_contact`` from the collision stage alone (the contacts depend on the
+        geometries' poses only; no constraint solve)."""
+        m, d = self.model, self._query
+        self._set(d, x)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        return self.touching(d)
 
     def _stray(self, d) -> int:
         """Robot contacts in d's contact list other than end effector on the cube."""
@@ -308,7 +322,7 @@ class MujocoEngine(Derivatives, Rollouts, Engine):
         return int(np.count_nonzero(self._stray_pair[g[:, 0], g[:, 1]] & (c.dist[:n] < 0)))
 
     def stray_contacts(self, x) -> int:
-        d = self._scratch
+        d = self._query
         self._set(d, x)
         mujoco.mj_forward(self.model, d)
         return self._stray(d)

@@ -45,7 +45,7 @@ class Derivatives:
         enters only through n_W = R_WO n_O, whose derivative is analytic.
         The law does not see the cube's position or velocity.
         """
-        m, d = self.model, self._scratch
+        m, d = self.model, self._query
         J = np.zeros((7, self.ndx))
         self._set(d, x)
         self._kinematics(d)

@@ -23,7 +23,7 @@ class Rollouts:
 
     def steps(self, x, u, gamma_of_phi, count):
         """``Engine.steps``: ``_plain_step``'s operations in the same order, without
-        ``step``'s Python per step (README, "DDP", has the times); a test checks that
+        ``step``'s Python per step (docs/benchmarks.md has the times); a test checks that
         the states are ``step``'s bit for bit."""
         m, d = self.model, self.data
         self._set(d, x)

@@ -14,7 +14,10 @@ table, the robot never itself).
 
 Actuators (ctrl): 7 motors on right_j0 ... right_j6 with gear 1, carrying the
 whole robot torque of eq. 2, then one site actuator on the object candidate
-that pushes along the face's inward normal with force ctrl[7] = gamma.
+that pushes along the face's inward normal with force ctrl[7] = gamma. Each arm
+joint's actuator force range is set from ``task.TORQUE_LIMITS_NM`` (the value the
+URDF import gives it too): MuJoCo clips the joint's total actuator torque, gain *
+(u + C_hat - J_E^T lambda_c), at it, as Drake's engine and plant do.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ import numpy as np
 
 from drake_cito import resources as models
 from drake_cito.settings import Settings
-from drake_cito.task import Task
+from drake_cito.task import TORQUE_LIMITS_NM, Task
 
 EE_SITE = "ee_candidate"
 OBJ_SITE = "object_candidate"
@@ -73,9 +76,13 @@ def build_model(task: Task, settings: Settings) -> mujoco.MjModel:
     cube.add_site(name=OBJ_SITE, pos=list(task.object_candidate.p_FC), size=[0.002, 0, 0],
                   quat=list(_quat_x_to(np.asarray(task.object_normal_O, dtype=float))))
 
-    for i, armature in enumerate(settings.joint_armature_kg_m2):
-        spec.joint(f"right_j{i}").armature = armature
-    for i in range(7):
+    for i, (armature, limit) in enumerate(zip(settings.joint_armature_kg_m2,
+                                              TORQUE_LIMITS_NM, strict=True)):
+        joint = spec.joint(f"right_j{i}")
+        joint.armature = armature
+        joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        joint.actfrcrange = [-float(limit), float(limit)]
+    for i in range(len(TORQUE_LIMITS_NM)):
         act = spec.add_actuator(name=f"right_j{i}", target=f"right_j{i}",
                                 trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.gear = [1, 0, 0, 0, 0, 0]
@@ -107,3 +114,17 @@ def build_model(task: Task, settings: Settings) -> mujoco.MjModel:
         pair.solref = list(settings.mujoco_solref)
         pair.solimp = list(settings.mujoco_solimp)
     return spec.compile()
+
+
+def torque_limits(model: mujoco.MjModel) -> np.ndarray:
+    """The arm's torque limits in a compiled scene, shape (7,) [N m]: the force ranges
+    of the joints the arm's motors (actuators 0 ... 6) drive."""
+    joints = model.actuator_trnid[:len(TORQUE_LIMITS_NM), 0]
+    return np.asarray(model.jnt_actfrcrange[joints, 1], dtype=float)
+
+
+def clipped(data: mujoco.MjData, limits: np.ndarray) -> bool:
+    """Whether the step data last took clipped an arm joint's torque: an arm motor's force
+    (gain * ctrl, before the joint's range clips it) beyond its limit; limits: the model's
+    ``torque_limits`` (7,) [N m]."""
+    return bool(np.any(np.abs(data.actuator_force[:len(limits)]) > limits))

@@ -53,9 +53,10 @@ def check_solver_takes(solver: str, contact_model: str) -> None:
 def succeeded(status: str, *, cost: float, violation: float, initial_cost: float,
               tolerance: float) -> bool:
     """Whether a solve's outcome counts as success: the reported iterate is feasible
-    (violation <= tolerance) and the solver converged, or our stall rule stopped it after
-    real progress (stall after progress: cost <= PROGRESS_FRACTION * initial_cost; a cost
-    that never moved from the initial guess's is a stall, not a success)."""
+    (violation <= tolerance) and the solver converged (its first-order test: SNOPT's and
+    Ipopt's own, DDP's projected gradient), or a stall rule (ours for SNOPT and Ipopt,
+    DDP's own) stopped it after real progress (cost <= PROGRESS_FRACTION * initial_cost;
+    a cost that never moved from the initial guess's is a stall, not a success)."""
     if not (np.isfinite(cost) and violation <= tolerance):
         return False
     if status == "converged":

@@ -18,6 +18,13 @@ follows the paper's schedule (section II-F: a growing factor on failure, a shrin
 one on success), lowered after a full step; an accepted step of SHORT_STEP or less
 raises it by one factor, not compounded (the model was not trusted to its full step).
 mu never exceeds MU_MAX; a failure at MU_MAX ends the solve as stalled.
+
+Two ways to stop, told apart. Converged: the first-order condition of the box-constrained
+problem holds, ``projected_gradient`` (from the linearisation of each accepted plan) at
+most the gradient tolerance. Stalled: the cost stopped falling (WINDOW accepted
+iterations together gained less than the cost tolerance, the model at MU_MIN predicts
+less, or a failure at MU_MAX) while the gradient is not that small; whether a stall is
+a success is the caller's to judge (``solvers/base.succeeded``: only after progress).
 Controls are used as the caller scales them: give bounds of order one so that mu means
 the same for every control.
 """
@@ -35,13 +42,13 @@ STEP_SIZES = tuple(10 ** (-i / 2) for i in range(7))
 #: Accept a step when (actual decrease) / (predicted decrease) exceeds this.
 ARMIJO = 1e-4
 #: An accepted step this short (or shorter) raises mu by one MU_FACTOR, not compounded,
-#: to MU_MAX at most; the convergence test spans WINDOW accepted iterations.
+#: to MU_MAX at most; the stall test spans WINDOW accepted iterations.
 SHORT_STEP, WINDOW = 0.1, 5
 #: The regularization mu added to Q_ww (in the caller's scaled controls): factor,
 #: smallest, largest, start. The start matters on the paper's program: from mu = 1e-3 or
 #: 1 the first full steps fling the arm to its torque limits and DDP ends in a local
 #: minimum 8-10 times SNOPT's cost (MuJoCo, beta = 7); from 100 it ended below SNOPT's
-#: cost in all six SCM and VSCM cases (README, "DDP").
+#: cost in all six SCM and VSCM cases (docs/alternatives.md, "DDP").
 MU_FACTOR, MU_MIN, MU_MAX, MU_START = 10.0, 1e-6, 1e10, 100.0
 
 
@@ -99,11 +106,13 @@ class DdpProblem:
 class DdpResult:
     """The outcome: the last accepted trajectory and how the iterations ended.
 
-    status: "converged" (WINDOW accepted iterations together gained less than the
-    tolerance, or the unregularized model predicts less), "stalled" (a failure at
-    MU_MAX: no step size accepted, or Q_ww + MU_MAX I not positive definite),
-    "iteration_limit", "time_limit", "interrupted" or "numerical_error" (the start
-    diverged). history: (rollouts so far, elapsed s, cost) per accepted iterate.
+    status: "converged" (the projected gradient at most the gradient tolerance),
+    "stalled" (WINDOW accepted iterations together gained less than the cost tolerance,
+    the model at MU_MIN predicts less, or a failure at MU_MAX: no step size accepted, or
+    Q_ww + MU_MAX I not positive definite), "iteration_limit", "time_limit",
+    "interrupted" or "numerical_error" (the start diverged). history: (rollouts so far,
+    elapsed s, cost) per accepted iterate. gradient: the projected gradient of the
+    reported trajectory, if it was linearised (else NaN).
     """
 
     trajectory: Trajectory
@@ -113,8 +122,29 @@ class DdpResult:
     rollouts: int = 0
     time_s: float = 0.0
     history: list = field(default_factory=list)
-    # (iteration, mu, accepted step size or 0, cost after, predicted decrease at step 1)
+    # (iteration, mu, accepted step size or 0, cost after, predicted decrease at step 1,
+    # the projected gradient before the step)
     log: list = field(default_factory=list)
+    gradient: float = float("nan")
+
+
+def projected_gradient(lin: Linearization, w: np.ndarray, lo: np.ndarray,
+                       hi: np.ndarray) -> float:
+    """The first-order optimality measure of the box-constrained problem at controls w
+    (N, nw): max over l, i of |P(w - grad J)_li - w_li|, P the projection onto
+    lo <= w <= hi, grad J (N, nw) the exact gradient of J in the controls, by the
+    adjoint recursion on lin (lambda_N = cx; per step g_l = B_l' (lambda_{l+1} + cy_l)
+    + cw_l, lambda_l = A_l' (lambda_{l+1} + cy_l)). Zero exactly at a KKT point; on a
+    free control it is |dJ/dw_li|, on one at its bound the part of the gradient that
+    points into the box. In the caller's units: cost per unit of (scaled) control,
+    capped by the box's width."""
+    N = len(w)
+    lam, grad = lin.cx, np.empty_like(w, dtype=float)
+    for l in range(N - 1, -1, -1):
+        vy = lam + lin.cy[l]
+        grad[l] = lin.B[l].T @ vy + lin.cw[l]
+        lam = lin.A[l].T @ vy
+    return float(np.max(np.abs(np.clip(w - grad, lo, hi) - w), initial=0.0))
 
 
 def box_qp(H: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray,
@@ -210,14 +240,18 @@ def backward_pass(lin: Linearization, w: np.ndarray, lo: np.ndarray, hi: np.ndar
 
 
 def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
-          cost_tolerance: float, time_limit_s: float = 0.0, progress=None) -> DdpResult:
+          cost_tolerance: float, gradient_tolerance: float, time_limit_s: float = 0.0,
+          progress=None) -> DdpResult:
     """Runs DDP from the controls w0 (N, nw) (clipped into the bounds).
 
-    max_iterations: backward passes at most; cost_tolerance: stop ("converged") once
-    WINDOW accepted steps lower the cost by less than this fraction of max(cost, 1);
-    time_limit_s: stop after this wall-clock [s] (0: none); progress(rollouts,
+    max_iterations: backward passes at most; gradient_tolerance: stop ("converged") once
+    ``projected_gradient`` of the current trajectory is at most this (cost per unit of
+    scaled control); cost_tolerance: stop ("stalled") once WINDOW accepted steps lower
+    the cost by less than this fraction of max(cost, 1), or the model at MU_MIN predicts
+    less; time_limit_s: stop after this wall-clock [s] (0: none); progress(rollouts,
     elapsed_s, cost, best_cost) is called after every rollout. Ctrl-C ends it with
-    status "interrupted" and the last accepted trajectory.
+    status "interrupted" and the last accepted trajectory (the start's once its rollout
+    has ended); within the first rollout, with no plan yet, it propagates.
     """
     t0 = time.perf_counter()
     lo, hi = np.asarray(problem.lo, float), np.asarray(problem.hi, float)
@@ -226,66 +260,88 @@ def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
     def forward(policy):
         traj = problem.forward(policy)
         out.rollouts += 1
-        best = out.trajectory.cost if out.trajectory is not None else traj.cost
+        if out.rollouts == 1 and np.isfinite(traj.cost):  # the start: the plan until a step
+            out.trajectory = traj
+            out.history.append((out.rollouts, time.perf_counter() - t0, traj.cost))
         if progress is not None:
-            progress(out.rollouts, time.perf_counter() - t0, traj.cost, min(best, traj.cost))
+            best = min(out.trajectory.cost if out.trajectory is not None else traj.cost,
+                       traj.cost)
+            progress(out.rollouts, time.perf_counter() - t0, traj.cost, best)
         return traj
 
     w0 = np.clip(np.asarray(w0, dtype=float), lo, hi)
-    traj = forward(lambda l, x: w0[l])
-    if not np.isfinite(traj.cost):
-        out.time_s = time.perf_counter() - t0
-        return out
-    out.trajectory = traj
-    out.history.append((out.rollouts, time.perf_counter() - t0, traj.cost))
-    mu, factor = MU_START, 1.0
-    k = None
-    lin = None
-    out.status = "iteration_limit"
     try:
-        while out.iterations < max_iterations:
-            if time_limit_s > 0 and time.perf_counter() - t0 > time_limit_s:
-                out.status = "time_limit"
-                break
-            if lin is None:
-                lin = problem.linearize(traj)
-                out.derivative_passes += 1
-            out.iterations += 1
-            bp = backward_pass(lin, traj.w, lo, hi, mu, k)
-            accepted = None
-            if bp is None:  # not positive definite: more regularization, same point
-                out.log.append((out.iterations, mu, 0.0, traj.cost, float("nan")))
-            else:
-                k, K, dV1, dV2 = bp
-                scale = cost_tolerance * max(abs(traj.cost), 1.0)
-                if mu <= MU_MIN and -(dV1 + dV2) < scale:  # the unregularized model: no gain
-                    out.log.append((out.iterations, mu, 0.0, traj.cost, -(dV1 + dV2)))
-                    out.status = "converged"
-                    break
-                accepted, alpha = _line_search(problem.difference, forward, traj, k, K,
-                                               dV1, dV2, lo, hi)
-                out.log.append((out.iterations, mu, alpha, (accepted or traj).cost,
-                                -(dV1 + dV2)))
-            if accepted is None:  # a failure: either branch above
-                if mu >= MU_MAX:  # at the largest regularization
-                    out.status = "stalled"
-                    break
-                mu, factor = _increase(mu, factor)
-                continue
-            traj, lin = accepted, None
-            out.trajectory = traj
-            out.history.append((out.rollouts, time.perf_counter() - t0, traj.cost))
-            mu, factor = _after_step(mu, factor, alpha)
-            # Converged: the last WINDOW accepted iterations together gained less than
-            # the tolerance.
-            past = [c for (_, _, c) in out.history[-WINDOW - 1:]]
-            if len(out.history) > WINDOW and past[0] - past[-1] < scale:
-                out.status = "converged"
-                break
+        forward(lambda l, x: w0[l])
+        if out.trajectory is not None:
+            out.status = "iteration_limit"
+            _iterate(problem, forward, out, t0, max_iterations=max_iterations,
+                     cost_tolerance=cost_tolerance, gradient_tolerance=gradient_tolerance,
+                     time_limit_s=time_limit_s)
     except KeyboardInterrupt:
+        if out.trajectory is None:  # within the first rollout: no plan to keep
+            raise
         out.status = "interrupted"
     out.time_s = time.perf_counter() - t0
     return out
+
+
+def _iterate(problem: DdpProblem, forward, out: DdpResult, t0: float, *,
+             max_iterations: int, cost_tolerance: float, gradient_tolerance: float,
+             time_limit_s: float) -> None:
+    """The iterations from out.trajectory (``solve``'s arguments); each accepted step
+    updates out, and out.status is set when they stop before max_iterations."""
+    lo, hi = np.asarray(problem.lo, float), np.asarray(problem.hi, float)
+    traj, lin, k = out.trajectory, None, None
+    mu, factor = MU_START, 1.0
+
+    def linearize(traj):  # every linearisation checks the first-order condition
+        lin = problem.linearize(traj)
+        out.derivative_passes += 1
+        out.gradient = projected_gradient(lin, traj.w, lo, hi)
+        return lin
+
+    while out.iterations < max_iterations:
+        if time_limit_s > 0 and time.perf_counter() - t0 > time_limit_s:
+            out.status = "time_limit"
+            return
+        if lin is None:
+            lin = linearize(traj)
+            if out.gradient <= gradient_tolerance:
+                out.status = "converged"
+                return
+        out.iterations += 1
+        scale = cost_tolerance * max(abs(traj.cost), 1.0)
+        bp = backward_pass(lin, traj.w, lo, hi, mu, k)
+        accepted = None
+        if bp is None:  # not positive definite: more regularization, same point
+            out.log.append((out.iterations, mu, 0.0, traj.cost, float("nan"), out.gradient))
+        else:
+            k, K, dV1, dV2 = bp
+            if mu <= MU_MIN and -(dV1 + dV2) < scale:  # the least regularized model: no gain
+                out.log.append((out.iterations, mu, 0.0, traj.cost, -(dV1 + dV2), out.gradient))
+                out.status = "stalled"
+                return
+            accepted, alpha = _line_search(problem.difference, forward, traj, k, K,
+                                           dV1, dV2, lo, hi)
+            out.log.append((out.iterations, mu, alpha, (accepted or traj).cost,
+                            -(dV1 + dV2), out.gradient))
+        if accepted is None:  # a failure: either case above
+            if mu >= MU_MAX:  # at the largest regularization
+                out.status = "stalled"
+                return
+            mu, factor = _increase(mu, factor)
+            continue
+        traj, lin = accepted, None
+        out.trajectory, out.gradient = traj, float("nan")  # not linearised yet
+        out.history.append((out.rollouts, time.perf_counter() - t0, traj.cost))
+        mu, factor = _after_step(mu, factor, alpha)
+        past = [c for (_, _, c) in out.history[-WINDOW - 1:]]
+        if len(out.history) > WINDOW and past[0] - past[-1] < scale:
+            # The last WINDOW accepted iterations together gained less than the
+            # tolerance: the gradient at the plan says whether that is a minimum.
+            linearize(traj)
+            out.status = "converged" if out.gradient <= gradient_tolerance else "stalled"
+            return
 
 
 def _line_search(difference, forward, traj, k, K, dV1, dV2, lo, hi):

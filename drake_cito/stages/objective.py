@@ -4,9 +4,10 @@
            + w_stray #{l: a stray robot contact at the end of step l}
            + w_reach sum_l phi_l^2
 
-with E the paper's task cost (w1, w2 of the task's contact model),
+with E the paper's task cost at the horizon (``cost.TaskCost.terminal``: w1, w2 of the
+task's contact model),
 
-    E = w1 ||p_err / ||p_err,0|| ||^2 + w2 ||theta_err||^2,
+    E = w1 ||p_err / s||^2 + w2 ||theta_err||^2,   s = Task.position_scale_m(),
 
 and xdot_l the end effector's velocity (w_E = PhysicalSettings.ee_speed_weight). A
 stray contact is any robot contact other than the end effector's body on the cube (the
@@ -33,6 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from drake_cito.cost import TaskCost
 from drake_cito.stages.scenes import SceneSet
 
 
@@ -60,10 +62,8 @@ class ExecutionObjective:
                 raise ValueError("tolerances must be positive")
         self.tolerances = tolerances
         self.pool = pool
-        self.w = task.weights()
+        self.task_cost = TaskCost(task)
         self.spc = settings.steps_per_control(task.control_period_s)
-        self.goal = task.goal_position_W()
-        self.p0_norm = float(np.linalg.norm(self.goal - np.asarray(task.object_position_W)))
         self._x0 = [e.initial_state() for e in self.engines]
         self.rollouts = 0
         # Position [m] and orientation [rad] errors of the last batch, (engines, S).
@@ -84,15 +84,15 @@ class ExecutionObjective:
         if not np.all(np.isfinite(r["p_WO"])):
             return {"cost": np.inf, "task_cost": np.inf, "reach": np.nan,
                     "position_error_m": np.nan, "orientation_error_rad": np.nan}
-        w, a = self.w, self.task.control_period_s / self.task.num_control_steps
-        pos = float(np.linalg.norm(r["p_WO"] - self.goal))
+        c = self.task_cost
+        pos = float(np.linalg.norm(r["p_WO"] - c.goal))
         rpy = r["rpy_WO"]
-        errors = w.w1 * (pos / self.p0_norm) ** 2 + w.w2 * rpy @ rpy
+        errors = c.terminal(r["p_WO"], rpy)
         divide = 1.0
         if self.tolerances is not None:
             divide = (self.tolerances[i][0] / self.task.success_tolerance_m) ** 2
         task_cost = (errors
-                     + a * self.ee_speed_weight * np.sum(r["v_WE"] ** 2)
+                     + c.a * self.ee_speed_weight * np.sum(r["v_WE"] ** 2)
                      + self.stray_weight * np.count_nonzero(r["stray_contacts"]))
         reach = self.reach_weight * float(r["phi"] @ r["phi"])
         task_cost, reach = task_cost / divide, reach / divide
@@ -138,9 +138,10 @@ class ExecutionObjective:
             pos[i, run] = [t["position_error_m"] for t in terms]
             ori[i, run] = [t["orientation_error_rad"] for t in terms]
             if n:
-                p, rpy = self.scenes[i].errors(U[run])
-                self.rollouts += p.size
-                scene_pos[i, run], scene_ori[i, run] = p, np.linalg.norm(rpy, axis=2)
+                p, rpy = self.scenes[i].poses(U[run])
+                self.rollouts += p.shape[0] * p.shape[1]
+                scene_pos[i, run] = np.linalg.norm(p - self.task_cost.goal, axis=2)
+                scene_ori[i, run] = np.linalg.norm(rpy, axis=2)
                 costs[i, run] = (costs[i, run]
                                  + self._scene_costs(p, rpy, i).sum(axis=1)) / (1 + n)
             worst = np.max(costs, axis=0)
@@ -149,11 +150,10 @@ class ExecutionObjective:
         self.last_scene_orientation_error_rad = scene_ori if n else None
         return worst
 
-    def _scene_costs(self, pos: np.ndarray, rpy: np.ndarray, i: int) -> np.ndarray:
-        """E_s (S, n) of final errors pos (S, n) m and rpy (S, n, 3) rad in engine i,
+    def _scene_costs(self, p_WO: np.ndarray, rpy: np.ndarray, i: int) -> np.ndarray:
+        """E_s (S, n) of final poses p_WO (S, n, 3) m and rpy (S, n, 3) rad in engine i,
         divided as J_nominal is; inf where a run diverged."""
-        w = self.w
-        E = w.w1 * (pos / self.p0_norm) ** 2 + w.w2 * np.sum(rpy ** 2, axis=2)
+        E = self.task_cost.terminal(p_WO, rpy)
         if self.tolerances is not None:
             E = E / (self.tolerances[i][0] / self.task.success_tolerance_m) ** 2
         return np.where(np.isfinite(E), E, np.inf)

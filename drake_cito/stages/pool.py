@@ -2,8 +2,9 @@
 
 Each worker builds the engines of one task once, on first use, and keeps them for
 the pool's lifetime; a batch is split in contiguous chunks, one per worker, and the
-results come back in order. Processes are spawned (not forked): Drake and MuJoCo
-are initialised afresh in each.
+results come back in order. No result depends on the chunks: an execution starts from a
+reset engine, a linearised control step from its forward pass's state and warm start.
+Processes are spawned (not forked): Drake and MuJoCo are initialised afresh in each.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ import os
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
+
+from drake_cito.rollout import linearize_steps
 
 _ENGINES: dict = {}
 _WORLDS: dict = {}
@@ -93,20 +96,8 @@ def _final_states(args):
 
 
 def _linearize(args):
-    name, contact, xs, us, ps, ends = args
-    return _linearize_on(_engine(name), contact, xs, us, ps, ends)
-
-
-def _linearize_on(e, contact, xs, us, ps, ends) -> list:
-    e.reset()
-    out = []
-    for x, u, p, end in zip(xs, us, ps, ends):
-        res = e.step(x, u, lambda phi, _p=p: contact.gamma(phi, _p)[0], derivatives=True)
-        res.x_next = None  # the caller has the forward pass's states
-        # A step that ends a control step: the observation there, with its derivatives.
-        res.observation = None if end is None else e.observe(end, derivatives=True)
-        out.append(res)
-    return out
+    name, *rest = args
+    return linearize_steps(_engine(name), *rest)
 
 
 class RolloutPool:
@@ -158,22 +149,23 @@ class RolloutPool:
         jobs = [(engine, samples[a:b], U) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
         return np.concatenate(list(self._pool.map(_final_states, jobs)), axis=1)
 
-    def linearize(self, engine: str, contact, xs, us, ps, *, ends=None, local=None) -> list:
-        """StepResults with Jacobians (x_next left out) of the steps from states xs with
-        torques us (K, 7) and contact parameters ps (K,), in order.
+    def linearize(self, engine: str, contact, states, u, p, warm_starts, *,
+                  local=None) -> list:
+        """``rollout.linearize_steps`` of a forward pass (states (N m + 1, nx), u (N, 7)
+        [N m], p (N,), warm_starts (N,)), its N control steps split in `workers`
+        contiguous chunks, each a job: the same StepResults, in order, to the bit, as
+        one process gives (each control step starts from its own state and warm start).
 
-        ends: per step, None or the state it ends in, to be observed there
-        (``Engine.observe`` with derivatives, as ``StepResult.observation``).
-        local: this process's own Engine of that name; it then takes the first of the
-        `workers` contiguous chunks itself while the pool works on the others.
+        local: this process's own Engine of that name; it then takes the first chunk
+        itself while the pool works on the others.
         """
-        K = len(xs)
-        ends = [None] * K if ends is None else list(ends)
-        bounds = np.linspace(0, K, self.workers + 1).astype(int)
-        jobs = [(engine, contact, xs[a:b], us[a:b], ps[a:b], ends[a:b])
+        N = len(u)
+        m = (len(states) - 1) // N
+        bounds = np.linspace(0, N, self.workers + 1).astype(int)
+        jobs = [(engine, contact, states[a * m:b * m + 1], u[a:b], p[a:b], warm_starts[a:b])
                 for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
         futures = [self._pool.submit(_linearize, job) for job in jobs[local is not None:]]
-        out = _linearize_on(local, *jobs[0][1:]) if local is not None else []
+        out = linearize_steps(local, *jobs[0][1:]) if local is not None else []
         for f in futures:
             out += f.result()
         return out

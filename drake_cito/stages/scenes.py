@@ -4,7 +4,7 @@ A scene is a perturbed world of the robustness test (``control/world.py``) built
 ``perturbation.Sample``: the same friction, mass, torque and start perturbations, the
 plan executed open loop with the virtual force off. The scenes of a solve are drawn
 from the default perturbations with their own seed, SCENE_SEED, which no default of the
-robustness test uses (its samples come from seed 0, the README's held-out ones from 1),
+robustness test uses (its samples come from seed 0, the held-out ones of docs/robustness.md from 1),
 so a plan optimized on the scenes is tested on other draws.
 
 ``SceneSet`` gives the cube's final pose of a batch of plans in every scene of one
@@ -53,17 +53,16 @@ class SceneSet:
                                        sample=s) for s in self.samples]
         return np.array([[w.final_state(u) for w in self._worlds] for u in U])
 
-    def errors(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(position error [m], roll-pitch-yaw [rad]) of the cube at the horizon, shapes
-        (S, n) and (S, n, 3), for the plans U (S, N, 7); NaN where a run diverged."""
+    def poses(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(position p_WO [m], roll-pitch-yaw [rad]) of the cube at the horizon, shapes
+        (S, n, 3) each, for the plans U (S, N, 7); NaN where a run diverged."""
         x = self.final_states(U)
         S, n = x.shape[:2]
         flat = x.reshape(S * n, -1)
-        pos = np.full(S * n, np.nan)
+        p = np.full((S * n, 3), np.nan)
         rpy = np.full((S * n, 3), np.nan)
         ok = np.all(np.isfinite(flat), axis=1)
         if ok.any():
             pose = object_pose_series(flat[ok])
-            pos[ok] = np.linalg.norm(pose["p_WO"] - self.task.goal_position_W(), axis=1)
-            rpy[ok] = pose["rpy_WO"]
-        return pos.reshape(S, n), rpy.reshape(S, n, 3)
+            p[ok], rpy[ok] = pose["p_WO"], pose["rpy_WO"]
+        return p.reshape(S, n, 3), rpy.reshape(S, n, 3)

@@ -7,7 +7,7 @@ cost values, and a batch of rollouts is cheap (MuJoCo: milliseconds each).
 The search is an elitist evolution strategy: the mean is the best plan so far,
 and the spread grows after an iteration that improved on it and shrinks after
 one that did not. (A cross-entropy update, restarts and elite averaging were
-measured and left out: README, "Measured alternatives".)
+measured and left out: docs/alternatives.md.)
 """
 
 from __future__ import annotations
