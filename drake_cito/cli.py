@@ -211,9 +211,16 @@ def cmd_reproduce(args) -> int:
 
     task, settings = _load_checked(args)
     settings = _solver_overrides(args, settings, ("cccm",))  # reproduce solves all three
-    reproduce(engine=args.engine, output=args.output, settings=settings, task=task,
-              workers=args.workers, scheduler=args.scheduler)
+    from drake_cito.reproduce import failed_cases
+
+    res = reproduce(engine=args.engine, output=args.output, settings=settings, task=task,
+                    workers=args.workers, scheduler=args.scheduler)
     print((Path(args.output) / "table.md").read_text())
+    failed = failed_cases(res)
+    if failed:  # the tables are written, but the reproduction is not whole
+        print(f"drake-cito reproduce: {len(failed)} of the nine cases failed (table.md "
+              "names them)", file=sys.stderr)
+        return 1
     return 0
 
 

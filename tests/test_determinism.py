@@ -121,17 +121,17 @@ def test_the_paper_methods_plan_is_the_same_with_1_2_and_3_workers():
         assert np.array_equal(plan.u, plans[0].u) and np.array_equal(plan.p, plans[0].p)
 
 
-#: result.json's keys that are not results: wall-clock times, and plan_id (it hashes the
-#: settings, workers included).
-_NOT_RESULTS = ("time_s", "time_share", "ms_per_evaluation", "plan_id")
+#: result.json's wall-clock keys (exact names: the physical times, first contact and the
+#: cube's first motion, are compared like every other number, and so is plan_id).
+_CLOCKS = {"solve_time_s", "total_time_s", "time_s", "time_share", "ms_per_evaluation"}
 
 
 def _numbers(info, path=""):
-    """result.json's numbers and strings by path, _NOT_RESULTS left out."""
+    """result.json's numbers and strings by path, the _CLOCKS left out."""
     if isinstance(info, dict):
         out = {}
         for k, v in info.items():
-            if not k.endswith(_NOT_RESULTS):
+            if k not in _CLOCKS:
                 out.update(_numbers(v, f"{path}/{k}"))
         return out
     if isinstance(info, list):

@@ -83,3 +83,18 @@ def test_phi0_comes_from_any_solved_case_of_its_beta(phi0_from):
     del res[("vscm" if phi0_from == "cccm" else "cccm", 5.0)]
     md, _ = tables(res, "mujoco")
     assert "| 0.3 | 5 | 0.300 | 0.0373 |" in md
+
+
+def test_the_command_exits_1_when_a_case_failed(tmp_path, monkeypatch, capsys):
+    """`drake-cito reproduce` writes its tables when a case failed, but the reproduction
+    is not whole: one line on stderr naming the count, and exit 1 (not 0)."""
+    import drake_cito.reproduce
+    import drake_cito.sweep
+    from drake_cito.cli import main
+
+    monkeypatch.setattr(drake_cito.sweep, "sweep", _fake_sweep({("scm", 6.0)}))
+    monkeypatch.setattr(drake_cito.reproduce, "figures", lambda *a, **k: None)
+    code = main(["reproduce", "--engine", "mujoco", "--output", str(tmp_path / "r")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and (tmp_path / "r" / "table.md").is_file()
+    assert err == ["drake-cito reproduce: 1 of the nine cases failed (table.md names them)"]
