@@ -228,9 +228,9 @@ def _check_goal_not_met_at_start(task: Task) -> None:
     execution in the solving engine: within success_tolerance_m of the goal's position
     and orientation_tolerance_rad of its orientation. Such a task asks for nothing.
 
-    The task's goal orientation is the start's (the goal only moves the cube), so today
-    the rule refuses every goal offset not longer than success_tolerance_m; a goal that
-    only turns the cube would be measured by the same rule and pass it.
+    The task's goal orientation is the start's (the goal only moves the cube), so the rule
+    refuses every goal offset not longer than success_tolerance_m; a goal that only turned
+    the cube would be measured by the same rule and pass it.
     """
     distance = float(np.linalg.norm(np.asarray(task.goal_offset_m, dtype=float)))
     turn = 0.0  # the goal's rotation of the cube from its start [rad]: none

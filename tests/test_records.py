@@ -458,22 +458,23 @@ def _interrupt_after(tmp_path, line: str, *, discovery_iterations: int = 4):
 def test_ctrl_c_during_discovery_writes_its_best_iterate(tmp_path):
     """The signal at discovery's first progress line (the initial guess's evaluation; SNOPT
     may or may not have started by the time it arrives, depending on the machine's speed).
-    Either way the numbers are consistent: once SNOPT has started, its print file is in
-    place and ends with its exit for the interrupt and the iterations reported are the
-    major iterations it counts; before, there is no print file and no iteration. The
-    evaluations are those of the cost history and the cost is the best of them."""
+    Either way the numbers are consistent: once SNOPT has written its summary, the print
+    file ends with its exit for the interrupt and the iterations reported are the major
+    iterations it counts; before, no iteration is reported (-1). The evaluations are those
+    of the cost history and the cost is the best of them."""
     import re
 
     out, info, _ = _interrupt_after(tmp_path, "[vscm beta=7 mujoco] eval",
                                     discovery_iterations=150)
     assert info["produced_by"] == "discovery"
     assert info["solver_status"] == "interrupted"
-    if (out / "solver.log").is_file():
-        log = (out / "solver.log").read_text(errors="replace")
+    log = (out / "solver.log").read_text(errors="replace") \
+        if (out / "solver.log").is_file() else ""
+    majors = re.findall(r"No\. of major iterations\s+(\d+)", log)
+    if majors:  # SNOPT got as far as its summary: it ended for the interrupt
         assert "SNOPTA EXIT  70 -- user requested termination" in log
-        (majors,) = re.findall(r"No\. of major iterations\s+(\d+)", log)
-        assert info["iterations"] == int(majors) >= 0
-    else:
+        assert info["iterations"] == int(majors[0]) >= 0
+    else:  # interrupted before SNOPT counted an iteration (or before it started)
         assert info["iterations"] == -1
     hist = np.load(out / "trajectory.npz")["discovery_cost_history"]
     assert info["discovery"]["evaluations"] == hist.shape[0] >= 1
