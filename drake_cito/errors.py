@@ -51,6 +51,20 @@ def script_input(prog: str):
         raise SystemExit(2) from None
 
 
+def script_parser(prog: str, description: str):
+    """An argparse parser for a script whose argument errors are one line on stderr,
+    "prog: error: ...", and exit 2 (argparse's own error prints the usage first)."""
+    import argparse
+    import sys
+
+    class _Parser(argparse.ArgumentParser):
+        def error(self, message):
+            print(f"{prog}: error: {message}", file=sys.stderr)
+            raise SystemExit(2)
+
+    return _Parser(prog=prog, description=description)
+
+
 def log_path() -> Path:
     """Where an internal error's traceback goes: $XDG_STATE_HOME/drake-cito/error.log
     (~/.local/state/drake-cito/error.log when XDG_STATE_HOME is unset)."""

@@ -24,7 +24,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from drake_cito.contact import make_contact_model
 from drake_cito.engines.base import CANONICAL_SIZE
 from drake_cito.engines.drake import RobotOnCube
-from drake_cito.engines.drake_scene import add_scene, effort_limits
+from drake_cito.engines.drake_scene import add_scene, effort_limits, torque_clipped
 
 
 class VirtualForceController(LeafSystem):
@@ -146,7 +146,7 @@ def drake_replay(task, settings, u, p, x0: np.ndarray, *, contact=None) -> dict:
                 contact_time = (k - 1) * h
         # The torque the step applies (the port's value at state k - 1, which the step
         # reads), before the plant clamps it.
-        clipped_steps += bool(np.any(np.abs(tau_port.Eval(ctrl_context)) > limits))
+        clipped_steps += torque_clipped(tau_port.Eval(ctrl_context), limits)
         sim.AdvanceTo(k * h)
         xs[k] = plant.GetPositionsAndVelocities(plant_context)
     return {"t": np.arange(K + 1) * h, "x": xs, "contact_time_s": contact_time,

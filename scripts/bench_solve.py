@@ -28,11 +28,10 @@ import dataclasses
 import json
 import os
 import statistics
-import sys
 import tempfile
 from pathlib import Path
 
-from drake_cito.errors import script_input
+from drake_cito.errors import script_input, script_parser
 from drake_cito.reproduce import BETAS, MODELS, tables
 from drake_cito.result import check_output_file, write_text
 from drake_cito.run import run
@@ -47,14 +46,8 @@ PROG = "bench_solve.py"
 HELD_OUT_BETAS = (6.75, 6.25, 5.75, 5.25)
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit code 2
-        print(f"{PROG}: error: {message}", file=sys.stderr)
-        raise SystemExit(2)
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description=__doc__.splitlines()[0])
+    p = script_parser(PROG, __doc__.splitlines()[0])
     p.add_argument("--method", choices=("paper", "physical"), default="paper")
     p.add_argument("--engines", nargs="+", default=["mujoco", "drake"])
     p.add_argument("--betas", nargs="+", type=float, default=list(BETAS))

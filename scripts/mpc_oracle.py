@@ -34,7 +34,7 @@ import numpy as np
 from drake_cito.control.mpc import PredictiveSampling
 from drake_cito.control.open_loop import OpenLoop
 from drake_cito.control.world import make_world, summarize
-from drake_cito.errors import script_input
+from drake_cito.errors import script_input, script_parser
 from drake_cito.perturbation import Perturbations, check_sampling, sample_perturbations
 from drake_cito.robustness import aggregate
 
@@ -78,14 +78,8 @@ class OracleSampling(PredictiveSampling):
             self.improvements += 1
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit code 2
-        print(f"{PROG}: error: {message}", file=sys.stderr)
-        raise SystemExit(2)
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description=__doc__.splitlines()[0])
+    p = script_parser(PROG, __doc__.splitlines()[0])
     p.add_argument("--result", required=True, help="a result directory (its plan)")
     p.add_argument("--samples", type=int, default=32)
     p.add_argument("--seed", type=int, default=0)

@@ -28,7 +28,7 @@ import os
 import sys
 from pathlib import Path
 
-from drake_cito.errors import script_input
+from drake_cito.errors import script_input, script_parser
 from drake_cito.perturbation import Perturbations, sample_perturbations
 from drake_cito.release import (
     LAUNCHES,
@@ -46,14 +46,8 @@ from drake_cito.task import load_task
 PROG = "release_ceiling"
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit code 2
-        print(f"{PROG}: error: {message}", file=sys.stderr)
-        raise SystemExit(2)
-
-
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog=PROG, description=__doc__.splitlines()[0])
+    p = script_parser(PROG, __doc__.splitlines()[0])
     p.add_argument("--releases", type=float, nargs="+", default=list(RELEASES_M),
                    help="release distances before the goal [m]")
     p.add_argument("--samples", type=int, default=32)

@@ -188,6 +188,8 @@ class DrakeWorld(_World):
 
     def _simulate(self, controller, noise, x0, K, *, records: bool = True) -> dict:
         """records False: the contacts are not looked up (the states are the same)."""
+        from drake_cito.engines.drake_scene import torque_clipped
+
         pc = self._reset(x0)
         self.system.start(controller=controller, noise=noise,
                           torque_factor=self.sample.torque_factor)
@@ -203,7 +205,7 @@ class DrakeWorld(_World):
             if records:
                 touching[k - 1] = self._touch.touching(port.Eval(pc))
             # The torque step k - 1 applies (held for the step), before the plant clamps it.
-            clipped_steps += bool(np.any(np.abs(tau.Eval(tau_context)) > self._limits))
+            clipped_steps += torque_clipped(tau.Eval(tau_context), self._limits)
             self.sim.AdvanceTo(k * self.h)
             xs[k] = self.plant.GetPositionsAndVelocities(pc)
             if not np.all(np.isfinite(xs[k])):

@@ -113,3 +113,10 @@ def effort_limits(plant, robot) -> np.ndarray:
     order of the joints right_j0 ... right_j6 (the plant's robot velocities)."""
     return np.array([plant.GetJointActuatorByName(f"right_j{i}", robot).effort_limit()
                      for i in range(len(TORQUE_LIMITS_NM))])
+
+
+def torque_clipped(tau: np.ndarray, limits: np.ndarray) -> bool:
+    """Whether the plant clamps the arm torque tau (7,) [N m] a step applies: any joint's
+    beyond its limit; limits: ``effort_limits`` (7,) [N m]. MuJoCo's is
+    ``mujoco_scene.clipped``."""
+    return bool(np.any(np.abs(tau) > limits))
