@@ -95,11 +95,7 @@ def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
         forward = forward_pass(engine, contact, u, p, m, x)
         if forward is not None:
             states, warm_starts = forward
-            if pool is None:
-                lins = linearize_steps(engine, contact, states, u, p, warm_starts)
-            else:
-                lins = pool.linearize(engine.name, contact, states, u, p, warm_starts,
-                                      local=engine)
+            lins = _linearized(engine, contact, states, u, p, warm_starts, pool)
             return _chained(engine, contact, u, p, states, lins)
     out = _plain(engine, contact, u, p, m, x)
     if derivatives:  # it diverged: the derivatives are undefined too
@@ -229,6 +225,13 @@ def forward_pass(engine: Engine, contact: ContactModel, u: np.ndarray, p: np.nda
     return np.array(states), warm_starts
 
 
+def _linearized(engine, contact, states, u, p, warm_starts, pool) -> list:
+    """``linearize_steps`` here, or on the pool (which takes the first chunk itself)."""
+    if pool is None:
+        return linearize_steps(engine, contact, states, u, p, warm_starts)
+    return pool.linearize(engine.name, contact, states, u, p, warm_starts, local=engine)
+
+
 def linearize_steps(engine: Engine, contact: ContactModel, states: np.ndarray,
                     u: np.ndarray, p: np.ndarray, warm_starts) -> list:
     """StepResults with Jacobians (x_next left out) of the simulation steps of a forward
@@ -322,10 +325,7 @@ def linearize_control_steps(engine: Engine, contact: ContactModel, states: np.nd
     p = np.asarray(p, dtype=float) if contact.has_parameter else np.zeros(N)
     nw = 7 + (1 if contact.has_parameter else 0)
     ndx = engine.ndx
-    if pool is not None:
-        lins = pool.linearize(engine.name, contact, states, u, p, warm_starts, local=engine)
-    else:
-        lins = linearize_steps(engine, contact, states, u, p, warm_starts)
+    lins = _linearized(engine, contact, states, u, p, warm_starts, pool)
     A = np.empty((N, ndx, ndx))
     B = np.empty((N, ndx, nw))
     observations, dg_dphi, dg_dp = [], np.empty(N), np.empty(N)

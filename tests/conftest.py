@@ -60,3 +60,17 @@ def b7_plan() -> np.ndarray:
     """The physical method's VSCM beta = 7 plan solved on MuJoCo, u (20, 7) N m
     (tests/data/README.md); a fresh array for each test."""
     return np.array(json.loads((DATA / "vscm_b7_mujoco_u.json").read_text())["u"])
+
+
+@pytest.fixture
+def script_module():
+    """Loads a script of scripts/ by name as a module (its main guarded, nothing runs)."""
+    import importlib.util
+
+    def load(name: str):
+        path = Path(__file__).resolve().parents[1] / "scripts" / f"{name}.py"
+        spec = importlib.util.spec_from_file_location(name, path)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        return mod
+    return load

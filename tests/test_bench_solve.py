@@ -2,7 +2,6 @@
 ones, each with its own medians and ratio) and the stopping rules it states."""
 
 import dataclasses
-import importlib.util
 import json
 from pathlib import Path
 
@@ -16,40 +15,34 @@ from drake_cito.solvers import ddp
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "bench_solve.py"
 
 
-def _module():
-    spec = importlib.util.spec_from_file_location("bench_solve", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 @pytest.mark.parametrize("args, word", [
     (["--held-out-betas", "6"], "--held-out-betas: 6 is not held out"),
     (["--betas", "6.5", "--held-out-betas", "6.5"], "--held-out-betas: 6.5 is not held out"),
     (["--held-out-betas", "-1"], "--held-out-betas: beta must be"),
 ])
-def test_a_held_out_beta_must_be_valid_and_held_out(args, word, capsys):
+def test_a_held_out_beta_must_be_valid_and_held_out(args, word, capsys, script_module):
     """One line naming the argument, exit 2, nothing solved."""
     with pytest.raises(SystemExit) as e:
-        _module().main(args)
+        script_module("bench_solve").main(args)
     cap = capsys.readouterr()
     lines = cap.err.strip().splitlines()
     assert e.value.code == 2 and len(lines) == 1 and word in lines[0], cap.err
     assert cap.out == ""
 
 
-def test_the_held_out_betas_are_outside_the_papers():
-    held = _module().HELD_OUT_BETAS
+def test_the_held_out_betas_are_outside_the_papers(script_module):
+    held = script_module("bench_solve").HELD_OUT_BETAS
     assert len(held) == 4 and not set(held) & set(BETAS)
     assert min(BETAS) < min(held) and max(held) < max(BETAS)
 
 
-def test_each_row_has_its_own_cases_medians_and_ratio(tmp_path, monkeypatch, capsys):
+def test_each_row_has_its_own_cases_medians_and_ratio(tmp_path, monkeypatch, capsys,
+                                                       script_module):
     """With run() replaced by a stand-in whose solve times are known (SNOPT 4 s; DDP 1 s
     on the paper's betas and 2 s on the held-out ones), the bench solves each case of each
     row with each solver, and prints and writes each row's medians and the DDP / SNOPT
     ratio of each: 0.25 on the paper's cases, 0.50 on the held-out ones."""
-    mod = _module()
+    mod = script_module("bench_solve")
     solved = []
 
     def fake_run(*, task, settings, engine, method, output, progress):

@@ -2,7 +2,6 @@
 planner (an oracle of the model), against which the README measures the MPC's estimates."""
 
 import dataclasses
-import importlib.util
 import json
 import subprocess
 import sys
@@ -15,13 +14,6 @@ from drake_cito.control.open_loop import OpenLoop
 from drake_cito.control.world import make_world, summarize
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "mpc_oracle.py"
-
-
-def _module():
-    spec = importlib.util.spec_from_file_location("mpc_oracle", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def test_the_oracles_rollout_is_the_worlds_own_future(case, b7_plan, first_samples):
@@ -42,7 +34,8 @@ def test_the_oracles_rollout_is_the_worlds_own_future(case, b7_plan, first_sampl
 
 
 def test_without_noise_the_oracle_mpc_ends_no_worse_than_open_loop(case, b7_plan,
-                                                                  first_samples, task_cost):
+                                                                  first_samples, task_cost,
+                                                                  script_module):
     """The first four samples of seed 0 without observation noise: the oracle plans on each
     world's own engine from its true state, so its first replan scores the plan as open
     loop executes it and each replan keeps the cheapest: the task cost at the end is no
@@ -52,7 +45,7 @@ def test_without_noise_the_oracle_mpc_ends_no_worse_than_open_loop(case, b7_plan
     was: its motor gains back at 1, and the world's open-loop execution the same to the
     last bit."""
     task, settings = case
-    oracle = _module().OracleSampling(task=task, settings=settings)
+    oracle = script_module("mpc_oracle").OracleSampling(task=task, settings=settings)
     for i, drawn in enumerate(first_samples):
         s = dataclasses.replace(drawn, observation_position_noise_m=0.0,
                                 observation_orientation_noise_rad=0.0)
