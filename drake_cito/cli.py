@@ -42,6 +42,8 @@ def _load(args):
         overrides["beta"] = args.beta
     if getattr(args, "contact_model", None) is not None:
         overrides["contact_model"] = args.contact_model
+    if getattr(args, "goal_yaw", None) is not None:
+        overrides["goal_yaw_rad"] = args.goal_yaw
     with checking_input():
         return load_task(args.task, **overrides), load_settings(args.settings)
 
@@ -71,6 +73,7 @@ def cmd_task(args) -> int:
     print("cube position [m]  = " + " ".join(
         f"{v:+.4f}" for v in info["object_pose_W"]["position"]))
     print("goal position [m]  = " + " ".join(f"{v:+.4f}" for v in info["goal_position_W"]))
+    print(f"goal yaw [rad]     = {info['goal_yaw_rad']:+.4f} (from the start)")
     print(f"time step [s]      = {settings.time_step_s} (Drake and MuJoCo), control period "
           f"{task.control_period_s} s")
     return 0

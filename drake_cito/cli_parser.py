@@ -19,14 +19,21 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def _beta(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"beta must be a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"beta must be finite, got {text!r}")
-    return value
+def _finite(name: str):
+    """An argparse type: a finite number, else one line naming `name`."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") \
+                from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        return value
+    return parse
+
+
+_beta = _finite("beta")
 
 
 def _common(p):
@@ -34,6 +41,9 @@ def _common(p):
     p.add_argument("--task", default=None, help="YAML file overriding the paper's task")
     p.add_argument("--settings", default=None, help="YAML file overriding the settings")
     p.add_argument("--contact-model", default=None, help="cccm, scm or vscm")
+    p.add_argument("--goal-yaw", type=_finite("goal yaw"), default=None, metavar="RAD",
+                   help="the goal's turn of the cube about the vertical from its start "
+                        "[rad] (default: the task's, 0)")
 
 
 def _goal_offset(text: str):

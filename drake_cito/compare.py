@@ -84,7 +84,7 @@ def compare(result_dir: Path, output: Path | None = None) -> dict:
             "final_object_position_W": [float(v) for v in pose["p_WO"][-1]],
             "final_object_rpy": [float(v) for v in pose["rpy_WO"][-1]],
             "position_error_m": float(np.linalg.norm(pose["p_WO"][-1] - goal)),
-            "orientation_error_rad": float(np.linalg.norm(pose["rpy_WO"][-1])),
+            "orientation_error_rad": task.orientation_error_rad(pose["rpy_WO"][-1]),
             "first_contact_time_s": run["contact_time_s"],
         }
     ee = {name: np.array([engine.observe(xi).p_WE for xi in run["x"]])

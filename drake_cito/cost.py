@@ -1,13 +1,14 @@
 """The paper's task cost (Section II-D): one definition for every solver and controller.
 
-    E   = w1 ||(p_WO - p_goal) / s||^2 + w2 ||rpy_WO||^2            (terminal)
+    E   = w1 ||(p_WO - p_goal) / s||^2 + w2 ||e(rpy_WO)||^2         (terminal)
     c_i = (t_c / N) sum_l (w3 ||xdot_l||^2 + w4 gamma_l^2)           (running)
 
-p_WO is the cube centre's position at t = horizon_s and rpy_WO its roll-pitch-yaw (the
-goal has no rotation); s = Task.position_scale_m() (the start's distance to the goal, so
-that w1 weighs the fraction of the push left undone); xdot_l is the end-effector
-candidate's velocity and gamma_l the virtual normal force at the end of control step l;
-w1 ... w4 the weights of the task's contact model.
+p_WO is the cube centre's position at t = horizon_s and rpy_WO its roll-pitch-yaw, e its
+orientation error (``Task.orientation_error_rpy``: roll, pitch and the yaw's difference to
+the goal yaw up to the cube's symmetry; d e / d rpy_WO = I); s = Task.position_scale_m()
+(the start's distance to the goal, so that w1 weighs the fraction of the push left
+undone); xdot_l is the end-effector candidate's velocity and gamma_l the virtual normal
+force at the end of control step l; w1 ... w4 the weights of the task's contact model.
 
 Users: the program (``program.Problem``, E + c_i with gradients), DDP
 (``solvers/program_ddp.py``, E + c_i with gradients and Gauss-Newton Hessians), the
@@ -31,6 +32,8 @@ class TaskCost:
         w = task.weights()
         self.w1, self.w2, self.w3, self.w4 = w.w1, w.w2, w.w3, w.w4
         self.goal = task.goal_position_W()
+        # rpy_WO (..., 3) rad -> the orientation error (..., 3) rad
+        self.orientation_error = task.orientation_error_rpy
         self.scale = task.position_scale_m()
         # t_c / N [s]: the running terms' integration weight
         self.a = task.control_period_s / task.num_control_steps
@@ -42,18 +45,21 @@ class TaskCost:
         shape (...) (a float for one pose); NaN where an input is. (np.vecdot: one pose's
         E is the same to the last bit alone or in a batch.)"""
         e = (np.asarray(p_WO, dtype=float) - self.goal) / self.scale
-        rpy = np.asarray(rpy_WO, dtype=float)
-        E = np.vecdot(self.w1 * e, e) + np.vecdot(self.w2 * rpy, rpy)
+        r = self.orientation_error(rpy_WO)
+        E = np.vecdot(self.w1 * e, e) + np.vecdot(self.w2 * r, r)
         return float(E) if np.ndim(E) == 0 else E
 
     def terminal_gradient(self, p_WO, rpy_WO, dp: np.ndarray, drpy: np.ndarray) -> np.ndarray:
         """dE / dz (n,) given the final pose p_WO (3,) m, rpy_WO (3,) rad and its Jacobians
-        dp = d p_WO / dz, drpy = d rpy_WO / dz, (3, n) each."""
+        dp = d p_WO / dz, drpy = d rpy_WO / dz, (3, n) each (drpy is the orientation
+        error's Jacobian too)."""
         e = (np.asarray(p_WO, dtype=float) - self.goal) / self.scale
-        return 2 * self.w1 * (e @ dp) / self.scale + 2 * self.w2 * (rpy_WO @ drpy)
+        r = self.orientation_error(rpy_WO)
+        return 2 * self.w1 * (e @ dp) / self.scale + 2 * self.w2 * (r @ drpy)
 
     def terminal_hessian(self, dp: np.ndarray, drpy: np.ndarray) -> np.ndarray:
-        """E's Gauss-Newton Hessian (n, n) from the Jacobians dp, drpy (3, n)."""
+        """E's Gauss-Newton Hessian (n, n) from the Jacobians dp, drpy (3, n) (drpy: the
+        orientation error's as well, d e / d rpy_WO being the identity)."""
         Jp = dp / self.scale
         return 2 * self.w1 * Jp.T @ Jp + 2 * self.w2 * drpy.T @ drpy
 

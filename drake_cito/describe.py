@@ -33,6 +33,7 @@ def describe(task: Task, settings: Settings) -> dict:
         "object_pose_W": {"position": [float(v) for v in obs.p_WO],
                           "rpy": [float(v) for v in obs.rpy_WO]},
         "goal_position_W": [float(v) for v in task.goal_position_W()],
+        "goal_yaw_rad": float(task.goal_yaw_rad),
         "robot_base_W": [0.0, 0.0, 0.0],
         "time_step_s": {"drake": settings.time_step_s, "mujoco": settings.time_step_s},
         "control_period_s": task.control_period_s,

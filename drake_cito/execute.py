@@ -23,7 +23,7 @@ from drake_cito.settings import ENGINES
 MOVED_M = 1e-3
 
 
-def _summary(run: dict, goal: np.ndarray, h: float) -> dict:
+def _summary(run: dict, task, h: float) -> dict:
     x = run["x"]
     if run["contact_time_s"] is not None:  # a whole number of steps: k h, rounded to 1 us
         run = {**run, "contact_time_s": round(float(run["contact_time_s"]), 6)}
@@ -40,8 +40,9 @@ def _summary(run: dict, goal: np.ndarray, h: float) -> dict:
     force = np.asarray(run["contact_force_W"])
     return {
         "finite": True,
-        "execution_error_m": float(np.linalg.norm(p[-1] - goal)),
-        "execution_orientation_error_rad": float(np.linalg.norm(rpy[-1])),
+        "execution_error_m": float(np.linalg.norm(p[-1] - task.goal_position_W())),
+        # The norm of the cube's final orientation error (Task.orientation_error_rpy) [rad].
+        "execution_orientation_error_rad": task.orientation_error_rad(rpy[-1]),
         "final_object_position_W": [float(v) for v in p[-1]],
         "final_object_rpy": [float(v) for v in rpy[-1]],
         "first_contact_time_s": run["contact_time_s"],
@@ -74,11 +75,12 @@ def execute(*, task, settings, u: np.ndarray, x0: dict | None = None,
     engine name, (27,) canonical each, if already at hand).
 
     Returns {engine: summary} with execution_error_m (cube centre to goal, m),
-    execution_orientation_error_rad, the final cube pose, first_contact_time_s
-    (first real robot-cube contact, None if never), cube_moved_time_s,
-    contact_impulse_Ns (real contact), clipped_steps (the simulation steps in which a
-    joint's torque was clipped at its limit) and, if given, virtual_impulse_Ns (the
-    virtual force's impulse in the optimized rollout, for comparison).
+    execution_orientation_error_rad (``Task.orientation_error_rad``, rad), the final cube
+    pose, first_contact_time_s (first real robot-cube contact, None if never),
+    cube_moved_time_s, contact_impulse_Ns (real contact), clipped_steps (the simulation
+    steps in which a joint's torque was clipped at its limit) and, if given,
+    virtual_impulse_Ns (the virtual force's impulse in the optimized rollout, for
+    comparison).
     """
     bad = [e for e in engines if e not in ENGINES]
     if bad:
@@ -91,13 +93,12 @@ def execute(*, task, settings, u: np.ndarray, x0: dict | None = None,
     given = dict(x0 or {})
     missing = [e for e in engines if e not in given]
     given.update(settled_states(task, settings, missing) if missing else {})
-    goal = task.goal_position_W()
     replays = {"drake": drake_replay, "mujoco": mujoco_replay}
     out = {}
     for name in engines:
         run = replays[name](task, settings, u, None, np.asarray(given[name], dtype=float),
                             contact=NoForce())
-        out[name] = _summary(run, goal, settings.time_step_s)
+        out[name] = _summary(run, task, settings.time_step_s)
         if virtual_impulse_Ns is not None:
             out[name]["virtual_impulse_Ns"] = float(virtual_impulse_Ns)
     return out

@@ -160,7 +160,8 @@ def coulomb_success(task, settings, samples, *, release_m: float) -> dict:
         friction.append(abs(along) <= tol_p)
         shift = np.asarray(s.cube_shift_W, dtype=float)
         err = np.hypot(along + shift @ u, shift @ n)
-        pose.append(bool(err <= tol_p and abs(s.cube_yaw_rad) <= tol_o))
+        ori = task.orientation_error_rad(np.array([0.0, 0.0, s.cube_yaw_rad]))
+        pose.append(bool(err <= tol_p and ori <= tol_o))
     return {"friction_only": float(np.mean(friction)), "with_pose": float(np.mean(pose))}
 
 

@@ -149,13 +149,16 @@ def _robustness_files(source: Path, results: dict) -> tuple[list, list]:
 
 def _robustness_section(files: list, left_off: list, source: Path) -> list[str]:
     """Per robustness.json shown, (path, content): each world engine and controller's
-    success rate, median and worst error, contact share and MPC planning time; the
-    files left off (of another plan); then each file's figure across the page."""
+    success rate, median and worst error, contact share, MPC planning time and the goal's
+    regime, then the regime's line (why a throw); the files left off (of another plan);
+    then each file's figure across the page."""
+    from drake_cito.robustness import regime_line
+
     parts = ["<h2>Robustness: each plan executed in perturbed worlds</h2>",
              "<table><tr><th>case</th><th>world</th><th>controller</th><th>samples (seed)</th>"
              "<th>success</th><th>median error [m]</th><th>worst error [m]</th>"
              "<th>contact share</th><th>planning time, median [s] (real-time factor)</th>"
-             "</tr>"]
+             "<th>regime</th></tr>"]
     for f, r in files:
         for engine, per in r["summary"].items():
             for controller, s in per.items():
@@ -165,8 +168,11 @@ def _robustness_section(files: list, left_off: list, source: Path) -> list[str]:
                     _case(f.parent, source), _fmt(engine), _fmt(controller),
                     f"{r['samples']} ({r['seed']})", f"{100 * s['success_rate']:.0f} %",
                     _fmt(s["median_error_m"]), _fmt(s["worst_error_m"]),
-                    _fmt(s["contact_share"], ".2f"), plan]))
+                    _fmt(s["contact_share"], ".2f"), plan,
+                    _fmt(r.get("regime", {}).get("regime"))]))
     parts.append("</table>")
+    parts += [f"<p>{_case(f.parent, source)}: {html.escape(regime_line(r))}</p>"
+              for f, r in files if regime_line(r)]
     if left_off:
         parts.append("<p>Left off, not recorded as of the plan of the result beside them: "
                      + ", ".join(html.escape(str(f.relative_to(source))) for f in left_off)

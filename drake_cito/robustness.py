@@ -7,7 +7,8 @@ perturbation and per engine and controller the final error and orientation, succ
 the first contact, the time in contact and the contact share; in all, per engine and
 controller, the success rate, the median and worst error, the mean contact share and,
 for the MPC, its planning time per control step and the real-time factor (median
-planning time / control period).
+planning time / control period); and the goal's regime (``control/reach.py``: within
+the arm's reach or a throw, and why).
 
 A scale curve repeats the test with every range and noise times each scale of `scales`
 (the same seed, so the same draws scaled) and reports the success rates.
@@ -23,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_cito.control import CONTROLLERS, make_controller
+from drake_cito.control.reach import reach
 from drake_cito.control.world import WORLDS, make_world, summarize
 from drake_cito.perturbation import Perturbations, sample_perturbations, validate_perturbations
 from drake_cito.result import plan_id, write_text
@@ -104,7 +106,8 @@ def robustness_of_plans(*, task, settings, plans: dict, controllers=("open-loop"
                              "orientation_rad": task.orientation_tolerance_rad},
               "perturbations": {f: getattr(perturbations, f)
                                 for f in perturbations.__dataclass_fields__},
-              "scale": scales[0]}
+              "scale": scales[0],
+              "regime": reach(task=task, settings=settings).summary()}
     return {k: {**common, "plan_id": plan_id(u, task), "summary": main[k][1],
                 "scale_curve": curve[k], "per_sample": main[k][0]} for k, u in plans.items()}
 
@@ -195,6 +198,15 @@ def json_line(res: dict) -> str:
         blocks = {c: {k: res["summary"][e][c][k] for k in keys} for c in cs}
         line[e] = blocks[cs[0]] if len(cs) == 1 else blocks
     return json.dumps(line)
+
+
+def regime_line(res: dict) -> str:
+    """The goal's regime (``control/reach.py``), within reach or a throw and why, one line;
+    "" for a file written before robustness.json recorded it."""
+    r = res.get("regime")
+    if not r:
+        return ""
+    return f"Regime: {r['regime']}" + (f" ({r['reason']})" if r["reason"] else "")
 
 
 def table(res: dict) -> str:

@@ -12,7 +12,13 @@ def solve_robustness(args, task, settings) -> None:
     """solve's small robustness set on its result (open loop, both engines; --no-robustness
     skips it): robustness.json beside it."""
     from drake_cito.result import load_result
-    from drake_cito.robustness import SOLVE_SAMPLES, robustness, table, write_robustness
+    from drake_cito.robustness import (
+        SOLVE_SAMPLES,
+        regime_line,
+        robustness,
+        table,
+        write_robustness,
+    )
 
     info, arrays, _, _ = load_result(Path(args.output))
     print(f"robustness: {SOLVE_SAMPLES} perturbed worlds per engine, open loop "
@@ -21,7 +27,7 @@ def solve_robustness(args, task, settings) -> None:
                      controllers=["open-loop"], samples=SOLVE_SAMPLES, seed=0)
     res.update(_tested(args.output, info))
     write_robustness(Path(args.output), res)
-    print(table(res))
+    print(f"{regime_line(res)}\n{table(res)}")
 
 
 def _tested(result_dir, info: dict) -> dict:
@@ -62,7 +68,7 @@ def robustness_command(args) -> int:
     from drake_cito.errors import checking_input
     from drake_cito.perturbation import check_sampling, load_perturbations
     from drake_cito.result import load_result
-    from drake_cito.robustness import json_line, progress, robustness, table
+    from drake_cito.robustness import json_line, progress, regime_line, robustness, table
 
     with checking_input():  # the ranges, the draw and the result: bad input, one line, exit 2
         perturbations = load_perturbations(args.perturbations)
@@ -79,7 +85,7 @@ def robustness_command(args) -> int:
                      say=None if args.quiet else progress)
     res.update(_tested(args.result, info))  # the push controller's rows ignore the plan
     text = (f"Robustness of {Path(args.result).name}: {args.samples} perturbed worlds per "
-            f"engine, seed {args.seed}\n\n{table(res)}\n")
+            f"engine, seed {args.seed}\n\n{regime_line(res)}\n\n{table(res)}\n")
     paths = write_robustness_files(out, res, markdown=text, tolerance_m=task.success_tolerance_m)
     print(text)
     print("-> " + ", ".join(str(p) for p in paths))

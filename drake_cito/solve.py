@@ -239,7 +239,7 @@ def metrics(problem: Problem, r) -> dict:
     from the cube (no real robot-cube contact) [N s]; the paper writes it
     t_c sum_l gamma_l over control steps. position_error_m: the cube centre's final
     distance to the goal [m]; orientation_error_rad: the norm of its final
-    roll-pitch-yaw [rad].
+    orientation error (``Task.orientation_error_rad``) [rad].
     """
     engine, h = problem.engine, problem.engine.time_step
     apart = np.array([np.all(np.isfinite(x)) and not engine.robot_touches_cube(
@@ -248,5 +248,5 @@ def metrics(problem: Problem, r) -> dict:
     return {
         "physical_inaccuracy_Ns": float(h * np.sum(gamma * apart)),
         "position_error_m": float(np.linalg.norm(r.p_WO - problem.p_goal)),
-        "orientation_error_rad": float(np.linalg.norm(r.rpy_WO)),
+        "orientation_error_rad": problem.task.orientation_error_rad(r.rpy_WO),
     }

@@ -5,6 +5,7 @@ The defaults are the paper's (Section II-D and III-A). A YAML file read with
 """
 
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -80,8 +81,11 @@ class Task:
     num_control_steps: int = 20
     # Contact model: "cccm", "scm" or "vscm".
     contact_model: str = "vscm"
-    # Target displacement of the cube's centre in the table plane (x, y) [m]; no rotation.
+    # Target displacement of the cube's centre in the table plane (x, y) [m].
     goal_offset_m: list[float] = field(default_factory=lambda: [0.25, 0.0])
+    # Target turn of the cube about the vertical from its start [rad] (counter-clockwise
+    # seen from above); 0: the goal keeps the start's orientation.
+    goal_yaw_rad: float = 0.0
     # Initial position of the cube's centre in world, p_WO [m]; it rests on the table.
     object_position_W: list[float] = field(default_factory=lambda: [0.979, 0.0, 0.097])
     # Centre of the table's top face in world [m]; the table is 0.9 m x 0.8 m (table.urdf).
@@ -142,6 +146,37 @@ class Task:
         p[:2] += np.asarray(self.goal_offset_m, dtype=float)
         return p
 
+    def yaw_symmetry_rad(self) -> float:
+        """The smallest turn about the vertical that leaves the object as it was [rad]:
+        pi/2 for the cube (a box with a square base, read from cube.urdf's cube_box); a box
+        with unequal sides would have pi, a body without symmetry 2 pi, and a cylinder about
+        its axis every turn (no yaw error at all), when such objects exist."""
+        return _box_yaw_symmetry_rad(resources.CUBE_URL, "cube_box")
+
+    def orientation_error_rpy(self, rpy_WO) -> np.ndarray:
+        """The cube's orientation error of roll-pitch-yaw rpy_WO (..., 3) [rad], shape
+        (..., 3) [rad]: roll and pitch as they are (the goal stands the cube on the table
+        as it started) and the yaw's difference to the goal's, start yaw + goal_yaw_rad,
+        reduced by yaw_symmetry_rad() P to [-P/2, P/2]. The cube starts unturned (the
+        scenes place it axis-aligned), so its start yaw is 0. NaN where rpy_WO is.
+
+        d e / d rpy_WO is the identity (but where the yaw difference is an odd multiple of
+        P/2 and e jumps). With goal_yaw_rad = 0 and |yaw| < P/2 the result is rpy_WO to
+        the last bit: d = yaw - 0.0 is yaw and round(d / P) = 0 takes nothing off.
+        """
+        rpy = np.array(rpy_WO, dtype=float)
+        period = self.yaw_symmetry_rad()
+        d = rpy[..., 2] - float(self.goal_yaw_rad)
+        turns = np.round(d / period)
+        rpy[..., 2] = np.where(turns == 0, d, d - turns * period)
+        return rpy
+
+    def orientation_error_rad(self, rpy_WO):
+        """The norm of ``orientation_error_rpy(rpy_WO)`` over its last axis [rad]: a float
+        for one pose (3,), shape (...) for poses (..., 3)."""
+        e = self.orientation_error_rpy(rpy_WO)
+        return float(np.linalg.norm(e)) if e.ndim == 1 else np.linalg.norm(e, axis=-1)
+
     def position_scale_m(self) -> float:
         """The length the task cost divides the cube's position error by [m]: the start's
         distance to the goal (the paper's normalisation), never less than
@@ -156,6 +191,13 @@ def initial_configuration(beta: float) -> np.ndarray:
     b = float(beta)
     return np.array([-math.pi / 12, -math.pi / b, 0.0, 3 * math.pi / b,
                      -math.pi / 6, -2 * math.pi / b, 0.0])
+
+
+@functools.cache
+def _box_yaw_symmetry_rad(url: str, box: str) -> float:
+    """pi/2 [rad] for a collision box of `url` with a square base (x = y), else pi."""
+    x, y, _ = resources.collision_box_size(url, box)
+    return math.pi / 2 if x == y else math.pi
 
 
 def _check_vector(name: str, value, size: int) -> None:
@@ -228,17 +270,19 @@ def _check_goal_not_met_at_start(task: Task) -> None:
     execution in the solving engine: within success_tolerance_m of the goal's position
     and orientation_tolerance_rad of its orientation. Such a task asks for nothing.
 
-    The task's goal orientation is the start's (the goal only moves the cube), so the rule
-    refuses every goal offset not longer than success_tolerance_m; a goal that only turned
-    the cube would be measured by the same rule and pass it.
+    The start's orientation error is that of an unturned cube (``orientation_error_rad``
+    of rpy = 0: the goal's turn reduced by the cube's symmetry), so a goal that only turns
+    the cube far enough passes.
     """
     distance = float(np.linalg.norm(np.asarray(task.goal_offset_m, dtype=float)))
-    turn = 0.0  # the goal's rotation of the cube from its start [rad]: none
+    turn = task.orientation_error_rad(np.zeros(3))
     if distance <= task.success_tolerance_m and turn <= task.orientation_tolerance_rad:
         raise InputError(
             f"goal_offset_m: the goal is {distance * 1e3:.1f} mm from the cube's start, "
-            f"within success_tolerance_m ({task.success_tolerance_m * 1e3:g} mm), and does "
-            f"not turn the cube: the start already meets it, so there is nothing to push")
+            f"within success_tolerance_m ({task.success_tolerance_m * 1e3:g} mm), and "
+            f"turns it {turn:.3f} rad (goal_yaw_rad, up to the cube's symmetry), within "
+            f"orientation_tolerance_rad ({task.orientation_tolerance_rad:g} rad): the start "
+            f"already meets it, so there is nothing to push")
 
 
 def validate_task(task: Task) -> Task:
@@ -268,6 +312,7 @@ def validate_task(task: Task) -> Task:
             f"contact_model must be one of {', '.join(CONTACT_MODELS)}, "
             f"got {task.contact_model!r}")
     _check_vector("goal_offset_m", task.goal_offset_m, 2)
+    check_number("goal_yaw_rad", task.goal_yaw_rad)
     _check_vector("object_position_W", task.object_position_W, 3)
     _check_vector("table_top_W", task.table_top_W, 3)
     _check_vector("ee_candidate.p_FC", task.ee_candidate.p_FC, 3)

@@ -20,26 +20,12 @@ import json
 import mujoco
 import numpy as np
 
-from drake_cito.control.push import CONTACT_HEIGHT_M
+from drake_cito.control.reach import CONTACT_HEIGHT_M, arm_joints, solve_ik
 from drake_cito.engines.mujoco_scene import EE_SITE, build_model
 from drake_cito.settings import load_settings
 from drake_cito.task import TORQUE_LIMITS_NM, load_task
 
 TARGETS_M = (0.93, 0.97, 1.00, 1.03, 1.06, 1.10, 1.15, 1.18)
-
-
-def _ik(m, d, site, target, normal, q, lo, hi, iterations=400):
-    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-    for _ in range(iterations):
-        d.qpos[:7] = q
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        z = d.site_xmat[site].reshape(3, 3)[:, 2]
-        err = np.concatenate([target - d.site_xpos[site], np.cross(z, normal)])
-        mujoco.mj_jacSite(m, d, jp, jr, site)
-        J = np.vstack([jp[:, :7], jr[:, :7]])
-        q = np.clip(q + 0.5 * J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(6), err), lo, hi)
-    return q, float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:])), J
 
 
 def main(argv=None) -> dict:
@@ -54,8 +40,9 @@ def main(argv=None) -> dict:
     m = build_model(task, load_settings())
     d = mujoco.MjData(m)
     site = m.site(EE_SITE).id
-    lo, hi = m.jnt_range[:7, 0], m.jnt_range[:7, 1]
-    z_push = task.object_position_W[2] - 0.05 + CONTACT_HEIGHT_M
+    qadr, dadr, lo, hi, _ = arm_joints(m)
+    half = float(np.linalg.norm(task.object_candidate.p_FC))
+    z_push = task.object_position_W[2] - half + CONTACT_HEIGHT_M
     normal = np.array([1.0, 0.0, 0.0])
     rng = np.random.default_rng(0)
     rows = []
@@ -65,7 +52,8 @@ def main(argv=None) -> dict:
         best = None
         for start in range(args.starts):
             q0 = task.q0() if start == 0 else rng.uniform(lo, hi)
-            q, ep, en, J = _ik(m, d, site, np.array([x, 0.0, z_push]), normal, q0, lo, hi)
+            q, ep, en, J = solve_ik(m, d, site=site, target_W=np.array([x, 0.0, z_push]),
+                                    normal_W=normal, q=q0, qadr=qadr, dadr=dadr, lo=lo, hi=hi)
             if best is None or ep + en < best[1] + best[2]:
                 best = (q, ep, en, J)
         q, ep, en, J = best

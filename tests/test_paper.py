@@ -11,8 +11,10 @@ criterion (0.10 m) and a regression bound of three times the measured value, at 
 there (one run each, 2 cores, the same for any number of workers), the error in the
 solving engine and the other: Drake at beta = 7 / 6 / 5 meets them (0.010 / 0.010 /
 0.006 m and 0.007 / 0.008 / 0.013 m), MuJoCo at beta = 7 / 6 too (0.001 / 0.001 m and
-0.004 / 0.014 m); MuJoCo at beta = 5 misses them (0.022 m against 0.02, 0.037 m in Drake
-against 0.03), its discovery having stalled at 0.159 m.
+0.004 / 0.014 m); MuJoCo at beta = 5 misses them: its plan ends 0.0090 m (MuJoCo) and
+0.0059 m (Drake) from the goal, but turned by 0.092 rad in MuJoCo (limit 0.05; Drake 0.046
+rad). More robust iterations, restarts of robust and more starts did not meet them either
+(docs/alternatives.md).
 """
 
 import pytest
@@ -93,8 +95,8 @@ def test_vscm_meets_the_papers_success_criterion(engine, beta):
 @pytest.mark.slow
 @pytest.mark.parametrize("engine, beta", [
     pytest.param(e, b, marks=pytest.mark.xfail(
-        strict=True, reason="a known miss: 0.0216 m (limit 0.02) on MuJoCo, 0.0365 m (limit "
-        "0.03) on Drake, from the paper program's stall at 0.159 m (module notes)"))
+        strict=True, reason="a known miss: the cube ends 0.0090 m from the goal but turned "
+        "by 0.092 rad (limit 0.05) in MuJoCo, 0.0059 m and 0.046 rad in Drake"))
     if (e, b) == ("mujoco", 5.0) else (e, b)
     for b in (5.0, 6.0, 7.0) for e in ("mujoco", "drake")])
 def test_physical_method_pushes_by_contact(tmp_path, engine, beta):

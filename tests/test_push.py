@@ -12,7 +12,6 @@ import pytest
 
 from drake_cito.control import make_controller
 from drake_cito.control.push import (
-    CONTACT_SPEED_M_S,
     GRAVITY_M_S2,
     PushController,
     PushPath,
@@ -44,29 +43,6 @@ def test_release_speed_is_coulomb_slide():
     assert release_speed(s_release=1.0, s_goal_face=1.1, mu=0.5) == pytest.approx(
         np.sqrt(2 * 0.5 * GRAVITY_M_S2 * 0.1), rel=1e-12)
     assert release_speed(s_release=1.1, s_goal_face=1.0, mu=0.5) == 0.0
-
-
-def test_path_for_a_reachable_goal_meets_the_face_slowly_and_stops_at_the_goal():
-    d = np.array([1.0, 0.0, 0.0])
-    path = PushPath(s0=0.82, cross0=np.zeros(3), d=d, p_O0=np.array([0.979, 0, 0.097]),
-                    goal=np.array([1.059, 0, 0.097]), half_edge_m=0.05, mu=0.5)
-    h, s_at_contact, a_carry = 0.01, None, []
-    for k in range(100):
-        s, v, a = path.advance(k * h, h)
-        if s_at_contact is None and path.phase == "carry":  # the first step after t_c
-            s_at_contact, v_at_contact, late = s, v, k * h - path.t_c
-        if path.phase == "carry":
-            a_carry.append(a)
-        if path.phase == "retreat":
-            break
-    assert 0 <= late < h
-    assert s_at_contact == pytest.approx(0.929 + CONTACT_SPEED_M_S * late, abs=1e-5)
-    assert v_at_contact == pytest.approx(CONTACT_SPEED_M_S, abs=2e-3)
-    # It decelerates more gently than friction decelerates the cube (mu g = 4.9 m/s^2),
-    # so the cube stays against the plate, and stops with the face at the goal.
-    assert max(abs(a) for a in a_carry) < 0.5 * GRAVITY_M_S2 / 4
-    assert path.s == pytest.approx(1.009, abs=1e-5)
-    assert k * h <= 0.85  # at rest by CARRY_END_S, then backing away
 
 
 def test_contact_share_counts_the_travel_in_contact():
@@ -126,7 +102,6 @@ def test_path_beyond_reach_lets_go_at_the_release_point_and_then_leaves_the_line
     d = np.array([1.0, 0.0, 0.0])
     path = PushPath(s0=0.82, cross0=np.zeros(3), d=d, p_O0=np.array([0.979, 0, 0.097]),
                     goal=np.array([1.229, 0, 0.097]), half_edge_m=0.05, mu=0.5)
-    assert not path.reachable
     # Launched at sqrt(2 mu g D), D = 1.179 - RELEASE_REACH_M.
     assert path.v_r == pytest.approx(np.sqrt(2 * 0.5 * GRAVITY_M_S2 * (1.179 - RELEASE_REACH_M)))
     h, t = 0.01, 0.0

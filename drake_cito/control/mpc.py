@@ -25,8 +25,9 @@ torque error of the world goes uncorrected.
 The cost is the paper's task cost at the end of the horizon (``cost.TaskCost.terminal``,
 as in ``stages/objective.py``): w1 ||p_err / s||^2 + w2 ||theta_err||^2 with the task's
 weights, p_err the cube centre to the goal, s = Task.position_scale_m() and theta_err
-its roll-pitch-yaw. The torque of a step is held between replans. With samples = 0 the
-controller only repeats the plan and its execution is the open-loop execution, bit for bit.
+its orientation error (``Task.orientation_error_rpy``). The torque of a step is held
+between replans. With samples = 0 the controller only repeats the plan and its execution
+is the open-loop execution, bit for bit.
 """
 
 from __future__ import annotations

@@ -39,6 +39,8 @@ import mujoco
 import numpy as np
 
 from drake_cito.control.base import Controller
+from drake_cito.control.carry import CarryReference, contact_point, rotate_z
+from drake_cito.control.estimation import RESTING_M_S
 from drake_cito.control.push_path import (  # noqa: F401 (the path's names, re-exported)
     CONTACT_SPEED_M_S,
     EXIT_LATERAL_M,
@@ -48,7 +50,8 @@ from drake_cito.control.push_path import (  # noqa: F401 (the path's names, re-e
     quintic,
     release_speed,
 )
-from drake_cito.engines.base import quat_to_matrix, rpy_from_matrix
+from drake_cito.control.reach import CONTACT_HEIGHT_M, reach
+from drake_cito.engines.base import V_WO, quat_to_matrix, rpy_from_matrix
 from drake_cito.engines.mujoco_scene import EE_SITE, build_model
 from drake_cito.task import TORQUE_LIMITS_NM
 
@@ -58,10 +61,6 @@ KP, KD = 400.0, 40.0
 KR, DR = 400.0, 40.0
 #: Null-space posture stiffness [N m/rad] and damping [N m s/rad].
 KQ, DQ = 5.0, 2.0
-#: Height of the plate's centre (the candidate) above the cube's bottom while it
-#: pushes [m]: below the cube's centre (0.05 m), where the push tips the cube less,
-#: with the plate (radius 0.035 m) clear of the table.
-CONTACT_HEIGHT_M = 0.04
 #: The cube's pose is observed every CUBE_PERIOD_S [s] (20 Hz); its lateral
 #: position is followed through a first-order filter of LATERAL_TAU_S [s].
 CUBE_PERIOD_S = 0.05
@@ -88,6 +87,7 @@ class PushController(Controller):
     def __init__(self, *, feedback: bool = True):
         self.feedback = feedback
         self.model = None
+        self._regime = None     # ((task, settings), reach's answer) of the last reset
 
     def reset(self, *, task, settings, plan_u: np.ndarray) -> None:
         self.model = build_model(task, settings)
@@ -95,15 +95,23 @@ class PushController(Controller):
         self.site = self.model.site(EE_SITE).id
         self.q0 = task.q0()
         self.goal = np.asarray(task.goal_position_W(), dtype=float)
+        self.goal_yaw = float(getattr(task, "goal_yaw_rad", 0.0))
         self.half_edge = float(np.linalg.norm(task.object_candidate.p_FC))
         self.h = settings.time_step_s
         self.mu = settings.pair_friction("object", "table")
         self.limits = np.asarray(TORQUE_LIMITS_NM, dtype=float)
-        self.path = None
+        key = (task, settings)
+        if self._regime is None or self._regime[0] != key:
+            self._regime = (key, reach(task=task, settings=settings))
+        self.within_reach = self._regime[1].within_reach
+        self.path = None        # the throw's path (push_path.py)
+        self.carry = None       # the carry's reference (carry.py)
         self._line = None       # the push's line, frozen at the release (3,) [m]
         self.cube = None        # the last sampled cube position (3,) [m]
         self.lateral = None     # the filtered cube position the plate follows (3,) [m]
         self.yaw = 0.0          # the last sampled cube yaw [rad]
+        self.c_O = None         # the plate's filtered place in the cube's frame (3,) [m]
+        self.rest = None        # (sum of x, y, yaw, count) while the cube rests
         self.last_ref = None    # the candidate's last reference position (3,) [m]
         self._next_sample = 0.0
         nv = self.model.nv
@@ -111,16 +119,79 @@ class PushController(Controller):
         self._jpd, self._jrd = np.zeros((3, nv)), np.zeros((3, nv))
         self._M = np.zeros((nv, nv))
 
+    def _plate_radius(self) -> float:
+        """How far the plate's collision geometry reaches from its centre's normal [m]."""
+        m = self.model
+        body = m.site_bodyid[self.site]
+        r = 0.0
+        for g in np.flatnonzero(m.geom_bodyid == body):
+            off = m.geom_pos[g] - m.site_pos[self.site]
+            r = max(r, float(np.hypot(off[0], off[1])) + float(m.geom_size[g][0]))
+        return r
+
     def _start(self, p_E: np.ndarray) -> None:
         """Lays out the path from the first observation of the cube."""
         d = np.array([self.goal[0] - self.cube[0], self.goal[1] - self.cube[1], 0.0])
         if np.linalg.norm(d) < 1e-6:
             raise ValueError("goal: it coincides with the cube's start; nothing to push")
+        if self.within_reach:
+            self._start_carry(p_E)
+            return
         d /= np.linalg.norm(d)
         s0 = float(d @ p_E)
         self.path = PushPath(s0=s0, cross0=p_E - s0 * d, d=d, p_O0=self.cube,
                              goal=self.goal, half_edge_m=self.half_edge, mu=self.mu)
         self.lateral = self.cube.copy()
+
+    def _start_carry(self, p_E: np.ndarray) -> None:
+        face = self._regime[1].face
+        n_O = -np.asarray(face.center_O, dtype=float) / np.linalg.norm(face.center_O)
+        d_W = np.asarray(self._regime[1].direction_W, dtype=float)
+        c_O = contact_point(direction_O=rotate_z(-self.yaw, d_W), normal_O=n_O,
+                            half_edge_m=self.half_edge,
+                            height_m=CONTACT_HEIGHT_M - self.half_edge,
+                            lateral_limit_m=self.half_edge - self._plate_radius())
+        self.c_O = c_O.copy()
+        self.carry = CarryReference(p_E0=p_E, p_O=self.cube, yaw_O=self.yaw,
+                                    face_normal_O=n_O, contact_O=c_O, goal_W=self.goal,
+                                    goal_yaw=self.goal_yaw, mu=self.mu)
+
+    def _observe(self, t: float, x: np.ndarray, p_E: np.ndarray) -> None:
+        """The cube's pose at 20 Hz: the first lays out the path, later ones re-aim it."""
+        self.cube = x[11:14].copy()
+        self.yaw = float(rpy_from_matrix(quat_to_matrix(x[7:11]))[2])
+        self._next_sample += CUBE_PERIOD_S
+        if self.within_reach:
+            self._observe_carry(t, x, p_E)
+            return
+        if self.path is None:
+            self._start(p_E)
+        elif self.feedback:
+            self.path.replan(cube_along_m=float(self.path.d @ self.cube))
+
+    def _observe_carry(self, t: float, x: np.ndarray, p_E: np.ndarray) -> None:
+        resting = np.linalg.norm(x[V_WO]) <= RESTING_M_S and (
+            self.carry is None or self.carry.phase == "approach")
+        if resting:   # the mean of the observations while the cube rests
+            s = np.array([*self.cube[:2], self.yaw, 1.0])
+            self.rest = s if self.rest is None else self.rest + s
+            self.cube[:2], self.yaw = self.rest[:2] / self.rest[3], self.rest[2] / self.rest[3]
+        if self.carry is None:
+            self._start(p_E)
+            return
+        if not self.feedback:
+            return
+        if self.carry.phase != "approach":
+            # Only the plate's place along the face is measured: pressing on the face
+            # and the height are the reference's own choice.
+            n = self.carry.n_O
+            c = rotate_z(-self.yaw, p_E - self.cube)
+            side = c - (c @ n) * n
+            side[2] = 0.0
+            old = self.c_O - (self.c_O @ n) * n
+            old[2] = 0.0
+            self.c_O += side - old
+        self.carry.observe(t=t, p_O=self.cube, yaw_O=self.yaw, c_O=self.c_O)
 
     def control(self, *, t: float, x_observed: np.ndarray) -> np.ndarray:
         """u (7,) N m at time t [s] from the observed canonical state (27,); call it at
@@ -141,13 +212,19 @@ class PushController(Controller):
         mujoco.mj_comVel(m, d)
         p_E = d.site_xpos[self.site].copy()
         if t + 1e-9 >= self._next_sample:  # the cube's pose, at 20 Hz
-            self.cube = x[11:14].copy()
-            self.yaw = float(rpy_from_matrix(quat_to_matrix(x[7:11]))[2])
-            self._next_sample += CUBE_PERIOD_S
-            if self.path is None:
-                self._start(p_E)
-            elif self.feedback:
-                self.path.replan(cube_along_m=float(self.path.d @ self.cube))
+            self._observe(t, x, p_E)
+        if self.within_reach:
+            p_ref, v_ref, a_ref = self.carry.at(t)
+            normal, w_ref = self.carry.normal(t), np.array([0.0, 0.0, self.carry.yaw(t)[1]])
+        else:
+            p_ref, v_ref, a_ref = self._throw_reference(t, p_E, v)
+            normal, w_ref = self.path.d, np.zeros(3)
+        self.last_ref = p_ref
+        return self._law(q, v, p_E, p_ref, v_ref, a_ref, normal, w_ref)
+
+    def _throw_reference(self, t: float, p_E: np.ndarray, v: np.ndarray):
+        """The throw's reference (push_path.py): carry, release and exit."""
+        m, d = self.model, self.data
         if t > 0:
             self.lateral += self.h / LATERAL_TAU_S * (self.cube - self.lateral)
         path, dvec = self.path, self.path.d
@@ -175,16 +252,20 @@ class PushController(Controller):
         if e or de:
             off = EXIT_LATERAL_M * side   # to the left of the push
             p_ref, v_ref, a_ref = p_ref + e * off, v_ref + de * off, a_ref + dde * off
-        self.last_ref = p_ref
+        return p_ref, v_ref, a_ref
+
+    def _law(self, q, v, p_E, p_ref, v_ref, a_ref, normal, w_ref) -> np.ndarray:
+        """The operational-space law (module notes), clipped to the torque limits."""
+        m, d = self.model, self.data
         mujoco.mj_jacSite(m, d, self._jp, self._jr, self.site)
         mujoco.mj_jacDot(m, d, self._jpd, self._jrd, d.site_xpos[self.site],
                          m.site_bodyid[self.site])
         Jp, Jr = self._jp[:, :7], self._jr[:, :7]
         v_E, w_E = Jp @ v, Jr @ v
         z = d.site_xmat[self.site].reshape(3, 3)[:, 2]   # the plate's normal
-        e_R = np.cross(z, dvec)                            # its tilt from the push [rad]
+        e_R = np.cross(z, normal)                          # its tilt from the reference
         acc = np.concatenate([a_ref + KP * (p_ref - p_E) + KD * (v_ref - v_E),
-                              KR * e_R - DR * w_E])
+                              KR * e_R + DR * (w_ref - w_E)])
         acc -= np.concatenate([self._jpd[:, :7] @ v, self._jrd[:, :7] @ v])
         mujoco.mj_crb(m, d)
         mujoco.mj_fullM(m, d, self._M)

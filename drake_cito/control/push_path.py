@@ -20,12 +20,10 @@ import numpy as np
 #: TIME_PER_M_S x the approach distance [s, s/m].
 CONTACT_SPEED_M_S = 0.1
 TIME_BASE_S, TIME_PER_M_S = 0.12, 0.8
-#: A goal within reach, its face at most CARRY_REACH_M [m] from the arm's base along
-#: the push (the arm nears its stretched singularity beyond): the plate carries the cube
-#: along a quintic from the face to the goal, at rest at CARRY_END_S [s].
-CARRY_REACH_M = 1.03
+#: A goal within reach (``reach.py``) is carried to rest by CARRY_END_S [s] at the
+#: earliest (``carry.py``).
 CARRY_END_S = 0.8
-#: A goal beyond it: the cube is let go where its face is RELEASE_REACH_M [m] from the
+#: A goal beyond reach: the cube is let go where its face is RELEASE_REACH_M [m] from the
 #: arm's base along the push (the plate reaches about 1.10 m at the push's height).
 RELEASE_REACH_M = 1.06
 #: After the release the plate's motion along the push brakes at BRAKE_M_S2 [m/s^2]
@@ -76,9 +74,8 @@ class PushPath:
     """The reference s(t) [m] of the plate's contact point along the push direction d.
 
     Approach: a quintic from s0 at rest to the cube's face s_c, reached at t_c at
-    CONTACT_SPEED_M_S with the carry's acceleration. Carry: for a goal within
-    reach (its face at most CARRY_REACH_M along d), a quintic to the goal's face
-    s_goal, at rest at CARRY_END_S; beyond it, constant acceleration to the launch
+    CONTACT_SPEED_M_S with the carry's acceleration. Carry (a goal beyond reach:
+    ``reach.py``; one within it is ``carry.py``'s): constant acceleration to the launch
     speed v_r (``release_speed``) at the release point s_r, re-aimed by ``replan``
     from the cube's observed place, then the exit (``exit_offset``) from t_exit on.
     Brake at BRAKE_M_S2 to rest, then a quintic back by RETREAT_M. The lateral and
@@ -94,14 +91,7 @@ class PushPath:
         self.s_r = min(RELEASE_REACH_M, self.s_goal)
         self.v_r = release_speed(s_release=self.s_r, s_goal_face=self.s_goal, mu=mu)
         self.t_c = TIME_BASE_S + TIME_PER_M_S * max(self.s_c - s0, 0.0)
-        # Within reach: carried to rest at the goal; beyond: launched from s_r.
-        self.reachable = self.s_goal <= CARRY_REACH_M
-        if self.reachable:
-            self.a_carry = 0.0
-            self.c2 = quintic(self.s_c, CONTACT_SPEED_M_S, 0.0, self.s_goal, 0.0, 0.0,
-                              max(CARRY_END_S - self.t_c, 0.1))
-        else:
-            self.a_carry = self._carry_acceleration(self.s_c, CONTACT_SPEED_M_S)
+        self.a_carry = self._carry_acceleration(self.s_c, CONTACT_SPEED_M_S)
         self.c1 = quintic(s0, 0.0, 0.0, self.s_c, CONTACT_SPEED_M_S, self.a_carry, self.t_c)
         self.phase = "approach"
         self.s, self.v, self.a = s0, 0.0, 0.0
@@ -114,7 +104,7 @@ class PushPath:
     def replan(self, *, cube_along_m: float) -> None:
         """Re-aims the carry from the cube's observed coordinate along d [m]: it will be
         let go where it is now plus the plate's remaining travel."""
-        if self.phase != "carry" or self.reachable:
+        if self.phase != "carry":
             return
         lead = min(max(cube_along_m - self.half_edge - self.s, 0.0), 0.02)
         self.v_r = release_speed(s_release=self.s_r + lead, s_goal_face=self.s_goal,
@@ -147,12 +137,6 @@ class PushPath:
         if self.phase == "approach":
             self.phase = "carry"
             self.s, self.v, self.a = _eval(self.c1, self.t_c)
-        if self.phase == "carry" and self.reachable:
-            tau = t - self.t_c
-            if tau < CARRY_END_S - self.t_c:
-                self.s, self.v, self.a = _eval(self.c2, tau)
-                return self.s, self.v, self.a
-            self.phase, self.v, self.a = "brake", 0.0, 0.0
         if self.phase == "carry" and (self.s >= self.s_r or self.v <= 0.0 or
                                       (self.a_carry > 0 and self.v >= self.v_r)):
             self.phase, self.t_exit = "brake", t

@@ -258,7 +258,7 @@ def contact_share(*, p_WO: np.ndarray, touching: np.ndarray) -> float:
 
 def summarize(run: dict, *, task) -> dict:
     """The robustness numbers of one execution: final_error_m (cube centre to the goal),
-    final_orientation_error_rad (norm of its roll-pitch-yaw), success (both within the
+    final_orientation_error_rad (``Task.orientation_error_rad``), success (both within the
     task's tolerances), the final position (3,) m, first_contact_time_s, contact_time_s
     (time the arm touched the cube), contact_share, clipped_steps and, for an MPC, its
     planning times and its torque factor estimate."""
@@ -274,7 +274,7 @@ def summarize(run: dict, *, task) -> dict:
         pose = object_pose_series(x[-1:])
         p, rpy = pose["p_WO"][0], pose["rpy_WO"][0]
         err = float(np.linalg.norm(p - task.goal_position_W()))
-        ori = float(np.linalg.norm(rpy))
+        ori = task.orientation_error_rad(rpy)
         out.update(finite=True, final_error_m=err, final_orientation_error_rad=ori,
                    success=bool(err <= task.success_tolerance_m
                                 and ori <= task.orientation_tolerance_rad),

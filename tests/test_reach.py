@@ -1,0 +1,226 @@
+"""Whether a goal is within the arm's reach or a throw (control/reach.py): the pushed face,
+the inverse kinematics checked by forward kinematics in both engines, the torque check and
+the regime in robustness.json and the report."""
+
+import json
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from drake_cito import resources
+from drake_cito.control.reach import (
+    CONTACT_HEIGHT_M,
+    RESIDUAL_FRACTION,
+    arm_joints,
+    holding_torques,
+    pushed_face,
+    reach,
+    reach_in_model,
+)
+from drake_cito.engines.mujoco_scene import EE_SITE, OBJ_SITE, build_model
+from drake_cito.settings import Settings
+from drake_cito.task import Task
+
+#: Half the cube's edge [m], from its URDF.
+HALF = max(resources.collision_box_size(resources.CUBE_URL, "cube_box")) / 2
+
+
+def _tolerances(task):
+    return (RESIDUAL_FRACTION * task.success_tolerance_m,
+            RESIDUAL_FRACTION * task.orientation_tolerance_rad)
+
+
+def _plate_target(task, yaw=0.0):
+    """The rear face's centre at the goal turned by yaw, at the pushing height [m]."""
+    goal = task.goal_position_W()
+    c, s = math.cos(yaw), math.sin(yaw)
+    return goal + np.array([-HALF * c, -HALF * s, -HALF + CONTACT_HEIGHT_M])
+
+
+@pytest.mark.parametrize("direction, name, center, normal, angle", [
+    ((1.0, 0.0), "-x", (-HALF, 0, 0), (1, 0, 0), 0.0),
+    ((math.cos(math.radians(14)), math.sin(math.radians(14))), "-x", (-HALF, 0, 0), (1, 0, 0),
+     math.radians(14)),
+    ((0.0, -1.0), "+y", (0, HALF, 0), (0, -1, 0), 0.0),
+])
+def test_the_pushed_face_is_the_one_facing_the_push(direction, name, center, normal, angle):
+    face = pushed_face(task=Task(), direction_W=np.array([*direction, 0.0]))
+    assert face.name == name
+    np.testing.assert_allclose(face.center_O, center, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(face.normal_W, normal)
+    assert face.angle_rad == pytest.approx(angle, abs=1e-12)
+
+
+def test_the_papers_goal_is_a_throw_and_says_why():
+    """Task(): the goal 0.25 m ahead, the cube's rear face there 1.179 m from the base."""
+    task = Task()
+    r = reach(task=task, settings=Settings())
+    assert not r.within_reach and r.regime == "throw"
+    np.testing.assert_allclose(r.plate_target_W, _plate_target(task), rtol=0, atol=1e-15)
+    m = build_model(task, Settings())
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    along = r.plate_target_W[0] - d.xpos[m.body("right_arm_base_link").id][0]
+    assert f"{along:.3f} m from the arm's base" in r.reason and f"{along:.3f}" == "1.179"
+    assert r.position_residual_m > _tolerances(task)[0]
+    assert f"misses by {r.position_residual_m * 1e3:.1f} mm" in r.reason
+
+
+@pytest.mark.parametrize("offset, yaw", [((0.08, 0.0), 0.0), ((0.08, 0.0), 0.3)])
+def test_a_goal_8_cm_ahead_is_within_reach_with_the_plate_on_the_face(offset, yaw):
+    """The IK's configuration puts the plate's centre on the goal face's centre (turned
+    by the goal's yaw) with its normal along the face's inward normal, by forward
+    kinematics in MuJoCo and in Drake."""
+    task = Task(goal_offset_m=list(offset))
+    r = reach(task=task, settings=Settings(), yaw_W=yaw)
+    assert r.within_reach and r.regime == "within reach" and r.reason == ""
+    assert 0 < r.torque_ratio <= 1
+    target = _plate_target(task, yaw)
+    normal = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    np.testing.assert_allclose(r.plate_target_W, target, rtol=0, atol=1e-15)
+    tol_p, tol_n = _tolerances(task)
+    m = build_model(task, Settings())
+    d = mujoco.MjData(m)
+    qadr, _, lo, hi, _ = arm_joints(m)
+    assert np.all((r.q_W >= lo) & (r.q_W <= hi))
+    d.qpos[qadr] = r.q_W
+    mujoco.mj_kinematics(m, d)
+    site = m.site(EE_SITE).id
+    assert np.linalg.norm(d.site_xpos[site] - target) <= tol_p
+    assert math.acos(min(d.site_xmat[site].reshape(3, 3)[:, 2] @ normal, 1.0)) <= tol_n
+    p, z = _drake_plate(task, r.q_W)
+    assert np.linalg.norm(p - target) <= tol_p
+    assert math.acos(min(z @ normal, 1.0)) <= tol_n
+
+
+def _drake_plate(task, q):
+    """The plate's centre (3,) [m] and normal (3,) at arm joints q in Drake's plant."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from drake_cito.engines.drake_scene import add_scene
+
+    builder = DiagramBuilder()
+    scene = add_scene(builder, task, Settings())
+    plant = scene.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, scene.robot, q)
+    X = plant.GetFrameByName(task.ee_candidate.frame, scene.robot).CalcPoseInWorld(context)
+    return X.multiply(np.asarray(task.ee_candidate.p_FC)), X.rotation().matrix()[:, 2]
+
+
+def test_a_goal_that_only_turns_the_cube_is_pushed_on_the_candidates_face():
+    task = Task()
+    r = reach(task=task, settings=Settings(), goal_W=task.object_position_W, yaw_W=0.4)
+    assert r.face.name == "-x" and list(r.direction_W) == [1.0, 0.0, 0.0]
+    np.testing.assert_allclose(r.plate_target_W, np.asarray(task.object_position_W)
+                               + [-HALF * math.cos(0.4), -HALF * math.sin(0.4),
+                                  -HALF + CONTACT_HEIGHT_M], rtol=0, atol=1e-15)
+
+
+def test_the_holding_torques_are_drakes_gravity_plus_the_pushs_friction():
+    """holding_torques at the 8 cm goal's configuration: Drake's gravity torques and J^T F
+    of the sliding force, F = mu m g along the push (Drake's Jacobian and the cube's mass)."""
+    from pydrake.multibody.tree import JacobianWrtVariable
+    from pydrake.systems.framework import DiagramBuilder
+
+    from drake_cito.engines.drake_scene import add_scene
+
+    task, settings = Task(goal_offset_m=[0.08, 0.0]), Settings()
+    q = reach(task=task, settings=settings).q_W
+    builder = DiagramBuilder()
+    scene = add_scene(builder, task, settings)
+    plant = scene.plant
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, scene.robot, q)
+    mass = plant.GetBodyByName("cube", scene.cube).default_mass()
+    force = settings.pair_friction("object", "table") * mass * 9.81 * np.array([1.0, 0, 0])
+    hand = plant.GetFrameByName(task.ee_candidate.frame, scene.robot)
+    J = plant.CalcJacobianTranslationalVelocity(
+        context, JacobianWrtVariable.kV, hand, np.asarray(task.ee_candidate.p_FC),
+        plant.world_frame(), plant.world_frame())
+    expected = plant.GetVelocitiesFromArray(
+        scene.robot, -plant.CalcGravityGeneralizedForces(context) + J.T @ force)
+    m = build_model(task, settings)
+    qadr, dadr, _, _, _ = arm_joints(m)
+    tau = holding_torques(m, mujoco.MjData(m), q=q, qadr=qadr, dadr=dadr,
+                          site=m.site(EE_SITE).id, force_W=force)
+    np.testing.assert_allclose(tau, expected, rtol=1e-6, atol=1e-6)
+
+
+def test_the_torque_check_fails_for_a_cube_too_heavy_to_slide():
+    """From q0 alone (one configuration, the same at any mass), the mass at which the
+    holding torque mu m g J^T d + gravity first reaches a joint's limit: just above it
+    the goal is a throw naming that joint, just below it within reach."""
+    task, settings = Task(goal_offset_m=[0.08, 0.0]), Settings()
+    mu = settings.pair_friction("object", "table")
+    m = build_model(task, settings)
+    kwargs = dict(task=task, mu=mu, goal_W=task.goal_position_W(), yaw_W=0.0, starts=1)
+    q = reach_in_model(model=m, **kwargs).q_W
+    qadr, dadr, _, _, limits = arm_joints(m)
+    d, site = mujoco.MjData(m), m.site(EE_SITE).id
+    g = holding_torques(m, d, q=q, qadr=qadr, dadr=dadr, site=site, force_W=np.zeros(3))
+    per_kg = holding_torques(m, d, q=q, qadr=qadr, dadr=dadr, site=site,
+                             force_W=mu * 9.81 * np.array([1.0, 0.0, 0.0])) - g
+    # |g_j + M c_j| = limit_j at M = (sign(c_j) limit_j - g_j) / c_j
+    with np.errstate(divide="ignore"):   # a joint the push does not load: never
+        needed = np.where(per_kg != 0, (np.sign(per_kg) * limits - g) / per_kg, np.inf)
+    j = int(np.argmin(needed))
+    cube = m.site_bodyid[m.site(OBJ_SITE).id]
+    m.body_mass[cube] = 1.02 * needed[j]
+    heavy = reach_in_model(model=m, **kwargs)
+    assert not heavy.within_reach and heavy.regime == "throw"
+    assert f"right_j{j}'s torque limit" in heavy.reason
+    assert heavy.torque_ratio == pytest.approx(abs(g[j] + 1.02 * needed[j] * per_kg[j])
+                                               / limits[j], rel=1e-9)
+    m.body_mass[cube] = 0.98 * needed[j]
+    assert reach_in_model(model=m, **kwargs).within_reach
+
+
+def test_the_answer_is_the_same_on_every_call():
+    task, settings = Task(goal_offset_m=[0.10, 0.025]), Settings()
+    a, b = (reach_in_model(model=build_model(task, settings), task=task,
+                           mu=settings.pair_friction("object", "table"),
+                           goal_W=task.goal_position_W(), yaw_W=0.0) for _ in range(2))
+    assert a.within_reach == b.within_reach and a.reason == b.reason
+    np.testing.assert_array_equal(a.q_W, b.q_W)
+    assert (a.position_residual_m, a.torque_ratio) == (b.position_residual_m, b.torque_ratio)
+    assert reach(task=task, settings=settings) is reach(task=task, settings=settings)
+
+
+def test_the_report_names_the_regime(tmp_path):
+    from drake_cito.report import build_report
+    from drake_cito.robustness import regime_line
+
+    r = reach(task=Task(), settings=Settings())
+    stats = {"success_rate": 0.5, "median_error_m": 0.01, "worst_error_m": 0.05,
+             "contact_share": 0.1}
+    res = {"samples": 2, "seed": 0, "summary": {"mujoco": {"open-loop": stats}},
+           "regime": r.summary()}
+    (tmp_path / "robustness.json").write_text(json.dumps(res))
+    assert regime_line(res) == f"Regime: throw ({r.reason})"
+    page = build_report(tmp_path, tmp_path / "report.html").read_text()
+    assert "<td>throw</td>" in page and r.reason.replace("'", "&#x27;") in page
+
+
+def test_robustness_records_and_prints_the_regime(tmp_path, capsys, b7_plan):
+    """One sample in MuJoCo, open loop: robustness.json's regime is reach's record of the
+    result's task, and the printed header and robustness.md name it."""
+    from drake_cito.cli import main
+    from drake_cito.result import TASK_VERSION
+    from drake_cito.yaml_io import dump_yaml
+
+    d = tmp_path / "result"
+    d.mkdir()
+    (d / "task.yaml").write_text(dump_yaml(Task(beta=7.0)))
+    (d / "settings.yaml").write_text(dump_yaml(Settings()))
+    np.savez(d / "trajectory.npz", u=b7_plan)
+    (d / "result.json").write_text(json.dumps({"task_version": TASK_VERSION}))
+    assert main(["robustness", "--result", str(d), "--samples", "1", "--engine", "mujoco",
+                 "--quiet"]) == 0
+    r = reach(task=Task(beta=7.0), settings=Settings())
+    assert json.loads((d / "robustness.json").read_text())["regime"] == r.summary()
+    line = f"Regime: throw ({r.reason})"
+    assert line in capsys.readouterr().out.splitlines()
+    assert line in (d / "robustness.md").read_text().splitlines()
