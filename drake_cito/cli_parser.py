@@ -10,6 +10,7 @@ import argparse
 import math
 import sys
 
+from drake_cito.control import CONTROLLERS
 from drake_cito.settings import ENGINES, SOLVERS
 
 
@@ -153,10 +154,12 @@ def _add_robustness(sub) -> None:
 
     p = sub.add_parser("robustness", help="execute a result in perturbed worlds")
     p.add_argument("--result", required=True)
-    p.add_argument("--controller", nargs="+", choices=("open-loop", "mpc", "push"),
+    p.add_argument("--controller", nargs="+", choices=CONTROLLERS,
                    default=["open-loop"],
-                   help="one or more of open-loop, mpc, push (the sustained push of "
-                        "control/push.py, for goals within the arm's reach)")
+                   help="one or more of open-loop; mpc (the sampling MPC on the plan); "
+                        "push (the sustained push, ignoring the plan); predictive (the "
+                        "push with its target corrected on the planner, goals within "
+                        "reach)")
     p.add_argument("--samples", type=int, default=32, help="perturbed worlds per engine")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbations' draws")
     p.add_argument("--perturbations", default=None, help="YAML file overriding the ranges")

@@ -4,8 +4,9 @@
     c_i = (t_c / N) sum_l (w3 ||xdot_l||^2 + w4 gamma_l^2)           (running)
 
 p_WO is the cube centre's position at t = horizon_s and rpy_WO its roll-pitch-yaw, e its
-orientation error (``Task.orientation_error_rpy``: roll, pitch and the yaw's difference to
-the goal yaw up to the cube's symmetry; d e / d rpy_WO = I); s = Task.position_scale_m()
+difference to the goal's (``Task.orientation_residual_rpy``: roll, pitch and the yaw less
+the goal yaw, the paper's Euler angles; d e / d rpy_WO = I; the success criteria's error
+also takes the cube's symmetry into account, the cost does not); s = Task.position_scale_m()
 (the start's distance to the goal, so that w1 weighs the fraction of the push left
 undone); xdot_l is the end-effector candidate's velocity and gamma_l the virtual normal
 force at the end of control step l; w1 ... w4 the weights of the task's contact model.
@@ -32,8 +33,8 @@ class TaskCost:
         w = task.weights()
         self.w1, self.w2, self.w3, self.w4 = w.w1, w.w2, w.w3, w.w4
         self.goal = task.goal_position_W()
-        # rpy_WO (..., 3) rad -> the orientation error (..., 3) rad
-        self.orientation_error = task.orientation_error_rpy
+        # rpy_WO (..., 3) rad -> the orientation residual (..., 3) rad
+        self.orientation_error = task.orientation_residual_rpy
         self.scale = task.position_scale_m()
         # t_c / N [s]: the running terms' integration weight
         self.a = task.control_period_s / task.num_control_steps

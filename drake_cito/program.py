@@ -9,7 +9,7 @@ phi_l >= 0 and phi_l gamma_l <= s_l. The cost, one binding over all of them:
     c_s = w5 sum_l s_l^2                                   (CCCM only)
 
 p_err is the cube centre's error at t = 1 s, s = Task.position_scale_m(), theta_err
-its orientation error (``Task.orientation_error_rpy``), xdot_l the end-effector candidate's
+its orientation residual (``Task.orientation_residual_rpy``), xdot_l the end-effector candidate's
 velocity: c_f and c_i are the task cost of ``cost.py``, c_s the program's own.
 Costs and constraints read one cached rollout per decision vector; gradients
 are the rollout's forward sensitivities, never finite differences of it.

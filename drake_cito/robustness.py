@@ -45,10 +45,11 @@ def _check(controllers, engines, planner_engine):
                          f"got {planner_engine!r}")
 
 
-def aggregate(rows: list[dict], *, control_period_s: float) -> dict:
+def aggregate(rows: list[dict], *, control_period_s: float, keep_times: bool = False) -> dict:
     """success_rate, median_error_m, worst_error_m (NaN errors, diverged runs, count as
     infinitely far), contact_share (mean), and for a controller that planned,
-    planning_time_median_s (over every replan of every sample) and real_time_factor."""
+    planning_time_median_s and planning_time_p95_s (over every replan of every sample) and
+    real_time_factor (keep_times: and planning_time_s, every replan's time [s])."""
     err = np.array([r["final_error_m"] if r["finite"] else np.inf for r in rows])
     out = {"samples": len(rows),
            "success_rate": float(np.mean([r["success"] for r in rows])),
@@ -58,8 +59,12 @@ def aggregate(rows: list[dict], *, control_period_s: float) -> dict:
     times = [t for r in rows for t in r.get("_planning_time_s", [])]
     if times:
         med = float(np.median(times))
-        out.update(planning_time_median_s=med, planning_time_max_s=float(np.max(times)),
+        out.update(planning_time_median_s=med,
+                   planning_time_p95_s=float(np.percentile(times, 95)),
+                   planning_time_max_s=float(np.max(times)),
                    real_time_factor=med / control_period_s)
+        if keep_times:
+            out["planning_time_s"] = [float(t) for t in times]
     return out
 
 
@@ -73,7 +78,8 @@ def robustness(*, task, settings, plan_u: np.ndarray, **kwargs) -> dict:
 def robustness_of_plans(*, task, settings, plans: dict, controllers=("open-loop",),
                         engines=WORLDS, samples: int = 32, seed: int = 0,
                         perturbations: Perturbations | None = None,
-                        planner_engine: str = "mujoco", scales=(1.0,), say=None) -> dict:
+                        planner_engine: str = "mujoco", scales=(1.0,), say=None,
+                        planning_times: bool = False) -> dict:
     """The test on several plans of one task, {name: u (N, 7) N m}, each world built once
     for all of them; returns {name: robustness.json's content}, each naming its plan by
     ``result.plan_id`` (of u and the task). Writes no file.
@@ -81,6 +87,8 @@ def robustness_of_plans(*, task, settings, plans: dict, controllers=("open-loop"
     scales: the perturbations' scales; the first is the main test (its per-sample rows
     and summary), every scale gets a success rate per engine and controller in
     ``scale_curve``. say: a function printing a progress line (None: quiet).
+    planning_times: each summary of a controller that planned also lists every replan's
+    planning time [s] (planning_time_s), for pooling over several tests.
     """
     controllers, engines = list(controllers), list(engines)
     _check(controllers, engines, planner_engine)
@@ -89,7 +97,7 @@ def robustness_of_plans(*, task, settings, plans: dict, controllers=("open-loop"
     plans = _checked_plans(plans, task)
     test = _Test(task=task, settings=settings, controllers=controllers, engines=engines,
                  samples=samples, seed=seed, planner_engine=planner_engine,
-                 say=say or (lambda _msg: None))
+                 say=say or (lambda _msg: None), keep_times=planning_times)
     curve, main = {k: [] for k in plans}, {}
     for scale in scales:
         draws = sample_perturbations(perturbations.scaled(scale), samples=samples, seed=seed)
@@ -140,6 +148,7 @@ class _Test:
     seed: int
     planner_engine: str
     say: object
+    keep_times: bool = False
     built: dict = field(default_factory=dict)
 
     def controller(self, name):
@@ -178,7 +187,8 @@ class _Test:
         """Per engine and controller ``aggregate`` of the rows; takes the planning times
         out of the rows."""
         summary = {e: {c: aggregate([r[e][c] for r in rows],
-                                    control_period_s=self.task.control_period_s)
+                                    control_period_s=self.task.control_period_s,
+                                    keep_times=self.keep_times)
                        for c in self.controllers} for e in self.engines}
         for r in rows:
             for e in self.engines:
@@ -212,10 +222,11 @@ def regime_line(res: dict) -> str:
 def table(res: dict) -> str:
     """A Markdown table of the summary: one row per engine and controller."""
     lines = ["| world | controller | success | median error | worst error | contact share "
-             "| planning (median) |", "|---|---|---|---|---|---|---|"]
+             "| planning (median / 95th percentile) |", "|---|---|---|---|---|---|---|"]
     for e, per in res["summary"].items():
         for c, s in per.items():
-            plan = (f"{s['planning_time_median_s'] * 1e3:.1f} ms "
+            plan = (f"{s['planning_time_median_s'] * 1e3:.1f} / "
+                    f"{s.get('planning_time_p95_s', float('nan')) * 1e3:.1f} ms "
                     f"(x{s['real_time_factor']:.2f} real time)"
                     if "planning_time_median_s" in s else "-")
             lines.append(f"| {e} | {c} | {s['success_rate'] * 100:.0f} % "

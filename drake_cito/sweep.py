@@ -160,62 +160,80 @@ def _client(scheduler: str, workers: int):
     return Client(scheduler), None
 
 
-def sweep(*, tasks: list, settings, engine: str, method: str, output: Path,
-          scheduler: str = "local", workers: int = 2, progress: bool = True) -> list[dict]:
-    """Solves every task; writes the case directories, sweep.csv and sweep.png; returns
-    the rows (one per task, in order). Raises RunError, after writing both files, when
-    every case failed."""
+def run_cases(fn, cases: list, *, failed, scheduler: str = "local", workers: int = 2,
+              done=None) -> list:
+    """fn(*case) for each case (a tuple of fn's arguments) as one Dask task, on a
+    LocalCluster of `workers` single-threaded worker processes (scheduler "local") or the
+    scheduler at that address; returns the answers in the cases' order. fn should never
+    raise (its answer says what went wrong); a task that ends in Dask's error (a killed
+    worker, an unpicklable case) answers failed(case, why), and when the scheduler goes
+    away every case not answered yet answers failed(case, "no answer: why"), why one
+    line. done(n, answer), if given, is called as the n-th answer arrives (progress)."""
     if workers < 1:
         raise InputError(f"--workers must be >= 1, got {workers}")
-    output = Path(output)
-    output.mkdir(parents=True, exist_ok=True)
     # Dask's scheduler and client run an event loop in a thread of this process. Were the
     # garbage collector to run there, it could destroy Drake objects (a Meshcat, say) made
-    # in the main thread, which aborts the process: collect here, and not during the sweep.
+    # in the main thread, which aborts the process: collect here, and not during the cases.
     gc.collect()
     gc_was_enabled = gc.isenabled()
     gc.disable()
     try:
-        return _sweep(tasks, settings, engine, method, output, scheduler, workers, progress)
+        return _run_cases(fn, cases, failed, scheduler, workers, done)
     finally:
         if gc_was_enabled:
             gc.enable()
 
 
-def _sweep(tasks, settings, engine, method, output, scheduler, workers, progress):
-    names = [case_name(t, engine=engine, method=method) for t in tasks]
-    if len(set(names)) < len(names):
-        raise InputError("the sweep lists a case twice (same model, beta and goal offset)")
+def _run_cases(fn, cases, failed, scheduler, workers, done):
     client, cluster = _client(scheduler, workers)
-    t0 = time.perf_counter()
-    rows = {}
+    answers = {}
     try:
         from distributed import as_completed
 
-        futures = {client.submit(solve_case, t, settings, engine, method,
-                                 str(output / name), pure=False): t
-                   for t, name in zip(tasks, names)}
-        for i, fut in enumerate(as_completed(futures), 1):
+        futures = {client.submit(fn, *case, pure=False): i for i, case in enumerate(cases)}
+        for n, fut in enumerate(as_completed(futures), 1):
+            i = futures[fut]
             try:
-                row = fut.result()
+                answers[i] = fut.result()
             except Exception as e:  # noqa: BLE001  (a killed worker, an unpicklable case)
-                row = _row(futures[fut], engine, method, "failed", None, _why(e))
-            rows[row["case"]] = row
-            if progress:
-                ex = row.get(f"execution_error_m_{engine}")
-                print(f"[sweep] {i}/{len(tasks)} {row['case']}: {row['status']}"
-                      + (f", execution error {ex:.4f} m" if ex is not None else "")
-                      + (f" ({row['error']})" if row["error"] else "")
-                      + f"  {time.perf_counter() - t0:.0f} s", flush=True)
+                answers[i] = failed(cases[i], _why(e))
+            if done is not None:
+                done(n, answers[i])
     except Exception as e:  # noqa: BLE001  (the scheduler went away: the rest are rows too)
         lost = _why(e)
-        for t, name in zip(tasks, names):
-            rows.setdefault(name, _row(t, engine, method, "failed", None, f"no answer: {lost}"))
+        for i, case in enumerate(cases):
+            answers.setdefault(i, failed(case, f"no answer: {lost}"))
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
-    ordered = [rows[name] for name in names]
+    return [answers[i] for i in range(len(cases))]
+
+
+def sweep(*, tasks: list, settings, engine: str, method: str, output: Path,
+          scheduler: str = "local", workers: int = 2, progress: bool = True) -> list[dict]:
+    """Solves every task; writes the case directories, sweep.csv and sweep.png; returns
+    the rows (one per task, in order). Raises RunError, after writing both files, when
+    every case failed."""
+    output = Path(output)
+    names = [case_name(t, engine=engine, method=method) for t in tasks]
+    if len(set(names)) < len(names):
+        raise InputError("the sweep lists a case twice (same model, beta and goal offset)")
+    t0 = time.perf_counter()
+
+    def done(i, row):
+        if progress:
+            ex = row.get(f"execution_error_m_{engine}")
+            print(f"[sweep] {i}/{len(tasks)} {row['case']}: {row['status']}"
+                  + (f", execution error {ex:.4f} m" if ex is not None else "")
+                  + (f" ({row['error']})" if row["error"] else "")
+                  + f"  {time.perf_counter() - t0:.0f} s", flush=True)
+
+    cases = [(t, settings, engine, method, str(output / n)) for t, n in zip(tasks, names)]
+    ordered = run_cases(
+        solve_case, cases, scheduler=scheduler, workers=workers, done=done,
+        failed=lambda case, why: _row(case[0], engine, method, "failed", None, why))
+    output.mkdir(parents=True, exist_ok=True)
     write_text(output / "sweep.csv", to_csv(ordered))
     from drake_cito.plots import plot_sweep
 

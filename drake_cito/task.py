@@ -171,6 +171,24 @@ class Task:
         rpy[..., 2] = np.where(turns == 0, d, d - turns * period)
         return rpy
 
+    def orientation_residual_rpy(self, rpy_WO) -> np.ndarray:
+        """What the optimizers and the physical method's stages minimize and judge (the
+        task cost's orientation term): rpy_WO (..., 3) [rad] less the goal's (0, 0,
+        goal_yaw_rad), the paper's Euler angles, without the symmetry of
+        ``orientation_error_rpy``. The symmetry is left out here because it would change
+        what the optimizers look for (a cube spun by a quarter turn counting as unturned
+        makes the searches follow other plans) and it makes the cost jump; the success
+        criteria use the symmetric error. With goal_yaw_rad = 0 it is rpy_WO to the bit."""
+        rpy = np.array(rpy_WO, dtype=float)
+        rpy[..., 2] = rpy[..., 2] - float(self.goal_yaw_rad)
+        return rpy
+
+    def orientation_residual_rad(self, rpy_WO):
+        """The norm of ``orientation_residual_rpy(rpy_WO)`` over its last axis [rad]: a
+        float for one pose (3,), shape (...) for poses (..., 3)."""
+        e = self.orientation_residual_rpy(rpy_WO)
+        return float(np.linalg.norm(e)) if e.ndim == 1 else np.linalg.norm(e, axis=-1)
+
     def orientation_error_rad(self, rpy_WO):
         """The norm of ``orientation_error_rpy(rpy_WO)`` over its last axis [rad]: a float
         for one pose (3,), shape (...) for poses (..., 3)."""

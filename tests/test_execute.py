@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from drake_cito.contact import NoForce
-from drake_cito.execute import contact_before_motion, execute
+from drake_cito.execute import contact_before_motion, execute, settled_states
 from drake_cito.rollout import rollout
 from drake_cito.settings import SearchSettings, Settings
 from drake_cito.stages.search import elitist_search
@@ -46,6 +46,42 @@ def test_execution_of_a_scripted_push_sees_real_contact(engines):
         assert e["contact_impulse_Ns"] > 0.02, name
     # Both engines agree on when the arm reaches the cube (one 10 ms step apart at most).
     assert abs(ex["drake"]["first_contact_time_s"] - ex["mujoco"]["first_contact_time_s"]) <= 0.011
+
+
+def test_a_plan_that_never_touches_has_contact_share_0():
+    """u = 0: the arm holds 11 cm from the cube, so no contact and share 0 in both engines.
+    MuJoCo's cube still travels (its settling, measured 2.2e-7 m), so there the share is
+    the ratio, not the rule for a cube that never moved: touching flags always on give 1."""
+    from drake_cito.replay import mujoco_replay
+
+    task, settings = Task(beta=7.0), Settings()
+    ex = execute(task=task, settings=settings, u=np.zeros((N, 7)))
+    for name, e in ex.items():
+        assert e["first_contact_time_s"] is None and e["contact_share"] == 0.0, name
+    x0 = settled_states(task, settings, ("mujoco",))["mujoco"]
+    p = mujoco_replay(task, settings, np.zeros((N, 7)), None, x0, contact=NoForce())["x"]
+    assert np.linalg.norm(np.diff(p[:, 11:14], axis=0), axis=1).sum() > 1e-8
+
+
+@pytest.mark.parametrize("name", ["drake", "mujoco"])
+def test_contact_share_is_the_controlled_runs(name):
+    """The scripted push played by ``execute`` and by the open loop in the unperturbed world
+    from the same start (control/world.py, whose touching flags come from the Simulator's
+    contact results and MuJoCo's contact list at each step, not ``robot_touches_cube``):
+    the same contact share to the last bit, strictly between 0 and 1 (measured: Drake 0.196,
+    MuJoCo 0.120; the arm touches the cube for 6 and 4 steps, then it slides alone)."""
+    from drake_cito.control.open_loop import OpenLoop
+    from drake_cito.control.world import make_world, summarize
+    from drake_cito.perturbation import NOMINAL
+
+    task, settings = Task(beta=7.0), Settings()
+    x0 = settled_states(task, settings, (name,))[name]
+    share = execute(task=task, settings=settings, u=_scripted_push(), x0={name: x0},
+                    engines=(name,))[name]["contact_share"]
+    world = make_world(name, task=task, settings=settings, sample=NOMINAL)
+    controlled = summarize(world.execute(OpenLoop(), _scripted_push(), x0=x0), task=task)
+    assert share == controlled["contact_share"]
+    assert 0.05 < share < 0.5
 
 
 def test_mujoco_contact_force_pushes_the_cube_forward(engines):

@@ -65,13 +65,14 @@ def test_without_a_goal_yaw_the_error_is_the_old_roll_pitch_yaw_bit_for_bit():
 
 @pytest.mark.parametrize("yaw", [0.1, 0.3 + pi / 2 + 0.05, -2.0])
 def test_task_cost_with_a_goal_yaw_against_finite_differences(yaw):
-    """E = w1 ||(p - p_goal) / s||^2 + w2 (roll^2 + pitch^2 + e_yaw^2): its value, its
-    gradient (d e_yaw / d yaw = 1) against central differences, and its Gauss-Newton
-    Hessian, exact for this E away from the jumps of e_yaw."""
+    """E = w1 ||(p - p_goal) / s||^2 + w2 (roll^2 + pitch^2 + (yaw - goal yaw)^2): its
+    value, its gradient against central differences, and its Gauss-Newton Hessian, exact
+    for this E. The cost's yaw term is not reduced by the cube's symmetry (a quarter turn
+    past the goal costs a quarter turn: Task.orientation_residual_rpy)."""
     task = Task(goal_yaw_rad=0.3)
     c, w, s = TaskCost(task), task.weights(), task.position_scale_m()
     z0 = np.concatenate([task.goal_position_W() + [0.01, -0.02, 0.003], [0.02, -0.03, yaw]])
-    e_yaw = (yaw - 0.3 + pi / 4) % (pi / 2) - pi / 4
+    e_yaw = yaw - 0.3
     expected = (w.w1 * np.sum(((z0[:3] - task.goal_position_W()) / s) ** 2)
                 + w.w2 * (0.02 ** 2 + 0.03 ** 2 + e_yaw ** 2))
     assert c.terminal(z0[:3], z0[3:]) == pytest.approx(expected, rel=1e-12)
@@ -169,8 +170,10 @@ def test_an_execution_of_a_cube_at_rest_is_the_goal_yaw_off():
 
 def test_robustness_success_and_the_objective_use_the_goal_yaw(engines):
     """A cube at the goal's position: a robustness run succeeds when it is turned by the
-    goal yaw or a quarter turn more, not when unturned; the execution objective's error
-    and cost alike."""
+    goal yaw or a quarter turn more, not when unturned (the symmetric error); the physical
+    method's execution objective judges by the residual to the goal yaw, so a quarter turn
+    more costs a quarter turn there (its searches and stage decisions stay those of the
+    paper's Euler-angle cost)."""
     from drake_cito.control.world import summarize
     from drake_cito.perturbation import yaw_quat
     from drake_cito.stages.objective import ExecutionObjective
@@ -202,4 +205,7 @@ def test_robustness_success_and_the_objective_use_the_goal_yaw(engines):
 
     assert terms(0.0)["orientation_error_rad"] == pytest.approx(0.2, abs=1e-15)
     assert terms(0.0)["cost"] == pytest.approx(task.weights().w2 * 0.2 ** 2, rel=1e-12)
-    assert terms(0.2 + pi / 2)["cost"] < 1e-20
+    assert terms(0.2)["cost"] < 1e-20
+    assert terms(0.2 + pi / 2)["orientation_error_rad"] == pytest.approx(pi / 2, abs=1e-15)
+    assert terms(0.2 + pi / 2)["cost"] == pytest.approx(task.weights().w2 * (pi / 2) ** 2,
+                                                         rel=1e-12)

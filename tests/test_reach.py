@@ -32,11 +32,12 @@ def _tolerances(task):
             RESIDUAL_FRACTION * task.orientation_tolerance_rad)
 
 
-def _plate_target(task, yaw=0.0):
-    """The rear face's centre at the goal turned by yaw, at the pushing height [m]."""
+def _plate_target(task, yaw=0.0, height=CONTACT_HEIGHT_M):
+    """The rear face's centre at the goal turned by yaw, the plate's centre `height` above
+    the cube's bottom [m]."""
     goal = task.goal_position_W()
     c, s = math.cos(yaw), math.sin(yaw)
-    return goal + np.array([-HALF * c, -HALF * s, -HALF + CONTACT_HEIGHT_M])
+    return goal + np.array([-HALF * c, -HALF * s, -HALF + height])
 
 
 @pytest.mark.parametrize("direction, name, center, normal, angle", [
@@ -77,7 +78,8 @@ def test_a_goal_8_cm_ahead_is_within_reach_with_the_plate_on_the_face(offset, ya
     r = reach(task=task, settings=Settings(), yaw_W=yaw)
     assert r.within_reach and r.regime == "within reach" and r.reason == ""
     assert 0 < r.torque_ratio <= 1
-    target = _plate_target(task, yaw)
+    assert CONTACT_HEIGHT_M <= r.plate_height_m <= 2 * HALF - CONTACT_HEIGHT_M + 1e-12
+    target = _plate_target(task, yaw, r.plate_height_m)
     normal = np.array([math.cos(yaw), math.sin(yaw), 0.0])
     np.testing.assert_allclose(r.plate_target_W, target, rtol=0, atol=1e-15)
     tol_p, tol_n = _tolerances(task)
@@ -116,7 +118,7 @@ def test_a_goal_that_only_turns_the_cube_is_pushed_on_the_candidates_face():
     assert r.face.name == "-x" and list(r.direction_W) == [1.0, 0.0, 0.0]
     np.testing.assert_allclose(r.plate_target_W, np.asarray(task.object_position_W)
                                + [-HALF * math.cos(0.4), -HALF * math.sin(0.4),
-                                  -HALF + CONTACT_HEIGHT_M], rtol=0, atol=1e-15)
+                                  -HALF + r.plate_height_m], rtol=0, atol=1e-15)
 
 
 def test_the_holding_torques_are_drakes_gravity_plus_the_pushs_friction():
@@ -224,3 +226,25 @@ def test_robustness_records_and_prints_the_regime(tmp_path, capsys, b7_plan):
     line = f"Regime: throw ({r.reason})"
     assert line in capsys.readouterr().out.splitlines()
     assert line in (d / "robustness.md").read_text().splitlines()
+
+
+def test_the_plate_is_raised_until_the_wrist_clears_the_table():
+    """At CONTACT_HEIGHT_M the IK's arm, holding the plate flat on the face 0.08 m ahead,
+    puts a collision sphere below the table top (the wrist's, radius 0.06 m, on the
+    plate's axis); reach raises the plate until the arm clears the table by CLEARANCE_M,
+    or to the highest the plate may go on the face."""
+    from drake_cito.control.reach import CLEARANCE_M, _face_top_m, _search, _table_clearance_m
+
+    task, settings = Task(goal_offset_m=[0.08, 0.0]), Settings()
+    m = build_model(task, settings)
+    low = _plate_target(task)
+    force = np.zeros(3)
+    tol = _tolerances(task)
+    _, q_low, _, _, _ = _search(m, task=task, target=low, normal=np.array([1.0, 0, 0]),
+                                force=force, tol=tol, starts=1)
+    assert _table_clearance_m(m, q_low) < 0.0
+    r = reach(task=task, settings=settings)
+    top = _face_top_m(task) - (task.object_position_W[2] - HALF)
+    assert r.plate_height_m > CONTACT_HEIGHT_M
+    assert (_table_clearance_m(m, r.q_W) >= CLEARANCE_M - 1e-6
+            or r.plate_height_m == pytest.approx(top, abs=1e-12))

@@ -3,46 +3,87 @@
 The system reads the plant's state, shows the controller the state with the cube's pose
 made noisy, and outputs tau = torque_factor * (u + C_hat(q, v)) for the arm's actuation
 input (C_hat = C(q, v) v - tau_g(q) from the true state, as in ``replay.py``), which the
-plant clamps at its actuators' effort limits (``task.TORQUE_LIMITS_NM``). The
-controller is asked once per simulation step: the output is held for the step, so the
-Simulator evaluating the port more than once in a step changes nothing.
+plant clamps at its actuators' effort limits (``task.TORQUE_LIMITS_NM``).
+
+Everything an execution depends on is in the Context, so that a cloned Context runs on
+as the original does and a reset one starts over:
+
+- abstract state "controller": the controller object (a clone of the Context deep-copies
+  it; so does every update, Drake copying the state it updates);
+- abstract state "noise": the observation noise, a callable on canonical states whose
+  generator advances with each observation;
+- discrete state "tau" (nu,) N m: the torque applied during the present step, what the
+  output port "tau" reads;
+- numeric parameter "torque_factor" (nu,) [-].
+
+A periodic unrestricted update at the simulation step h (offset 0) asks the controller
+for u at t = k h with the noisy observation of the plant's state x_k and stores tau_k.
+Drake handles unrestricted updates before discrete ones at the same time, so the plant's
+discrete step from k h reads tau_k, the torque of its own step's state: the controller
+is asked once per step and the output is constant between steps. After
+``Simulator.AdvanceTo(k h)`` the discrete state holds tau_(k-1), the torque that step
+k - 1 applied (the update at k h is still pending).
 """
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 
 class ControllerSystem(LeafSystem):
-    """Input "state" (the plant's, canonical for this scene); output "tau" (7,) N m."""
+    """Input "state" (the plant's, canonical for this scene); output "tau" (nu,) N m, nu
+    the plant's actuation input size (module notes for the state)."""
 
     def __init__(self, plant, time_step_s: float):
         super().__init__()
         self._plant = plant
-        self._ctx = plant.CreateDefaultContext()
+        # Working memory for C_hat: every use sets its whole state first (not state).
+        self._scratch = plant.CreateDefaultContext()
         self._h = float(time_step_s)
+        nu = plant.get_actuation_input_port().size()
         self._state = self.DeclareVectorInputPort("state", plant.num_multibody_states())
-        self.DeclareVectorOutputPort("tau", 7, self._calc_tau)
-        self.controller = None
-        self.noise = None
-        self.torque_factor = np.ones(7)
-        self._held = (None, None)
+        self._controller = self.DeclareAbstractState(AbstractValue.Make(None))
+        self._noise = self.DeclareAbstractState(AbstractValue.Make(None))
+        self._tau = self.DeclareDiscreteState(nu)
+        self._factor = self.DeclareNumericParameter(BasicVector(np.ones(nu)))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_sec=self._h, offset_sec=0.0,
+                                                    update=self._update)
+        self.DeclareStateOutputPort("tau", self._tau)
 
-    def start(self, *, controller, noise, torque_factor) -> None:
-        """Before an execution: the controller (reset already), the observation noise
-        (a callable on canonical states) and the per-joint torque factor (7,)."""
-        self.controller, self.noise = controller, noise
-        self.torque_factor = np.asarray(torque_factor, dtype=float)
-        self._held = (None, None)
+    def start(self, context, *, controller, noise, torque_factor) -> None:
+        """Sets up an execution in `context` (this system's): copies of the controller
+        (reset already) and of the observation noise (a callable on canonical states),
+        the per-joint torque factor (nu,) [-] and tau = 0 until the first update. The
+        objects given are not changed by what the Context goes through."""
+        context.get_mutable_abstract_state(self._controller).set_value(
+            copy.deepcopy(controller))
+        context.get_mutable_abstract_state(self._noise).set_value(copy.deepcopy(noise))
+        context.get_mutable_numeric_parameter(self._factor).SetFromVector(
+            np.asarray(torque_factor, dtype=float))
+        context.get_mutable_discrete_state(self._tau).SetZero()
 
-    def _calc_tau(self, context, output):
+    def controller(self, context):
+        """The controller in `context` (this system's), in the state the updates so far
+        left it in."""
+        return context.get_abstract_state(self._controller).get_value()
+
+    def _update(self, context, state) -> None:
+        """tau_k (module notes) into `state`, which holds copies of context's state."""
         k = int(round(context.get_time() / self._h))
-        if self._held[0] != k:
-            x = self._state.Eval(context)
-            u = self.controller.control(t=k * self._h, x_observed=self.noise(x))
-            plant, ctx = self._plant, self._ctx
-            plant.SetPositionsAndVelocities(ctx, x)
-            bias = plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
-            self._held = (k, self.torque_factor * (np.asarray(u, dtype=float) + bias[:7]))
-        output.SetFromVector(self._held[1])
+        x = self._state.Eval(context)
+        controller = state.get_mutable_abstract_state(self._controller).get_value()
+        if controller is None:
+            raise RuntimeError("ControllerSystem: start() sets up a Context before it runs")
+        noise = state.get_mutable_abstract_state(self._noise).get_value()
+        u = controller.control(t=k * self._h, x_observed=noise(x))
+        plant, ctx = self._plant, self._scratch
+        plant.SetPositionsAndVelocities(ctx, x)
+        bias = plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
+        factor = context.get_numeric_parameter(self._factor).CopyToVector()
+        nu = factor.shape[0]  # the actuated joints, the plant's first velocities
+        state.get_mutable_discrete_state(self._tau).SetFromVector(
+            factor * (np.asarray(u, dtype=float) + bias[:nu]))

@@ -25,13 +25,14 @@ torque error of the world goes uncorrected.
 The cost is the paper's task cost at the end of the horizon (``cost.TaskCost.terminal``,
 as in ``stages/objective.py``): w1 ||p_err / s||^2 + w2 ||theta_err||^2 with the task's
 weights, p_err the cube centre to the goal, s = Task.position_scale_m() and theta_err
-its orientation error (``Task.orientation_error_rpy``). The torque of a step is held
+its orientation residual (``Task.orientation_residual_rpy``). The torque of a step is held
 between replans. With samples = 0 the controller only repeats the plan and its execution
 is the open-loop execution, bit for bit.
 """
 
 from __future__ import annotations
 
+import copy
 import time
 
 import numpy as np
@@ -84,6 +85,17 @@ class PredictiveSampling(Controller):
         self.noise_fraction, self.knot_steps = float(noise_fraction), knot_steps
         self.spc = settings.steps_per_control(task.control_period_s)
         self.task_cost = TaskCost(task)
+
+    def __deepcopy__(self, memo):
+        """A copy in the same state (what a cloned Drake Context holds) that shares the
+        planner engine and the rollouts' working data, which every rollout starts from a
+        reset (and a Drake engine cannot be copied): the rest is deep-copied."""
+        memo[id(self.planner)], memo[id(self._data)] = self.planner, self._data
+        other = object.__new__(type(self))
+        memo[id(self)] = other
+        for key, value in vars(self).items():
+            setattr(other, key, copy.deepcopy(value, memo))
+        return other
 
     def reset(self, *, task, settings, plan_u: np.ndarray) -> None:
         plan_u = np.asarray(plan_u, dtype=float)

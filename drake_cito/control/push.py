@@ -2,32 +2,32 @@
 
 A strike (the physical method's plans: one 10 ms contact step, then a 0.25 m
 slide) leaves the outcome to one impact and to friction over the whole slide.
-Here the plate is driven along a smooth path that meets the cube's rear face at
-CONTACT_SPEED_M_S, pushes the face ahead of it and, for a goal within the arm's
-reach, stops with the face at the goal, decelerating more gently than friction
-decelerates the cube (mu g = 4.9 m/s^2 at mu = 0.5), so that the cube stays
-against the plate and stops where the plate stops: where it ends depends on the
-arm's motion, which feedback controls, and hardly on friction, the cube's mass
-or where exactly it started. A goal beyond reach is approached by carrying the
-cube at a constant acceleration to RELEASE_REACH_M (1.06 m from the arm's base),
-reaching there the speed that slides it to the goal, and then moving the plate
-out of the cube's way sideways instead of braking along the push, which the arm
-cannot do that far out (``push_path.py``). Measured, the arm saturates before the
-release (from about 1.02 m on) and the cube leaves the plate on its own, 0.06 to
-0.08 s before the exit starts; for the paper's 0.25 m push this succeeds in 0-2
-of 32 perturbed worlds (docs/robustness.md, "Pushes that keep contact").
+Here the plate meets the cube's face at CONTACT_SPEED_M_S and pushes it. Which
+push, ``reach.py`` decides from the model (inverse kinematics and the torque
+limits). For a goal within reach, in any direction and with any goal yaw, the
+plate carries the cube flat on the pushed face through its centre to where the
+goal pose puts the face, and stops there, decelerating more gently than friction
+decelerates the cube (``carry.py``). A goal beyond reach is approached by carrying
+the cube at a constant acceleration to RELEASE_REACH_M (1.06 m from the arm's
+base), reaching there the speed that slides it to the goal, and then moving the
+plate out of the cube's way sideways instead of braking along the push, which the
+arm cannot do that far out (``push_path.py``). Measured, the arm saturates before
+the release (from about 1.02 m on) and the cube leaves the plate on its own; for
+the paper's 0.25 m push this succeeds in 0-2 of 32 perturbed worlds
+(docs/robustness.md, "Pushes that keep contact").
 
 The law is operational-space control of the end-effector candidate (position,
-and the plate's normal along the push direction) on a model of the arm, plus a
-null-space posture and damping term:
+and the plate's normal: along the face's normal for a carry, along the push for a
+launch) on a model of the arm, plus a null-space posture and damping term:
 
     u = J^T Lambda (a_ref + Kp e + Kd e_dot - Jdot qdot) + N^T (Kq (q0 - q) - Dq qdot)
 
 clipped to the torque limits; the world adds C_hat(q, v) itself. The arm's
 state is used at every simulation step; the cube's observed pose at 20 Hz: the
-path is laid out from its first sample, later ones move the line of the push
-with the cube, turn the cube back by pushing off-centre (YAW_GAIN_M_RAD) and
-re-aim the carry (until the release: then the line is frozen and the exit added).
+path is laid out from its first sample; for a carry later ones move its end target
+(``carry.py``), for a launch they move the line of the push with the cube, turn the
+cube back by pushing off-centre (YAW_GAIN_M_RAD) and re-aim the carry (until the
+release: then the line is frozen and the exit added).
 The model is MuJoCo's scene of the nominal task
 (``engines/mujoco_scene.py``), so the controller is the same object in both
 world engines.
@@ -119,6 +119,36 @@ class PushController(Controller):
         self._jpd, self._jrd = np.zeros((3, nv)), np.zeros((3, nv))
         self._M = np.zeros((nv, nv))
 
+    def __deepcopy__(self, memo):
+        """A copy in the same state that shares the model, its scratch data (every
+        control() sets the state before reading it) and the regime (a Drake Context's
+        clone copies the controller at every step: ``drake_system.py``)."""
+        import copy
+
+        for name in ("model", "data", "_regime", "_jp", "_jr", "_jpd", "_jrd", "_M"):
+            value = getattr(self, name, None)
+            if value is not None:
+                memo[id(value)] = value
+        other = copy.copy(self)
+        for k, v in vars(self).items():
+            setattr(other, k, copy.deepcopy(v, memo))
+        return other
+
+    def clone(self) -> "PushController":
+        """A copy in the same state that shares the (read-only) model and has its own
+        scratch data: what a planner rolls out from the present on."""
+        import copy
+
+        other = copy.copy(self)
+        other.data = mujoco.MjData(self.model)
+        for name in ("carry", "path", "cube", "lateral", "c_O", "rest", "_line", "last_ref"):
+            setattr(other, name, copy.deepcopy(getattr(self, name)))
+        nv = self.model.nv
+        other._jp, other._jr = np.zeros((3, nv)), np.zeros((3, nv))
+        other._jpd, other._jrd = np.zeros((3, nv)), np.zeros((3, nv))
+        other._M = np.zeros((nv, nv))
+        return other
+
     def _plate_radius(self) -> float:
         """How far the plate's collision geometry reaches from its centre's normal [m]."""
         m = self.model
@@ -149,7 +179,7 @@ class PushController(Controller):
         d_W = np.asarray(self._regime[1].direction_W, dtype=float)
         c_O = contact_point(direction_O=rotate_z(-self.yaw, d_W), normal_O=n_O,
                             half_edge_m=self.half_edge,
-                            height_m=CONTACT_HEIGHT_M - self.half_edge,
+                            height_m=self._regime[1].plate_height_m - self.half_edge,
                             lateral_limit_m=self.half_edge - self._plate_radius())
         self.c_O = c_O.copy()
         self.carry = CarryReference(p_E0=p_E, p_O=self.cube, yaw_O=self.yaw,

@@ -33,6 +33,11 @@ from drake_cito.perturbation import yaw_quat
 #: less, with the plate (radius 0.035 m) clear of the table. The sustained push
 #: (``push.py``, which asks ``reach`` for its regime) holds the plate at the same height.
 CONTACT_HEIGHT_M = 0.04
+#: The arm's collision geometry should clear the table top by CLEARANCE_M [m] at the goal
+#: pose; where the wrist would touch it at CONTACT_HEIGHT_M, the plate is raised until it
+#: does not (``Reach.plate_height_m``), as far as the plate stays on the face (a wrist
+#: that still touches the table there does not make the goal a throw: the arm slides on it).
+CLEARANCE_M = 2e-3
 #: The inverse kinematics starts from q0 and from IK_STARTS - 1 random joint
 #: configurations, uniform within the joint limits, drawn with seed IK_SEED.
 IK_STARTS = 16
@@ -89,6 +94,9 @@ class Reach:
     # The largest |tau_j| / limit_j of the static torques holding the plate at q_W against
     # the cube's sliding friction (dimensionless).
     torque_ratio: float
+    # The height of the plate's centre above the cube's bottom at q_W [m]: CONTACT_HEIGHT_M,
+    # or higher where the arm would otherwise touch the table (CLEARANCE_M).
+    plate_height_m: float
     # Why the goal is a throw, one line; "" within reach.
     reason: str
 
@@ -234,8 +242,17 @@ def reach_in_model(*, model, task, mu: float, goal_W, yaw_W: float,
     # the task's position and orientation tolerances.
     tol_p = RESIDUAL_FRACTION * task.success_tolerance_m
     tol_n = RESIDUAL_FRACTION * task.orientation_tolerance_rad
-    reached, q, e_p, e_n, ratios = _search(m, task=task, target=target, normal=normal,
-                                           force=force, tol=(tol_p, tol_n), starts=starts)
+    top = _face_top_m(task)
+    for _ in range(CLEARANCE_STEPS):
+        reached, q, e_p, e_n, ratios = _search(m, task=task, target=target, normal=normal,
+                                               force=force, tol=(tol_p, tol_n),
+                                               starts=starts)
+        lift = CLEARANCE_M - _table_clearance_m(m, q)
+        if not reached or lift <= 0.0 or target[2] >= top:
+            break
+        target = target.copy()
+        target[2] = min(target[2] + lift, top)
+    height = float(target[2] - (goal_W[2] - _half_size_m()[2]))
     j = int(np.argmax(ratios))
     if not reached:
         along = float(direction @ (target - _base_W(m)))
@@ -255,7 +272,35 @@ def reach_in_model(*, model, task, mu: float, goal_W, yaw_W: float,
     return Reach(within_reach=not reason, regime=THROW if reason else WITHIN_REACH,
                  direction_W=direction, face=face, plate_target_W=target, q_W=q,
                  position_residual_m=e_p, normal_residual_rad=e_n,
-                 torque_ratio=float(ratios[j]), reason=reason)
+                 torque_ratio=float(ratios[j]), plate_height_m=height, reason=reason)
+
+
+#: Rounds of raising the plate for the arm to clear the table.
+CLEARANCE_STEPS = 4
+
+
+def _face_top_m(task) -> float:
+    """The highest the plate's centre may be raised to [m]: as far below the cube's top as
+    CONTACT_HEIGHT_M is above its bottom, so that the plate stays as much on the face."""
+    half = _half_size_m()[2]
+    return float(task.object_position_W[2] + half - CONTACT_HEIGHT_M)
+
+
+def _table_clearance_m(m: mujoco.MjModel, q: np.ndarray) -> float:
+    """The height of the arm's lowest collision sphere above the table top at arm joints q
+    (n,) [rad] [m]: spheres on the bodies of the arm's tree (the one its first motor's
+    joint is on), against the top face of the table's box."""
+    d = mujoco.MjData(m)
+    qadr = arm_joints(m)[0]
+    d.qpos[qadr] = q
+    mujoco.mj_kinematics(m, d)
+    arm_root = m.body_rootid[m.jnt_bodyid[m.actuator_trnid[0, 0]]]
+    table = next(g for g in range(m.ngeom) if m.geom(g).name.endswith("table_box"))
+    top = float(d.geom_xpos[table][2] + m.geom_size[table][2])
+    low = [d.geom_xpos[g][2] - m.geom_size[g][0] for g in range(m.ngeom)
+           if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE
+           and m.body_rootid[m.geom_bodyid[g]] == arm_root]
+    return float(min(low) - top)
 
 
 def _targets(task, goal: np.ndarray, yaw: float):

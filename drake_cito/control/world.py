@@ -22,6 +22,8 @@ turns that into the numbers the robustness test reports.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from drake_cito.engines.base import ARM_STATE, NQ_ROBOT, Engine, object_pose_series
@@ -136,7 +138,8 @@ class MujocoWorld(_World):
 
 
 class DrakeWorld(_World):
-    """The perturbed scene in a Drake Simulator, the controller a LeafSystem."""
+    """The perturbed scene in a Drake Simulator, the controller a LeafSystem whose
+    controller, noise and torque are the Context's (``drake_system.py``)."""
 
     name = "drake"
 
@@ -186,31 +189,42 @@ class DrakeWorld(_World):
         ctx.SetTime(0.0)
         return pc
 
-    def _simulate(self, controller, noise, x0, K, *, records: bool = True) -> dict:
-        """records False: the contacts are not looked up (the states are the same)."""
-        from drake_cito.engines.drake_scene import torque_clipped
-
+    def _start(self, controller, noise, x0: np.ndarray):
+        """The simulator's Context set up to execute `controller` (reset already) with
+        `noise` from x0 (27,) at t = 0 (``_reset``, ``ControllerSystem.start``) and the
+        simulator initialized; returns (the plant's Context, the controller system's)."""
         pc = self._reset(x0)
-        self.system.start(controller=controller, noise=noise,
+        sc = self.system.GetMyMutableContextFromRoot(self.sim.get_mutable_context())
+        self.system.start(sc, controller=controller, noise=noise,
                           torque_factor=self.sample.torque_factor)
         self.sim.Initialize()
+        return pc, sc
+
+    def _simulate(self, controller, noise, x0, K, *, records: bool = True) -> dict:
+        """records False: the contacts are not looked up (the states are the same).
+        The Context runs copies of controller and noise; `controller` takes the end state
+        of the Context's at the end (as after an execution in MuJoCo: its stats)."""
+        from drake_cito.engines.drake_scene import torque_clipped
+
+        pc, sc = self._start(controller, noise, x0)
         xs = np.full((K + 1, 27), np.nan)
         xs[0] = x0
         touching = np.zeros(K, dtype=bool)
         clipped_steps = 0
         port = self.plant.get_contact_results_output_port()
         tau = self.system.GetOutputPort("tau")
-        tau_context = self.system.GetMyContextFromRoot(self.sim.get_context())
         for k in range(1, K + 1):
             if records:
                 touching[k - 1] = self._touch.touching(port.Eval(pc))
-            # The torque step k - 1 applies (held for the step), before the plant clamps it.
-            clipped_steps += torque_clipped(tau.Eval(tau_context), self._limits)
             self.sim.AdvanceTo(k * self.h)
+            # The torque step k - 1 applied (held until the update at k h), before the
+            # plant clamps it.
+            clipped_steps += torque_clipped(tau.Eval(sc), self._limits)
             xs[k] = self.plant.GetPositionsAndVelocities(pc)
             if not np.all(np.isfinite(xs[k])):
                 xs[k:] = np.nan
                 break
+        vars(controller).update(vars(copy.deepcopy(self.system.controller(sc))))
         return _trajectory(xs, touching, self.h, clipped_steps)
 
     def _run(self, controller, noise, x0, K) -> dict:

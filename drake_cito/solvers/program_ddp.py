@@ -9,7 +9,7 @@ the observations):
     c_l = (t_c / N) (w3 ||v_WE(x_{l+1})||^2 + w4 Gamma(phi(x_{l+1}), p_l)^2)
     c_f = w1 ||(p_WO(x_N) - p_goal) / s||^2 + w2 ||e(rpy_WO(x_N))||^2
 
-with e the cube's orientation error (``Task.orientation_error_rpy``, d e / d rpy_WO = I).
+with e the cube's orientation residual (``Task.orientation_residual_rpy``, d e / d rpy_WO = I).
 A forward pass is a plain rollout; the derivative pass is
 ``rollout.linearize_control_steps`` (the pool's workers on it).
 """

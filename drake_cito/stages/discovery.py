@@ -54,6 +54,6 @@ class Discovery(Stage):
             cost_before=float(self.problem.stats.history[0][2]), cost_after=sol.cost,
             position_error_m={engine_name: float(np.linalg.norm(
                 r.p_WO - self.problem.p_goal))},
-            orientation_error_rad={engine_name: ctx.task.orientation_error_rad(r.rpy_WO)},
+            orientation_error_rad={engine_name: ctx.task.orientation_residual_rad(r.rpy_WO)},
             note=f"with the virtual force (the optimizer's rollout), {settings.solver.solver}")
         return Plan(u=u.copy(), p=None if p is None else p.copy(), virtual_force=True), record

@@ -99,7 +99,7 @@ class ExecutionObjective:
         return {"cost": float(task_cost + reach), "task_cost": float(task_cost),
                 "reach": reach,
                 "position_error_m": pos,
-                "orientation_error_rad": self.task.orientation_error_rad(rpy)}
+                "orientation_error_rad": self.task.orientation_residual_rad(rpy)}
 
     #: ``__call__`` takes `bound` (``search.elitist_search`` passes its best cost).
     supports_bound = True
@@ -141,7 +141,7 @@ class ExecutionObjective:
                 p, rpy = self.scenes[i].poses(U[run])
                 self.rollouts += p.shape[0] * p.shape[1]
                 scene_pos[i, run] = np.linalg.norm(p - self.task_cost.goal, axis=2)
-                scene_ori[i, run] = self.task.orientation_error_rad(rpy)
+                scene_ori[i, run] = self.task.orientation_residual_rad(rpy)
                 costs[i, run] = (costs[i, run]
                                  + self._scene_costs(p, rpy, i).sum(axis=1)) / (1 + n)
             worst = np.max(costs, axis=0)
