@@ -171,6 +171,15 @@ class Task:
         rpy[..., 2] = np.where(turns == 0, d, d - turns * period)
         return rpy
 
+    def nearest_goal_yaw_rad(self) -> float:
+        """The goal yaw the object is nearest turned to [rad]: goal_yaw_rad less whole
+        yaw_symmetry_rad() turns, within [-P/2, P/2] (what a controller aims at: every one of
+        them meets the goal). goal_yaw_rad itself when it is within."""
+        period = self.yaw_symmetry_rad()
+        g = float(self.goal_yaw_rad)
+        turns = round(g / period)
+        return g if turns == 0 else g - turns * period
+
     def orientation_residual_rpy(self, rpy_WO) -> np.ndarray:
         """What the optimizers and the physical method's stages minimize and judge (the
         task cost's orientation term): rpy_WO (..., 3) [rad] less the goal's (0, 0,

@@ -51,7 +51,9 @@ def task_cost():
     """The paper's task cost at the end of an execution, computed here from the task and
     ``summarize``'s record s of that execution: task_cost(task, s) = w1 (e / d0)^2 +
     w2 theta^2, e the cube centre's distance to the goal [m], d0 the start's [m] and theta
-    the norm of its roll-pitch-yaw [rad] (dimensionless)."""
+    ``summarize``'s final orientation error (the norm of the roll-pitch-yaw for the tasks
+    that use it, without a goal yaw and turned by less than an eighth of a turn) [rad]
+    (dimensionless)."""
     return _task_cost
 
 

@@ -180,3 +180,38 @@ def test_the_torque_is_the_state_the_step_start_stored(world, b7_plan):
             step = world.plant.EvalUniquePeriodicDiscreteUpdate(plant_before).value().copy()
             assert np.array_equal(step, x_k) and not np.array_equal(stale, x_k)
         x_prev = world.plant.GetPositionsAndVelocities(pc)
+
+
+@pytest.fixture(scope="module")
+def sideways_world(settings, first_samples):
+    """The Drake world of the first sample of seed 0 for a goal within reach, off the
+    face's normal (the carry's task)."""
+    from drake_cito.task import Task
+
+    task = Task(beta=7.0, contact_model="vscm", goal_offset_m=[0.10, 0.025])
+    return make_world("drake", task=task, settings=settings, sample=first_samples[0])
+
+
+@pytest.mark.parametrize("name, n", [("push", 7), ("predictive", 7), ("push", 31)])
+def test_a_cloned_context_carries_on_as_the_original(sideways_world, name, n):
+    """The carry (its reference, the cube's resting mean, the plate's place on the face)
+    and the predictive carry (its offset and Jacobian too) cloned with the Context before
+    contact (7 steps) and during the carry (31): the same plant states to the horizon, the
+    controllers apart and in the same state."""
+    world = sideways_world
+    plan = np.zeros((world.task.num_control_steps, 7))
+    controller = _controller(name, world, plan)
+    pc, sc = world._start(controller, ObservationNoise(world.sample), world.x0)
+    world.sim.AdvanceTo(n * world.h)
+    clone = world.sim.get_context().Clone()
+    sc_clone = world.system.GetMyContextFromRoot(clone)
+    a, b = world.system.controller(sc), world.system.controller(sc_clone)
+    assert a is not b and _same_state(a, b)
+    world.sim.AdvanceTo(world.K * world.h)
+    Simulator(world.diagram, clone).AdvanceTo(world.K * world.h)
+    x = world.plant.GetPositionsAndVelocities(pc)
+    assert np.array_equal(x, world.plant.GetPositionsAndVelocities(
+        world.plant.GetMyContextFromRoot(clone)))
+    assert np.linalg.norm(x[11:13] - world.x0[11:13]) > 0.05   # the cube was carried
+    a, b = world.system.controller(sc), world.system.controller(sc_clone)
+    assert a is not b and _same_state(a, b)

@@ -17,7 +17,7 @@ how a goal yaw is reached.
 
 Feedback (at every observation of the cube, ``PushController``): before contact the
 contact point follows the cube's averaged rest pose; after it, c_O is re-measured from
-the plate's exact position and the cube's observed pose (filtered), so that a cube that
+the plate's exact position and the cube's observed pose, so that a cube that
 slid along the face or lags in yaw moves the plate's end target with it. Each
 observation re-plans the rest of the current segment, a quintic in each coordinate
 from the reference's present position, velocity and acceleration, so the reference
@@ -150,7 +150,7 @@ class CarryReference:
     def observe(self, *, t: float, p_O: np.ndarray, yaw_O: float, c_O: np.ndarray) -> None:
         """Re-plans the present segment from an observation at t: before contact, the
         cube's (averaged) pose p_O (3,) [m] and yaw [rad] move the contact point; from it
-        on, the plate's measured place on the face c_O (3,) [m] (cube frame, filtered)
+        on, the plate's measured place on the face c_O (3,) [m] (cube frame)
         moves the end target."""
         p, v, a = self.segment.at(t)
         if self.phase == "approach" and t < self.t_c - 1e-9:

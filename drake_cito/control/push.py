@@ -95,7 +95,7 @@ class PushController(Controller):
         self.site = self.model.site(EE_SITE).id
         self.q0 = task.q0()
         self.goal = np.asarray(task.goal_position_W(), dtype=float)
-        self.goal_yaw = float(getattr(task, "goal_yaw_rad", 0.0))
+        self.goal_yaw = task.nearest_goal_yaw_rad()
         self.half_edge = float(np.linalg.norm(task.object_candidate.p_FC))
         self.h = settings.time_step_s
         self.mu = settings.pair_friction("object", "table")
@@ -110,7 +110,7 @@ class PushController(Controller):
         self.cube = None        # the last sampled cube position (3,) [m]
         self.lateral = None     # the filtered cube position the plate follows (3,) [m]
         self.yaw = 0.0          # the last sampled cube yaw [rad]
-        self.c_O = None         # the plate's filtered place in the cube's frame (3,) [m]
+        self.c_O = None         # the plate's measured place in the cube's frame (3,) [m]
         self.rest = None        # (sum of x, y, yaw, count) while the cube rests
         self.last_ref = None    # the candidate's last reference position (3,) [m]
         self._next_sample = 0.0
@@ -173,18 +173,27 @@ class PushController(Controller):
                              goal=self.goal, half_edge_m=self.half_edge, mu=self.mu)
         self.lateral = self.cube.copy()
 
-    def _start_carry(self, p_E: np.ndarray) -> None:
+    def _face_normal_O(self) -> np.ndarray:
+        """The pushed face's inward normal in the cube's frame (3,): the face reach checked."""
         face = self._regime[1].face
-        n_O = -np.asarray(face.center_O, dtype=float) / np.linalg.norm(face.center_O)
+        return -np.asarray(face.center_O, dtype=float) / np.linalg.norm(face.center_O)
+
+    def _contact_point(self) -> np.ndarray:
+        """The carry's contact point in the cube's frame (3,) [m] (``carry.contact_point``)
+        for the push reach checked, from the task's start to the goal. (From the observed
+        cube instead, and re-aimed while it rests, it did worse on held-out goals:
+        docs/alternatives.md.)"""
         d_W = np.asarray(self._regime[1].direction_W, dtype=float)
-        c_O = contact_point(direction_O=rotate_z(-self.yaw, d_W), normal_O=n_O,
-                            half_edge_m=self.half_edge,
-                            height_m=self._regime[1].plate_height_m - self.half_edge,
-                            lateral_limit_m=self.half_edge - self._plate_radius())
-        self.c_O = c_O.copy()
+        return contact_point(direction_O=rotate_z(-self.yaw, d_W), normal_O=self._face_normal_O(),
+                             half_edge_m=self.half_edge,
+                             height_m=self._regime[1].plate_height_m - self.half_edge,
+                             lateral_limit_m=self.half_edge - self._plate_radius())
+
+    def _start_carry(self, p_E: np.ndarray) -> None:
+        self.c_O = self._contact_point()
         self.carry = CarryReference(p_E0=p_E, p_O=self.cube, yaw_O=self.yaw,
-                                    face_normal_O=n_O, contact_O=c_O, goal_W=self.goal,
-                                    goal_yaw=self.goal_yaw, mu=self.mu)
+                                    face_normal_O=self._face_normal_O(), contact_O=self.c_O,
+                                    goal_W=self.goal, goal_yaw=self.goal_yaw, mu=self.mu)
 
     def _observe(self, t: float, x: np.ndarray, p_E: np.ndarray) -> None:
         """The cube's pose at 20 Hz: the first lays out the path, later ones re-aim it."""

@@ -201,7 +201,7 @@ def holding_torques(m, d, *, q, qadr, dadr, site: int, force_W) -> np.ndarray:
 
 def _goal(task, goal_W, yaw_W) -> tuple[np.ndarray, float]:
     goal = task.goal_position_W() if goal_W is None else np.asarray(goal_W, dtype=float)
-    yaw = float(getattr(task, "goal_yaw_rad", 0.0) if yaw_W is None else yaw_W)
+    yaw = float(task.nearest_goal_yaw_rad() if yaw_W is None else yaw_W)
     if goal.shape != (3,) or not np.all(np.isfinite(goal)) or not np.isfinite(yaw):
         raise ValueError(f"goal_W must be 3 finite numbers [m] and yaw_W finite [rad], "
                          f"got {goal_W!r}, {yaw_W!r}")
@@ -243,12 +243,12 @@ def reach_in_model(*, model, task, mu: float, goal_W, yaw_W: float,
     tol_p = RESIDUAL_FRACTION * task.success_tolerance_m
     tol_n = RESIDUAL_FRACTION * task.orientation_tolerance_rad
     top = _face_top_m(task)
-    for _ in range(CLEARANCE_STEPS):
+    for k in range(CLEARANCE_STEPS):
         reached, q, e_p, e_n, ratios = _search(m, task=task, target=target, normal=normal,
                                                force=force, tol=(tol_p, tol_n),
                                                starts=starts)
         lift = CLEARANCE_M - _table_clearance_m(m, q)
-        if not reached or lift <= 0.0 or target[2] >= top:
+        if not reached or lift <= 0.0 or target[2] >= top or k == CLEARANCE_STEPS - 1:
             break
         target = target.copy()
         target[2] = min(target[2] + lift, top)
