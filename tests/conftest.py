@@ -76,3 +76,16 @@ def script_module():
         spec.loader.exec_module(mod)
         return mod
     return load
+
+
+@pytest.fixture
+def sigint_raises():
+    """SIGINT raises KeyboardInterrupt in the test, as at an interactive prompt: a process
+    started in the background by a shell without job control inherits SIGINT ignored,
+    and Python then installs no handler, so a signal the test raises would do nothing."""
+    import signal
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+

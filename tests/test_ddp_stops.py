@@ -178,7 +178,7 @@ def _solve_cli(tmp_path, capsys):
 
 
 def test_ctrl_c_in_the_first_rollout_exits_130_without_a_result(tmp_path, capsys,
-                                                                 monkeypatch):
+                                                                 monkeypatch, sigint_raises):
     """Before the first rollout has ended there is no plan: one line, exit 130, and no
     result.json or solver.log."""
     from drake_cito.solvers.program_ddp import ProgramDdp
@@ -197,7 +197,7 @@ def test_ctrl_c_in_the_first_rollout_exits_130_without_a_result(tmp_path, capsys
 
 
 def test_ctrl_c_in_the_final_rollout_keeps_the_plan_and_exits_130(tmp_path, capsys,
-                                                                  monkeypatch):
+                                                                  monkeypatch, sigint_raises):
     """A Ctrl-C while DDP's last plan is rolled out for its report: the plan of the
     iterations is kept and written (result.json interrupted, the solver's status
     "interrupted", its cost that of the iterations' last accepted plan, far below the

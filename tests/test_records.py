@@ -376,7 +376,7 @@ def test_an_interrupted_assessment_keeps_the_polished_plan(monkeypatch):
     assert out.plan_record.label == "polish[0]"
 
 
-def test_ctrl_c_while_the_result_is_made_still_writes_it(tmp_path, monkeypatch):
+def test_ctrl_c_while_the_result_is_made_still_writes_it(tmp_path, monkeypatch, sigint_raises):
     """SIGINT during the final execution: the result is written whole, interrupted, and
     the interrupt surfaces afterwards (exit 130)."""
     from drake_cito import run as run_module
