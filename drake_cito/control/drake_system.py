@@ -42,7 +42,7 @@ class ControllerSystem(LeafSystem):
         super().__init__()
         self._plant = plant
         # Working memory for C_hat: every use sets its whole state first (not state).
-        self._scratch = plant.CreateDefaultContext()
+        self._work = plant.CreateDefaultContext()
         self._h = float(time_step_s)
         nu = plant.get_actuation_input_port().size()
         self._state = self.DeclareVectorInputPort("state", plant.num_multibody_states())
@@ -80,7 +80,7 @@ class ControllerSystem(LeafSystem):
             raise RuntimeError("ControllerSystem: start() sets up a Context before it runs")
         noise = state.get_mutable_abstract_state(self._noise).get_value()
         u = controller.control(t=k * self._h, x_observed=noise(x))
-        plant, ctx = self._plant, self._scratch
+        plant, ctx = self._plant, self._work
         plant.SetPositionsAndVelocities(ctx, x)
         bias = plant.CalcBiasTerm(ctx) - plant.CalcGravityGeneralizedForces(ctx)
         factor = context.get_numeric_parameter(self._factor).CopyToVector()

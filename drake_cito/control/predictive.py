@@ -51,7 +51,7 @@ class PredictiveCarry(Controller):
         self.inner = PushController()
 
     def __deepcopy__(self, memo):
-        """A copy in the same state sharing the planner (its scratch data is reset by
+        """A copy in the same state sharing the planner (its working data is reset by
         every rollout) and the push's model (``PushController.__deepcopy__``)."""
         import copy
 

@@ -120,7 +120,7 @@ class PushController(Controller):
         self._M = np.zeros((nv, nv))
 
     def __deepcopy__(self, memo):
-        """A copy in the same state that shares the model, its scratch data (every
+        """A copy in the same state that shares the model, its working data (every
         control() sets the state before reading it) and the regime (a Drake Context's
         clone copies the controller at every step: ``drake_system.py``)."""
         import copy
@@ -136,7 +136,7 @@ class PushController(Controller):
 
     def clone(self) -> "PushController":
         """A copy in the same state that shares the (read-only) model and has its own
-        scratch data: what a planner rolls out from the present on."""
+        working data: what a planner rolls out from the present on."""
         import copy
 
         other = copy.copy(self)
