@@ -69,15 +69,20 @@ def test_the_papers_goal_is_a_throw_and_says_why():
     assert f"misses by {r.position_residual_m * 1e3:.1f} mm" in r.reason
 
 
-@pytest.mark.parametrize("offset, yaw", [((0.08, 0.0), 0.0), ((0.08, 0.0), 0.3)])
-def test_a_goal_8_cm_ahead_is_within_reach_with_the_plate_on_the_face(offset, yaw):
+@pytest.mark.parametrize("offset, yaw, ratio, height", [
+    ((0.08, 0.0), 0.0, 0.4842, 0.0600), ((0.08, 0.0), 0.3, 0.4934, 0.0573)])
+def test_a_goal_8_cm_ahead_is_within_reach_with_the_plate_on_the_face(offset, yaw, ratio,
+                                                                       height):
     """The IK's configuration puts the plate's centre on the goal face's centre (turned
     by the goal's yaw) with its normal along the face's inward normal, by forward
-    kinematics in MuJoCo and in Drake."""
+    kinematics in MuJoCo and in Drake. Regression values (commit c3bcb12): the torque
+    ratio (right_j1 holding the arm) and the plate's height above the cube's bottom
+    (raised from CONTACT_HEIGHT_M for the wrist; 0.06 m is the highest it may go)."""
     task = Task(goal_offset_m=list(offset))
     r = reach(task=task, settings=Settings(), yaw_W=yaw)
     assert r.within_reach and r.regime == "within reach" and r.reason == ""
-    assert 0 < r.torque_ratio <= 1
+    assert r.torque_ratio == pytest.approx(ratio, abs=1e-3)
+    assert r.plate_height_m == pytest.approx(height, abs=1e-3)
     assert CONTACT_HEIGHT_M <= r.plate_height_m <= 2 * HALF - CONTACT_HEIGHT_M + 1e-12
     target = _plate_target(task, yaw, r.plate_height_m)
     normal = np.array([math.cos(yaw), math.sin(yaw), 0.0])
