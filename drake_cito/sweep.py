@@ -98,7 +98,8 @@ def _row(task, engine: str, method: str, status: str, info: dict | None, error: 
     return row
 
 
-def _why(e: BaseException) -> str:
+def failure_line(e: BaseException) -> str:
+    """A failure in one line: the exception's type and its message's first line."""
     first = (str(e).strip().splitlines() or [""])[0]
     return f"{type(e).__name__}: {first}"
 
@@ -140,7 +141,7 @@ def solve_case(task, settings, engine: str, method: str, output: str) -> dict:
                    progress=False)
         return _row(task, engine, method, "solved", info)
     except Exception as e:  # noqa: BLE001  (a failed case is a row, not the sweep's end)
-        why = _why(e)
+        why = failure_line(e)
         if not isinstance(e, InputError):
             where = write_traceback(Path(output) / "error.log",
                                     f"sweep case {Path(output).name}", e)
@@ -196,11 +197,11 @@ def _run_cases(fn, cases, failed, scheduler, workers, done):
             try:
                 answers[i] = fut.result()
             except Exception as e:  # noqa: BLE001  (a killed worker, an unpicklable case)
-                answers[i] = failed(cases[i], _why(e))
+                answers[i] = failed(cases[i], failure_line(e))
             if done is not None:
                 done(n, answers[i])
     except Exception as e:  # noqa: BLE001  (the scheduler went away: the rest are rows too)
-        lost = _why(e)
+        lost = failure_line(e)
         for i, case in enumerate(cases):
             answers.setdefault(i, failed(case, f"no answer: {lost}"))
     finally:

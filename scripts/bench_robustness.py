@@ -43,14 +43,13 @@ from pathlib import Path
 import numpy as np
 
 from drake_cito.control import CONTROLLERS
-from drake_cito.control.reach import reach
 from drake_cito.errors import InputError, script_input, script_parser
 from drake_cito.perturbation import check_sampling
 from drake_cito.result import check_output_file, load_result, write_text
 from drake_cito.robustness import robustness
 from drake_cito.run import run
 from drake_cito.settings import ENGINES, Settings
-from drake_cito.sweep import run_cases
+from drake_cito.sweep import failure_line, run_cases
 from drake_cito.task import Task, validate_task
 
 PROG = "bench_robustness.py"
@@ -136,7 +135,7 @@ def run_case(goal, beta, seed, options: dict) -> dict:
         res = robustness(task=task, settings=settings, plan_u=plan_u,
                          controllers=controllers, engines=ENGINES,
                          samples=options["samples"], seed=int(seed), planning_times=True)
-        regime = reach(task=task, settings=settings).regime
+        regime = res["regime"]["regime"]
         times = []
         for e in ENGINES:
             per = res["summary"][e]
@@ -147,13 +146,8 @@ def run_case(goal, beta, seed, options: dict) -> dict:
                 row[e]["open-loop"] = per["open-loop"]
         row["planning_time_s"] = times
     except Exception as e:  # noqa: BLE001  (a failed case is a row, not the suite's end)
-        row["error"] = _why(e)
+        row["error"] = failure_line(e)
     return row
-
-
-def _why(e: BaseException) -> str:
-    first = (str(e).strip().splitlines() or [""])[0]
-    return f"{type(e).__name__}: {first}"
 
 
 def case_dir(goal, beta, seed) -> str:

@@ -89,3 +89,26 @@ def sigint_raises():
     yield
     signal.signal(signal.SIGINT, previous)
 
+
+@pytest.fixture
+def result_of_plan(tmp_path):
+    """Writes a result directory tmp_path/result holding plan u (20, 7) N m for the paper's
+    task at beta = 7 with the default settings (what ``robustness --result`` reads), and
+    returns its path: result_of_plan(u)."""
+    import json
+
+    from drake_cito.result import TASK_VERSION
+    from drake_cito.settings import Settings
+    from drake_cito.task import Task
+    from drake_cito.yaml_io import dump_yaml
+
+    def write(u) -> Path:
+        d = tmp_path / "result"
+        d.mkdir()
+        (d / "task.yaml").write_text(dump_yaml(Task(beta=7.0)))
+        (d / "settings.yaml").write_text(dump_yaml(Settings()))
+        np.savez(d / "trajectory.npz", u=u)
+        (d / "result.json").write_text(json.dumps({"task_version": TASK_VERSION}))
+        return d
+    return write
+

@@ -68,8 +68,19 @@ def test_a_cloned_context_runs_on_as_the_original(world, b7_plan, name):
     states to the last bit, the clone's controller another object in the same state
     before and after. With the controller or the noise outside the Context, the
     original's steps would advance what the clone then runs on."""
-    n = 7
     controller = _controller(name, world, b7_plan)
+    x_n, x, x_clone, (a, b) = _cloned_at(world, controller, 7)
+    assert np.array_equal(x, x_clone)
+    assert np.linalg.norm(x[11:13] - x_n[11:13]) > 0.1  # the cube was moved: a real test
+    assert a is not b and _same_state(a, b)
+    assert not _same_state(a, controller)  # it did advance (the one given did not)
+
+
+def _cloned_at(world, controller, n: int):
+    """An execution started with `controller`, n steps, a clone of the Context (its
+    controller another object in the same state: asserted), then the original and the
+    clone each on to the horizon in its own Simulator. Returns the plant state at the
+    clone, both end states and both controllers at the end."""
     pc, sc = world._start(controller, ObservationNoise(world.sample), world.x0)
     world.sim.AdvanceTo(n * world.h)
     x_n = world.plant.GetPositionsAndVelocities(pc)
@@ -80,13 +91,8 @@ def test_a_cloned_context_runs_on_as_the_original(world, b7_plan, name):
     world.sim.AdvanceTo(world.K * world.h)
     Simulator(world.diagram, clone).AdvanceTo(world.K * world.h)
     x = world.plant.GetPositionsAndVelocities(pc)
-    x_clone = world.plant.GetPositionsAndVelocities(
-        world.plant.GetMyContextFromRoot(clone))
-    assert np.array_equal(x, x_clone)
-    assert np.linalg.norm(x[11:13] - x_n[11:13]) > 0.1  # the cube was moved: a real test
-    a, b = world.system.controller(sc), world.system.controller(sc_clone)
-    assert a is not b and _same_state(a, b)
-    assert not _same_state(a, controller)  # it did advance (the one given did not)
+    x_clone = world.plant.GetPositionsAndVelocities(world.plant.GetMyContextFromRoot(clone))
+    return x_n, x, x_clone, (world.system.controller(sc), world.system.controller(sc_clone))
 
 
 def _partial(world, controller, noise, steps: int) -> np.ndarray:
@@ -200,18 +206,7 @@ def test_a_cloned_context_carries_on_as_the_original(sideways_world, name, n):
     controllers apart and in the same state."""
     world = sideways_world
     plan = np.zeros((world.task.num_control_steps, 7))
-    controller = _controller(name, world, plan)
-    pc, sc = world._start(controller, ObservationNoise(world.sample), world.x0)
-    world.sim.AdvanceTo(n * world.h)
-    clone = world.sim.get_context().Clone()
-    sc_clone = world.system.GetMyContextFromRoot(clone)
-    a, b = world.system.controller(sc), world.system.controller(sc_clone)
-    assert a is not b and _same_state(a, b)
-    world.sim.AdvanceTo(world.K * world.h)
-    Simulator(world.diagram, clone).AdvanceTo(world.K * world.h)
-    x = world.plant.GetPositionsAndVelocities(pc)
-    assert np.array_equal(x, world.plant.GetPositionsAndVelocities(
-        world.plant.GetMyContextFromRoot(clone)))
+    _, x, x_clone, (a, b) = _cloned_at(world, _controller(name, world, plan), n)
+    assert np.array_equal(x, x_clone)
     assert np.linalg.norm(x[11:13] - world.x0[11:13]) > 0.05   # the cube was carried
-    a, b = world.system.controller(sc), world.system.controller(sc_clone)
     assert a is not b and _same_state(a, b)

@@ -211,19 +211,12 @@ def test_the_report_names_the_regime(tmp_path):
     assert "<td>throw</td>" in page and r.reason.replace("'", "&#x27;") in page
 
 
-def test_robustness_records_and_prints_the_regime(tmp_path, capsys, b7_plan):
+def test_robustness_records_and_prints_the_regime(capsys, b7_plan, result_of_plan):
     """One sample in MuJoCo, open loop: robustness.json's regime is reach's record of the
     result's task, and the printed header and robustness.md name it."""
     from drake_cito.cli import main
-    from drake_cito.result import TASK_VERSION
-    from drake_cito.yaml_io import dump_yaml
 
-    d = tmp_path / "result"
-    d.mkdir()
-    (d / "task.yaml").write_text(dump_yaml(Task(beta=7.0)))
-    (d / "settings.yaml").write_text(dump_yaml(Settings()))
-    np.savez(d / "trajectory.npz", u=b7_plan)
-    (d / "result.json").write_text(json.dumps({"task_version": TASK_VERSION}))
+    d = result_of_plan(b7_plan)
     assert main(["robustness", "--result", str(d), "--samples", "1", "--engine", "mujoco",
                  "--quiet"]) == 0
     r = reach(task=Task(beta=7.0), settings=Settings())

@@ -1,7 +1,6 @@
 """Perturbed worlds, the controllers that execute a plan in them, and the robustness test."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,10 +18,8 @@ from drake_cito.perturbation import (
     load_perturbations,
     sample_perturbations,
 )
-from drake_cito.result import TASK_VERSION
 from drake_cito.settings import Settings
 from drake_cito.task import Task
-from drake_cito.yaml_io import dump_yaml
 
 
 def test_samples_are_seeded_independent_and_within_their_ranges():
@@ -109,18 +106,8 @@ def test_repeat_only_planner_is_open_loop_bit_for_bit(case, engine, b7_plan, fir
         assert len(b["stats"]["planning_time_s"]) == task.num_control_steps
 
 
-def _result_dir(tmp_path, u) -> Path:
-    d = tmp_path / "result"
-    d.mkdir()
-    (d / "task.yaml").write_text(dump_yaml(Task(beta=7.0)))
-    (d / "settings.yaml").write_text(dump_yaml(Settings()))
-    np.savez(d / "trajectory.npz", u=u)
-    (d / "result.json").write_text(json.dumps({"task_version": TASK_VERSION}))
-    return d
-
-
 def test_robustness_command_writes_json_and_figure(tmp_path, capsys, monkeypatch, b7_plan,
-                                                  first_samples):
+                                                  result_of_plan, first_samples):
     """Two samples of seed 0, open loop in MuJoCo, scales 1 and 0.5: the records are the
     first two samples' worlds executing the plan, the summary and the figure are what those
     records say (the figure read back from its matplotlib objects)."""
@@ -129,7 +116,7 @@ def test_robustness_command_writes_json_and_figure(tmp_path, capsys, monkeypatch
     figures = []
     close = plt.close
     monkeypatch.setattr(plt, "close", lambda fig=None: (figures.append(fig), close(fig)))
-    d = _result_dir(tmp_path, b7_plan)
+    d = result_of_plan(b7_plan)
     code = main(["robustness", "--result", str(d), "--samples", "2", "--engine", "mujoco",
                  "--scales", "1", "0.5", "--quiet", "--json"])
     out = capsys.readouterr().out.strip().splitlines()
@@ -211,9 +198,10 @@ def _exit_code(argv) -> int:
 
 
 @pytest.mark.parametrize("case_name", sorted(_BAD))
-def test_robustness_rejects_bad_input_with_one_line(tmp_path, capsys, case_name, b7_plan):
+def test_robustness_rejects_bad_input_with_one_line(tmp_path, capsys, case_name, b7_plan,
+                                                    result_of_plan):
     args, text, word = _BAD[case_name]
-    d = _result_dir(tmp_path, b7_plan)
+    d = result_of_plan(b7_plan)
     if text is not None:
         (tmp_path / "p.yaml").write_text(text)
         args = [str(tmp_path / "p.yaml") if a == "P" else a for a in args]
@@ -235,13 +223,14 @@ def test_bad_perturbations_and_controllers_in_python():
 
 
 @pytest.mark.parametrize("flag", [[], ["--no-robustness"]])
-def test_solve_runs_a_small_robustness_set_unless_told_not_to(tmp_path, monkeypatch, flag, b7_plan):
+def test_solve_runs_a_small_robustness_set_unless_told_not_to(tmp_path, monkeypatch, flag, b7_plan,
+                                                              result_of_plan):
     """cmd_solve's hook on its result (the solve itself replaced by a stored plan)."""
     import drake_cito.robustness
     import drake_cito.run
 
     def fake_run(*, task, settings, engine, output, method):
-        _result_dir(tmp_path, b7_plan)
+        result_of_plan(b7_plan)
         return {"status": "met", "success": True, "solver_status": "target_met",
                 "produced_by": "polish[0]", "cost": 0.0,
                 "discovery": {"solver_status": "converged"}, "failed_stages": [],

@@ -12,6 +12,7 @@ carries the observation noise, the arm's state is exact.
 
 from __future__ import annotations
 
+import copy
 from abc import ABC, abstractmethod
 
 import numpy as np
@@ -44,3 +45,20 @@ class Controller(ABC):
 def control_index(t: float, control_period_s: float, num_steps: int) -> int:
     """l(t): the control step holding at time t [s] (the last one past the horizon)."""
     return min(int(t / control_period_s + 1e-9), num_steps - 1)
+
+
+def copy_sharing(obj, memo: dict, shared) -> object:
+    """A deep copy of obj, attribute by attribute with ``copy.deepcopy``'s memo, that
+    shares with obj the attributes named in `shared` (models, engines and working data a
+    controller's every use resets): a controller's ``__deepcopy__``, which a cloned Drake
+    Context calls at every step (``drake_system.py``)."""
+    for name in shared:
+        value = getattr(obj, name, None)
+        if value is not None:
+            memo[id(value)] = value
+    other = object.__new__(type(obj))
+    memo[id(obj)] = other
+    for key, value in vars(obj).items():
+        setattr(other, key, copy.deepcopy(value, memo))
+    return other
+

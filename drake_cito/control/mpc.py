@@ -32,12 +32,11 @@ is the open-loop execution, bit for bit.
 
 from __future__ import annotations
 
-import copy
 import time
 
 import numpy as np
 
-from drake_cito.control.base import Controller, control_index
+from drake_cito.control.base import Controller, control_index, copy_sharing
 from drake_cito.control.estimation import RestFilter, TorqueFactorEstimator, disturbed
 from drake_cito.cost import TaskCost
 from drake_cito.settings import ENGINES
@@ -90,12 +89,7 @@ class PredictiveSampling(Controller):
         """A copy in the same state (what a cloned Drake Context holds) that shares the
         planner engine and the rollouts' working data, which every rollout starts from a
         reset (and a Drake engine cannot be copied): the rest is deep-copied."""
-        memo[id(self.planner)], memo[id(self._data)] = self.planner, self._data
-        other = object.__new__(type(self))
-        memo[id(self)] = other
-        for key, value in vars(self).items():
-            setattr(other, key, copy.deepcopy(value, memo))
-        return other
+        return copy_sharing(self, memo, ("planner", "_data"))
 
     def reset(self, *, task, settings, plan_u: np.ndarray) -> None:
         plan_u = np.asarray(plan_u, dtype=float)

@@ -26,11 +26,12 @@ push it corrects (docs/robustness.md, "Goals within reach, in any direction").
 
 from __future__ import annotations
 
+import copy
 import time
 
 import numpy as np
 
-from drake_cito.control.base import Controller, control_index
+from drake_cito.control.base import Controller, control_index, copy_sharing
 from drake_cito.control.push import PushController
 from drake_cito.engines.base import quat_to_matrix, rpy_from_matrix
 
@@ -53,14 +54,7 @@ class PredictiveCarry(Controller):
     def __deepcopy__(self, memo):
         """A copy in the same state sharing the planner (its working data is reset by
         every rollout) and the push's model (``PushController.__deepcopy__``)."""
-        import copy
-
-        memo[id(self.planner)] = self.planner
-        other = copy.copy(self)
-        for k, v in vars(self).items():
-            if k != "planner":
-                setattr(other, k, copy.deepcopy(v, memo))
-        return other
+        return copy_sharing(self, memo, ("planner",))
 
     def reset(self, *, task, settings, plan_u: np.ndarray) -> None:
         self.inner.reset(task=task, settings=settings, plan_u=plan_u)
@@ -121,7 +115,9 @@ class PredictiveCarry(Controller):
         horizon; NaN if the rollout diverged."""
         import mujoco
 
-        e, clone = self.planner, self.inner.clone()
+        # A copy of the push in its present state (``PushController.__deepcopy__``: the
+        # model and working data shared, the reference and filters its own).
+        e, clone = self.planner, copy.deepcopy(self.inner)
         m, d = e.model, e.data
         mujoco.mj_resetData(m, d)
         x = e.from_canonical(x_observed)

@@ -38,7 +38,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from drake_cito.control.base import Controller
+from drake_cito.control.base import Controller, copy_sharing
 from drake_cito.control.carry import CarryReference, contact_point, rotate_z
 from drake_cito.control.estimation import RESTING_M_S
 from drake_cito.control.push_path import (  # noqa: F401 (the path's names, re-exported)
@@ -123,31 +123,8 @@ class PushController(Controller):
         """A copy in the same state that shares the model, its working data (every
         control() sets the state before reading it) and the regime (a Drake Context's
         clone copies the controller at every step: ``drake_system.py``)."""
-        import copy
-
-        for name in ("model", "data", "_regime", "_jp", "_jr", "_jpd", "_jrd", "_M"):
-            value = getattr(self, name, None)
-            if value is not None:
-                memo[id(value)] = value
-        other = copy.copy(self)
-        for k, v in vars(self).items():
-            setattr(other, k, copy.deepcopy(v, memo))
-        return other
-
-    def clone(self) -> "PushController":
-        """A copy in the same state that shares the (read-only) model and has its own
-        working data: what a planner rolls out from the present on."""
-        import copy
-
-        other = copy.copy(self)
-        other.data = mujoco.MjData(self.model)
-        for name in ("carry", "path", "cube", "lateral", "c_O", "rest", "_line", "last_ref"):
-            setattr(other, name, copy.deepcopy(getattr(self, name)))
-        nv = self.model.nv
-        other._jp, other._jr = np.zeros((3, nv)), np.zeros((3, nv))
-        other._jpd, other._jrd = np.zeros((3, nv)), np.zeros((3, nv))
-        other._M = np.zeros((nv, nv))
-        return other
+        return copy_sharing(self, memo, ("model", "data", "_regime", "_jp", "_jr", "_jpd",
+                                         "_jrd", "_M"))
 
     def _plate_radius(self) -> float:
         """How far the plate's collision geometry reaches from its centre's normal [m]."""
