@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 # replayed in both engines, plotted and recorded, executed in 32 perturbed worlds per engine
 # open loop and with MPC; everything lands in out/vscm_beta7. Then a goal within reach and
 # off the face's normal (tasks/sideways.yaml), executed open loop, by the sustained push and
-# by the predictive carry in the same worlds (out/sideways); it ends with both tables.
+# by the contact-implicit MPC in 16 of the same worlds (out/sideways); it ends with both tables.
 run: $(STAMP)
 	$(BIN)/drake-cito task --beta 7
 	$(BIN)/drake-cito solve --contact-model vscm --beta 7 --engine drake --no-robustness --output out/vscm_beta7
@@ -29,7 +29,7 @@ run: $(STAMP)
 	$(BIN)/drake-cito record --result out/vscm_beta7 --engine both --controller mpc --output out/vscm_beta7/recording_mpc.html
 	$(BIN)/drake-cito report --from out/vscm_beta7 --output out/vscm_beta7/report.html
 	$(BIN)/drake-cito solve --task tasks/sideways.yaml --contact-model vscm --method paper --solver ddp --engine mujoco --no-robustness --output out/sideways
-	$(BIN)/drake-cito robustness --result out/sideways --controller open-loop push predictive --quiet
+	$(BIN)/drake-cito robustness --result out/sideways --controller open-loop push mpc --samples 16 --quiet
 	@cat out/vscm_beta7/robustness.md
 	@cat out/sideways/robustness.md
 

@@ -89,6 +89,22 @@ def _load_checked(args):
     return task, settings
 
 
+def _in_workspace(tasks, settings) -> None:
+    """Refuses, before anything is written, a goal outside the arm's workspace in any of
+    `tasks` (``control.reach.check_in_workspace``: neither within reach nor a throw)."""
+    from drake_cito.control.reach import check_in_workspace
+
+    for task in tasks:
+        check_in_workspace(task=task, settings=settings)
+
+
+def _load_executable_result(path):
+    """_load_result(path), the result's goal in the arm's workspace (``_in_workspace``)."""
+    loaded = _load_result(path)
+    _in_workspace([loaded[2]], loaded[3])
+    return loaded
+
+
 def cmd_zero_torque(args) -> int:
     from drake_cito.contact import make_contact_model
     from drake_cito.engines import make_engine
@@ -142,6 +158,7 @@ def cmd_solve(args) -> int:
 
     task, settings = _load_checked(args)  # rejects a q0 in collision before the solve
     settings = _solver_overrides(args, settings, (task.contact_model,))
+    _in_workspace([task], settings)  # reach's answer, cached for the robustness set
     res = run(task=task, settings=settings, engine=args.engine, output=args.output,
               method=args.method)
     d = res["discovery"]
@@ -177,7 +194,7 @@ def _print_execution(ex: dict) -> None:
 def cmd_execute(args) -> int:
     from drake_cito.execute import execute
 
-    info, arrays, task, settings = _load_result(args.result)
+    info, arrays, task, settings = _load_executable_result(args.result)
     engines = ENGINES if args.engine == "both" else (args.engine,)
     h = settings.time_step_s
     # Each engine from its own settled state, as solve's execution block.
@@ -202,6 +219,7 @@ def cmd_sweep(args) -> int:
                      goal_offsets=args.goal_offsets or [tuple(task.goal_offset_m)])
         for t in {t.beta: t for t in tasks}.values():
             describe(t, settings)
+    _in_workspace(tasks, settings)
     rows = sweep(tasks=tasks, settings=settings, engine=args.engine, method=args.method,
                  output=Path(args.output), scheduler=args.scheduler, workers=args.workers)
     failed = sum(r["status"] == "failed" for r in rows)
@@ -214,7 +232,9 @@ def cmd_reproduce(args) -> int:
 
     task, settings = _load_checked(args)
     settings = _solver_overrides(args, settings, ("cccm",))  # reproduce solves all three
-    from drake_cito.reproduce import failed_cases
+    from drake_cito.reproduce import case_tasks, failed_cases
+
+    _in_workspace({t.beta: t for t in case_tasks(task)}.values(), settings)  # per start
 
     res = reproduce(engine=args.engine, output=args.output, settings=settings, task=task,
                     workers=args.workers, scheduler=args.scheduler)
@@ -230,7 +250,7 @@ def cmd_reproduce(args) -> int:
 def cmd_compare(args) -> int:
     from drake_cito.compare import compare
 
-    _load_result(args.result)  # bad input before any replay
+    _load_executable_result(args.result)  # bad input before any replay
     c = compare(Path(args.result), Path(args.output) if args.output else None)
     d, m = c["engines"]["drake"], c["engines"]["mujoco"]
     print(f"replay gap (Simulator vs optimizer rollout, whole trajectory): cube "
@@ -247,7 +267,7 @@ def cmd_compare(args) -> int:
 def cmd_record(args) -> int:
     from drake_cito.recording import record
 
-    _load_result(args.result)
+    _load_executable_result(args.result)
     out = record(Path(args.result), Path(args.output), engine=args.engine,
                  controller=args.controller)
     print(f"recording written to {out}")

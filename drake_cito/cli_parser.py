@@ -143,7 +143,8 @@ def _add_result_commands(sub) -> None:
         if name == "record":
             p.add_argument("--engine", choices=(*ENGINES, "both"), default="drake")
             p.add_argument("--controller", choices=("open-loop", "mpc"), default="open-loop",
-                           help="mpc: show the plan executed by the MPC (nominal worlds)")
+                           help="mpc: show the execution by the default closed loop "
+                                "(nominal worlds)")
             p.add_argument("--output", required=True, help="the .html file to write")
         else:
             p.add_argument("--output", default=None, help="directory (default: the result's)")
@@ -156,16 +157,17 @@ def _add_robustness(sub) -> None:
     p.add_argument("--result", required=True)
     p.add_argument("--controller", nargs="+", choices=CONTROLLERS,
                    default=["open-loop"],
-                   help="one or more of open-loop; mpc (the sampling MPC on the plan); "
-                        "push (the sustained push, ignoring the plan); predictive (the "
-                        "push with its target corrected on the planner, goals within "
-                        "reach)")
+                   help="one or more of open-loop; mpc (the default closed loop: within "
+                        "reach DDP on the program in the loop, for a throw the sampling "
+                        "MPC); sampling (the sampling MPC on the plan); push (the "
+                        "sustained push, ignoring the plan)")
     p.add_argument("--samples", type=int, default=32, help="perturbed worlds per engine")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbations' draws")
     p.add_argument("--perturbations", default=None, help="YAML file overriding the ranges")
     p.add_argument("--engine", choices=(*ENGINES, "both"), default="both")
     p.add_argument("--planner-engine", choices=ENGINES, default="mujoco",
-                   help="the MPC's planner model (nominal parameters)")
+                   help="the sampling MPC's planner model (nominal parameters; the "
+                        "contact-implicit MPC plans on MuJoCo)")
     p.add_argument("--scales", nargs="+", type=robustness_scale, default=[1.0],
                    help="perturbation scales; the first is the main test, all make the "
                         "success-rate curve (e.g. 1 0.5 2)")

@@ -71,7 +71,8 @@ def record(result_dir: Path, output: Path, engine: str = "drake",
            controller: str = "open-loop") -> Path:
     """Writes an offline HTML recording of a result; returns its path.
 
-    controller "mpc": the plan executed by the MPC (``control/mpc.py``, MuJoCo planner)
+    controller "mpc": the plan executed by the default closed loop (``control.make_controller``:
+    the contact-implicit MPC within reach, the sampling MPC for a throw; MuJoCo planner)
     in the nominal world of each engine, virtual force off, instead of the replay as
     solved; the contact-force arrow is then left out.
     """

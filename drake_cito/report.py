@@ -150,9 +150,10 @@ def _robustness_files(source: Path, results: dict) -> tuple[list, list]:
 def _robustness_section(files: list, left_off: list, source: Path) -> list[str]:
     """Per robustness.json shown, (path, content): each world engine and controller's
     success rate, median and worst error, contact share, MPC planning time and the goal's
-    regime, then the regime's line (why a throw); the files left off (of another plan);
-    then each file's figure across the page."""
-    from drake_cito.robustness import regime_line
+    regime, then that engine's ceilings of a throw (``robustness.ceiling_rows``); the
+    regime's line (why a throw) and the ceilings' line; the files left off (of another
+    plan); then each file's figure across the page."""
+    from drake_cito.robustness import ceiling_line, ceiling_rows, regime_line
 
     parts = ["<h2>Robustness: each plan executed in perturbed worlds</h2>",
              "<table><tr><th>case</th><th>world</th><th>controller</th><th>samples (seed)</th>"
@@ -170,9 +171,15 @@ def _robustness_section(files: list, left_off: list, source: Path) -> list[str]:
                     _fmt(s["median_error_m"]), _fmt(s["worst_error_m"]),
                     _fmt(s["contact_share"], ".2f"), plan,
                     _fmt(r.get("regime", {}).get("regime"))]))
+            for label, s in ceiling_rows(r, engine):
+                parts.append(_row([
+                    _case(f.parent, source), _fmt(engine), _fmt(label),
+                    f"{r['samples']} ({r['seed']})", f"{100 * s['success_rate']:.0f} %",
+                    _fmt(s["median_error_m"]), _fmt(s["worst_error_m"]), "-", "-",
+                    _fmt(r.get("regime", {}).get("regime"))]))
     parts.append("</table>")
-    parts += [f"<p>{_case(f.parent, source)}: {html.escape(regime_line(r))}</p>"
-              for f, r in files if regime_line(r)]
+    parts += [f"<p>{_case(f.parent, source)}: {html.escape(line)}</p>"
+              for f, r in files for line in (regime_line(r), ceiling_line(r)) if line]
     if left_off:
         parts.append("<p>Left off, not recorded as of the plan of the result beside them: "
                      + ", ".join(html.escape(str(f.relative_to(source))) for f in left_off)

@@ -8,7 +8,8 @@ the first contact, the time in contact and the contact share; in all, per engine
 controller, the success rate, the median and worst error, the mean contact share and,
 for the MPC, its planning time per control step and the real-time factor (median
 planning time / control period); and the goal's regime (``control/reach.py``: within
-the arm's reach or a throw, and why).
+the arm's reach or a throw, and why). For a throw, `drake-cito robustness` adds the
+throw's ceilings on the same samples (``ceilings.py``); ``table`` shows them.
 
 A scale curve repeats the test with every range and noise times each scale of `scales`
 (the same seed, so the same draws scaled) and reports the success rates.
@@ -43,6 +44,12 @@ def _check(controllers, engines, planner_engine):
     if planner_engine not in WORLDS:
         raise ValueError(f"planner engine must be one of {', '.join(WORLDS)}, "
                          f"got {planner_engine!r}")
+
+
+def sample_seed(seed: int, index: int) -> int:
+    """The seed of a controller's sampling in the test's sample `index` of the draw with
+    `seed`: each sample its own noise."""
+    return seed * 100_003 + index
 
 
 def aggregate(rows: list[dict], *, control_period_s: float, keep_times: bool = False) -> dict:
@@ -172,7 +179,7 @@ class _Test:
                     for name in self.controllers:
                         c = self.controller(name)
                         if hasattr(c, "seed"):
-                            c.seed = self.seed * 100_003 + i  # each sample its own noise
+                            c.seed = sample_seed(self.seed, i)
                         run = world.execute(c, u)
                         summ = summarize(run, task=self.task)
                         summ["_planning_time_s"] = run["stats"].get("planning_time_s", [])
@@ -219,20 +226,57 @@ def regime_line(res: dict) -> str:
     return f"Regime: {r['regime']}" + (f" ({r['reason']})" if r["reason"] else "")
 
 
+#: The labels of a throw's ceilings in the tables (``ceiling_rows``).
+RELEASE_LABEL = "release ceiling (nominal launch), D = {release_m:.3f} m"
+ORACLE_LABEL = "MPC, exact model"
+
+
+def ceiling_rows(res: dict, engine: str) -> list[tuple[str, dict]]:
+    """A throw's ceilings (``ceilings.py``) in `engine`'s world, as (label, record with
+    success_rate, median_error_m and worst_error_m [m]): the release ceiling, then the
+    MPC with the exact model; [] where robustness.json holds none."""
+    c = res.get("ceiling") or {}
+    release = c.get("release") or {}
+    rows = [(RELEASE_LABEL.format(**release), release[engine])] if engine in release else []
+    if engine in c.get("oracle_mpc", {}):
+        rows.append((ORACLE_LABEL, c["oracle_mpc"][engine]))
+    return rows
+
+
+def ceiling_line(res: dict) -> str:
+    """What a throw's ceiling rows are, one line; "" where robustness.json holds none."""
+    c = res.get("ceiling")
+    if not c:
+        return ""
+    r = c.get("release")
+    parts = ([f"{RELEASE_LABEL.format(**r)}: the cube launched that far before the goal "
+              f"(at the braking limit, its face {r['braking_reach_m']:g} m from the "
+              f"arm's base) at the speed that stops the nominal world's cube at the goal, "
+              f"the arm parked"] if r else [])
+    if c.get("oracle_mpc"):
+        parts.append(f"{ORACLE_LABEL}: the sampling MPC planning on each perturbed world "
+                     f"itself (MuJoCo only)")
+    return "Ceilings of the throw on the same samples: " + "; ".join(parts) + "."
+
+
 def table(res: dict) -> str:
-    """A Markdown table of the summary: one row per engine and controller."""
+    """A Markdown table of the summary: one row per engine and controller, then that
+    engine's ceilings of a throw (``ceiling_rows``)."""
     lines = ["| world | controller | success | median error | worst error | contact share "
              "| planning (median / 95th percentile) |", "|---|---|---|---|---|---|---|"]
+
+    def rates(s):
+        return (f"{s['success_rate'] * 100:.0f} % | {s['median_error_m'] * 100:.1f} cm "
+                f"| {s['worst_error_m'] * 100:.1f} cm")
+
     for e, per in res["summary"].items():
         for c, s in per.items():
             plan = (f"{s['planning_time_median_s'] * 1e3:.1f} / "
                     f"{s.get('planning_time_p95_s', float('nan')) * 1e3:.1f} ms "
                     f"(x{s['real_time_factor']:.2f} real time)"
                     if "planning_time_median_s" in s else "-")
-            lines.append(f"| {e} | {c} | {s['success_rate'] * 100:.0f} % "
-                         f"| {s['median_error_m'] * 100:.1f} cm "
-                         f"| {s['worst_error_m'] * 100:.1f} cm "
-                         f"| {s['contact_share']:.2f} | {plan} |")
+            lines.append(f"| {e} | {c} | {rates(s)} | {s['contact_share']:.2f} | {plan} |")
+        lines += [f"| {e} | {label} | {rates(s)} | - | - |" for label, s in ceiling_rows(res, e)]
     return "\n".join(lines)
 
 

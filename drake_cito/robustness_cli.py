@@ -63,17 +63,28 @@ def robustness_scale(text: str) -> float:
 
 
 def robustness_command(args) -> int:
-    """`drake-cito robustness`: runs the test on a result, writes robustness.json, .md and
-    .png, prints the table (and with --json the summary line last)."""
+    """`drake-cito robustness`: runs the test on a result (for a throw with its ceilings:
+    ``ceilings.py``), writes robustness.json, .md and .png, prints the table (and with
+    --json the summary line last)."""
+    from drake_cito.ceilings import throw_ceiling
+    from drake_cito.control.reach import check_in_workspace
     from drake_cito.errors import checking_input
     from drake_cito.perturbation import check_sampling, load_perturbations
     from drake_cito.result import load_result
-    from drake_cito.robustness import json_line, progress, regime_line, robustness, table
+    from drake_cito.robustness import (
+        ceiling_line,
+        json_line,
+        progress,
+        regime_line,
+        robustness,
+        table,
+    )
 
     with checking_input():  # the ranges, the draw and the result: bad input, one line, exit 2
         perturbations = load_perturbations(args.perturbations)
         info, arrays, task, settings = load_result(Path(args.result))
         check_sampling(args.samples, args.seed, prefix="--")
+    check_in_workspace(task=task, settings=settings)  # a goal outside it: bad input
     out = Path(args.output or args.result)
     out.mkdir(parents=True, exist_ok=True)
     engines = ENGINES if args.engine == "both" else (args.engine,)
@@ -83,9 +94,14 @@ def robustness_command(args) -> int:
                      seed=args.seed, perturbations=perturbations,
                      planner_engine=args.planner_engine, scales=args.scales,
                      say=None if args.quiet else progress)
+    ceiling = throw_ceiling(res, task=task, settings=settings, plan_u=arrays["u"],
+                            say=None if args.quiet else progress)
+    if ceiling is not None:
+        res["ceiling"] = ceiling
     res.update(_tested(args.result, info))  # the push controller's rows ignore the plan
     text = (f"Robustness of {Path(args.result).name}: {args.samples} perturbed worlds per "
-            f"engine, seed {args.seed}\n\n{regime_line(res)}\n\n{table(res)}\n")
+            f"engine, seed {args.seed}\n\n{regime_line(res)}\n\n{table(res)}\n"
+            + (f"\n{ceiling_line(res)}\n" if ceiling_line(res) else ""))
     paths = write_robustness_files(out, res, markdown=text, tolerance_m=task.success_tolerance_m)
     print(text)
     print("-> " + ", ".join(str(p) for p in paths))

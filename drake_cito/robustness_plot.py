@@ -80,3 +80,76 @@ def plot_robustness(res: dict, path: Path, *, goal_W=None, tolerance_m: float = 
     atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=110))
     plt.close(fig)
     return path
+
+
+#: Each world's marker in the goal set's figure (``plot_goal_set``).
+WORLD_MARKERS = {"drake": ("o", "tab:blue"), "mujoco": ("s", "tab:orange")}
+
+
+def plot_goal_set(panels: list[dict], path: Path, *, columns: int = 4) -> list[dict]:
+    """One panel per goal of a suite: every sample's final cube centre (x, y) relative to
+    the goal [cm], per world its own marker (``WORLD_MARKERS``), successes filled and
+    misses hollow, the goal a cross at the centre with the position tolerance circle (a
+    miss inside it missed the yaw), equal axes; misses beyond the axes on their edge
+    (``placed``), counted with the diverged samples.
+
+    panels: each {"goal": (x, y [m], yaw [rad]) offset, "goal_W": (2,) m, "tolerance_m"
+    [m], "worlds": {world: {"xy": [(x, y) m, or None for a diverged sample], "success":
+    [bool], "rate": pooled success [-] or None}}}. Written atomically as a PNG at `path`.
+    Returns what each panel drew, per world: "xy" (n, 2) cm as drawn, "success" (n,) and
+    "beyond" (n,) bool, "diverged" (the samples left out)."""
+    rows = -(-max(len(panels), 1) // columns)
+    cols = min(max(len(panels), 1), columns)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 3.6 * rows), squeeze=False,
+                             layout="constrained")
+    drawn = [_goal_panel(ax, p) for ax, p in zip(axes.flat, panels)]
+    for ax in list(axes.flat)[len(panels):]:
+        ax.set_visible(False)
+    handles = [plt.Line2D([], [], ls="", marker=m, color=c, mfc=c if ok else "none",
+                          label=f"{w}, {'success' if ok else 'miss (position or yaw)'}")
+               for w, (m, c) in WORLD_MARKERS.items() for ok in (True, False)]
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=7)
+    atomic_write(Path(path), lambda f: fig.savefig(f, format="png", dpi=110))
+    plt.close(fig)
+    return drawn
+
+
+def _goal_panel(ax, panel: dict) -> dict:
+    """One goal's panel of ``plot_goal_set``; returns what it drew per world."""
+    r = 100 * panel["tolerance_m"]
+    goal = np.asarray(panel["goal_W"], dtype=float)[:2]
+    worlds = {w: (np.array([p is not None for p in b["xy"]], dtype=bool),
+                  np.asarray(b["success"], dtype=bool)) for w, b in panel["worlds"].items()}
+    xy = {w: np.array([p for p in b["xy"] if p is not None], dtype=float).reshape(-1, 2)
+          for w, b in panel["worlds"].items()}
+    every = np.vstack([100 * (v - goal) for v in xy.values()] + [np.zeros((0, 2))])
+    shown, out, lim = placed(every, r) if len(every) else (every, np.zeros(0, bool), 3 * r)
+    ax.add_patch(plt.Circle((0, 0), r, fill=False, color="green", lw=1.2))
+    ax.plot(0, 0, "k+", ms=10)
+    drawn, start = {}, 0
+    for w, (finite, ok) in worlds.items():
+        n = int(finite.sum())
+        pts, beyond, hit = shown[start:start + n], out[start:start + n], ok[finite]
+        start += n
+        marker, colour = WORLD_MARKERS[w]
+        ax.scatter(pts[hit, 0], pts[hit, 1], s=16, marker=marker, c=colour, zorder=3)
+        ax.scatter(pts[~hit, 0], pts[~hit, 1], s=16, marker=marker, facecolors="none",
+                   edgecolors=colour, zorder=3)
+        drawn[w] = {"xy": pts, "success": hit, "beyond": beyond,
+                    "diverged": int((~finite).sum())}
+    notes = [f"{w}: {int(d['beyond'].sum())} beyond the axes" for w, d in drawn.items()
+             if d["beyond"].any()]
+    notes += [f"{w}: {d['diverged']} diverged" for w, d in drawn.items() if d["diverged"]]
+    if notes:
+        ax.text(0.98, 0.02, "\n".join(notes), transform=ax.transAxes, ha="right",
+                va="bottom", fontsize=7)
+    x, y, yaw = panel["goal"]
+    rates = ", ".join(f"{w} " + ("-" if b["rate"] is None else f"{100 * b['rate']:.0f} %")
+                      for w, b in panel["worlds"].items())
+    ax.set_title(f"goal ({x:g} m, {y:g} m, {yaw:g} rad)\n{rates}", fontsize=9)
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x - goal [cm]")
+    ax.set_ylabel("y - goal [cm]")
+    return drawn

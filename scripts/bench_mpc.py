@@ -1,13 +1,16 @@
-"""Planning time of the MPC (predictive sampling) per control step, per planner engine.
+"""Planning time of the MPC per control step, per planner engine.
 
-Executes a plan with the MPC in perturbed MuJoCo worlds (the standard perturbations,
-`--samples` of them, seed 0) once with the MuJoCo planner and once with the Drake planner,
-and prints per planner the median and largest planning time of a control step and the
-real-time factor (median planning time / control period: below 1 is faster than real
-time at the 20 Hz control rate). With --json FILE it writes
-{"mujoco_planner": {"median_step_s", "max_step_s", "real_time_factor", "steps"},
- "drake_planner": {...}, "load_average": [1, 5, 15 min]}. A benchmark, not a test: the
-times depend on the machine and its load, which it prints.
+Executes a result's plan with the MPC in perturbed MuJoCo worlds (the standard
+perturbations, `--samples` of them, seed 0). With the MuJoCo planner the MPC is the default
+closed loop, `--controller mpc` (``control.make_controller``): for a goal within reach the
+contact-implicit MPC (DDP in the loop), for a throw the sampling MPC; the Drake planner is
+the sampling MPC's only. Prints per planner the controller, the median, 95th percentile and
+largest planning time of a control step and the real-time factor (median planning time /
+control period: below 1 is faster than real time at the 20 Hz control rate). With --json
+FILE it writes {"mujoco_planner": {"controller", "median_step_s", "p95_step_s",
+"max_step_s", "real_time_factor", "steps"}, "drake_planner": {...}, "load_average": [1, 5,
+15 min], "cores"}. A benchmark, not a test: the times depend on the machine and its load,
+which it prints.
 """
 
 import drake_cito  # noqa: F401, I001  (first: it limits BLAS threads before numpy loads)
@@ -19,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_cito.control import make_controller
 from drake_cito.control.mpc import PredictiveSampling
 from drake_cito.control.world import make_world
 from drake_cito.errors import script_input
@@ -27,16 +31,19 @@ from drake_cito.result import load_result, write_text
 
 
 def bench(task, settings, u, planner: str, samples: int) -> dict:
-    mpc = PredictiveSampling(task=task, settings=settings, planner_engine=planner)
+    name = "mpc" if planner == "mujoco" else "sampling"
+    mpc = make_controller(name, task=task, settings=settings, planner_engine=planner)
     times = []
     for i, s in enumerate(sample_perturbations(Perturbations(), samples=samples, seed=0)):
         world = make_world("mujoco", task=task, settings=settings, sample=s)
-        mpc.seed = i
+        if isinstance(mpc, PredictiveSampling):  # its draws (the contact-implicit MPC has none)
+            mpc.seed = i
         times += world.execute(mpc, u)["stats"]["planning_time_s"]
         print(f"{planner} planner, sample {i + 1}/{samples}: median "
               f"{np.median(times) * 1e3:.1f} ms so far", flush=True)
     med = float(np.median(times))
-    return {"median_step_s": med, "max_step_s": float(np.max(times)),
+    return {"controller": type(mpc).__name__, "median_step_s": med,
+            "p95_step_s": float(np.percentile(times, 95)), "max_step_s": float(np.max(times)),
             "real_time_factor": med / task.control_period_s, "steps": len(times)}
 
 
@@ -54,10 +61,12 @@ def main() -> None:
     out = {f"{p}_planner": bench(task, settings, arrays["u"], p, args.samples)
            for p in args.planners}
     out["load_average"] = list(os.getloadavg())
+    out["cores"] = os.cpu_count()
     for name, r in out.items():
         if name.endswith("_planner"):
-            print(f"{name}: median {r['median_step_s'] * 1e3:.1f} ms per control step "
-                  f"(max {r['max_step_s'] * 1e3:.1f} ms), real-time factor "
+            print(f"{name} ({r['controller']}): median {r['median_step_s'] * 1e3:.1f} ms per "
+                  f"control step (95th percentile {r['p95_step_s'] * 1e3:.1f} ms, max "
+                  f"{r['max_step_s'] * 1e3:.1f} ms), real-time factor "
                   f"{r['real_time_factor']:.2f} over {r['steps']} steps")
     print(f"load average {out['load_average'][0]:.1f} on {os.cpu_count()} cores")
     if args.json:

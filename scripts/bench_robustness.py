@@ -4,13 +4,15 @@ The goal set (GOALS): offsets (x, y) of 0.05, 0.08, 0.10 and 0.12 m straight ahe
 ahead and 0.025 m to either side, each with goal yaw 0, and 0.10 m ahead with goal yaw
 0.15 rad (--goals "x,y,yaw;..." replaces it); betas 5, 6, 7 (--betas) and seeds 0, 1
 (--seeds). A case is one goal, beta and seed: the VSCM task with that beta, goal offset
-and yaw, executed by the controller (--controller, default "push"; any controller name)
+and yaw, executed by the controller (--controller, default "mpc", the default closed loop:
+the contact-implicit MPC within reach; any controller name)
 in both perturbed worlds, Drake and MuJoCo, by ``robustness.robustness``: the standard
 perturbations, --samples of them (default 32) drawn with the case's seed. By default the
-plan is zero torques: the push and predictive controllers ignore the plan (the MPC
-replans from it, the open loop plays it as it is). With --solve the plan is the physical
-method's solve on MuJoCo with the default settings (``run.run``, its result directory
-under --output), solved inside the case's Dask task, and the open loop executes it too.
+plan is zero torques: within reach the push and the contact-implicit MPC ignore the plan
+(the sampling MPC replans from it, the open loop plays it as it is). With --solve the plan
+is the physical method's solve on MuJoCo with the default settings (``run.run``, its
+result directory under --output), solved inside the case's Dask task, and the open loop
+executes it too.
 
 Cases run on Dask distributed (``sweep.run_cases``): a LocalCluster of --workers worker
 processes (--scheduler local, the default) or the scheduler at --scheduler ADDRESS; each
@@ -19,13 +21,20 @@ every case failed the script exits 1. One progress line per finished case, then 
 per case both worlds' success rates, the pooled rates (over every case's executions),
 the cases below 80 % per world, the machine's cores and load average and the commit.
 --json FILE writes {"cases": [{"goal": [x, y, yaw], "beta", "seed", "error" (None, or
-why it failed), "drake": {...}, "mujoco": {...}}], "drake": {"success_rate", ...},
-"mujoco": {...}, "median_step_s", ...}, each case's world block the controller's summary
-(success_rate, median_error_m, worst_error_m, contact_share, samples and the planning
-times of a controller that plans) with the goal's regime (``control.reach``) and, with
+why it failed), "goal_position_W": [x, y, z] m, "drake": {...}, "mujoco": {...}}],
+"drake": {"success_rate", ...}, "mujoco": {...}, "median_step_s", ...}, each case's world
+block the controller's summary (success_rate, median_error_m, worst_error_m,
+contact_share, samples and the planning times of a controller that plans) with the goal's
+regime (``control.reach``), every sample's final cube centre "final_xy_m" [[x, y], ...] m
+in world (None: the sample diverged) and success "sample_success" [bool, ...], and, with
 --solve, the open loop's summary under "open-loop"; median_step_s is the median planning
 time of a control step over every replan of every case (None: the controller does not
 plan). A benchmark: the times depend on the machine and its load.
+
+--figure FILE.png draws one panel per goal: every sample's final cube centre about the
+goal, both worlds, successes filled, the task's tolerance circle, titled with the goal
+and its pooled success per world (``robustness_plot.plot_goal_set``). With --from-json
+JSON no case runs: the figure is drawn from that file (one --json wrote).
 """
 
 import drake_cito  # noqa: F401, I001  (first: it limits BLAS threads before numpy loads)
@@ -47,6 +56,7 @@ from drake_cito.errors import InputError, script_input, script_parser
 from drake_cito.perturbation import check_sampling
 from drake_cito.result import check_output_file, load_result, write_text
 from drake_cito.robustness import robustness
+from drake_cito.robustness_plot import plot_goal_set
 from drake_cito.run import run
 from drake_cito.settings import ENGINES, Settings
 from drake_cito.sweep import failure_line, run_cases
@@ -82,7 +92,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--betas", nargs="+", type=float, default=[5.0, 6.0, 7.0])
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
     p.add_argument("--samples", type=int, default=32, help="perturbed worlds per case")
-    p.add_argument("--controller", choices=CONTROLLERS, default="push")
+    p.add_argument("--controller", choices=CONTROLLERS, default="mpc")
     p.add_argument("--solve", action="store_true",
                    help="plan by the physical method on MuJoCo (and execute it open loop too)")
     p.add_argument("--output", default=None,
@@ -91,7 +101,23 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default="local", help='"local" or a scheduler address')
     p.add_argument("--workers", type=int, default=2, help="the LocalCluster's workers")
     p.add_argument("--json", default=None, help="write the figures to this JSON file")
+    p.add_argument("--figure", default=None,
+                   help="draw the final positions per goal to this PNG file")
+    p.add_argument("--from-json", default=None, metavar="JSON",
+                   help="with --figure: draw it from this --json file, running no case")
     return p
+
+
+def _check_figure(args) -> None:
+    """--figure and --from-json: bad input as a ValueError naming the flag."""
+    if args.from_json and not args.figure:
+        raise ValueError("--from-json draws the figure: give --figure FILE.png with it")
+    if args.from_json and args.json:
+        raise ValueError("--from-json runs no case: --json is not taken with it")
+    if args.figure:
+        if Path(args.figure).suffix.lower() != ".png":
+            raise ValueError(f"--figure: a .png file, got {args.figure}")
+        check_output_file(args.figure, name="--figure")
 
 
 def _cases(args) -> list:
@@ -105,6 +131,7 @@ def _cases(args) -> list:
         validate_task(case_task(goal, beta))
     if args.json:
         check_output_file(args.json, name="--json")
+    _check_figure(args)
     return cases
 
 
@@ -121,6 +148,7 @@ def run_case(goal, beta, seed, options: dict) -> dict:
            "error": None}
     try:
         task = case_task(goal, beta)
+        row["goal_position_W"] = [float(v) for v in task.goal_position_W()]
         settings = dataclasses.replace(Settings(), workers=1)
         controller = options["controller"]
         controllers = [controller]
@@ -140,7 +168,11 @@ def run_case(goal, beta, seed, options: dict) -> dict:
         for e in ENGINES:
             per = res["summary"][e]
             times += per[controller].pop("planning_time_s", [])
-            row[e] = {**per[controller], "regime": regime}
+            ends = [r[e][controller] for r in res["per_sample"]]
+            row[e] = {**per[controller], "regime": regime,
+                      "final_xy_m": [None if s["final_object_position_W"] is None
+                                     else s["final_object_position_W"][:2] for s in ends],
+                      "sample_success": [bool(s["success"]) for s in ends]}
             if "open-loop" in per and controller != "open-loop":
                 per["open-loop"].pop("planning_time_s", None)
                 row[e]["open-loop"] = per["open-loop"]
@@ -232,8 +264,53 @@ def table(res: dict) -> str:
     return "\n".join(lines)
 
 
+def figure_panels(res: dict) -> list[dict]:
+    """``robustness_plot.plot_goal_set``'s panels of a suite's JSON content: one per goal
+    in the cases' order, the goal and its tolerance from the case's Task, per world every
+    sample of the goal's cases that ran and their pooled success rate. A JSON written
+    before the final positions were kept: a ValueError."""
+    goals = {}
+    for r in res["cases"]:
+        goals.setdefault(tuple(r["goal"]), []).append(r)
+    panels = []
+    for goal, rows in goals.items():
+        task = case_task(goal, rows[0]["beta"])
+        ran = [r for r in rows if r["error"] is None]
+        if any("final_xy_m" not in r[e] for r in ran for e in ENGINES):
+            raise ValueError("the JSON holds no final positions (final_xy_m): it was "
+                             "written before they were kept; run the suite again")
+        worlds = {e: {"xy": [p for r in ran for p in r[e]["final_xy_m"]],
+                      "success": [s for r in ran for s in r[e]["sample_success"]],
+                      "rate": pooled([r[e] for r in ran])} for e in ENGINES}
+        panels.append({"goal": goal, "goal_W": task.goal_position_W()[:2],
+                       "tolerance_m": task.success_tolerance_m, "worlds": worlds})
+    return panels
+
+
+def redraw(args) -> int:
+    """--figure with --from-json: the figure of a stored suite's JSON, no case run."""
+    with script_input(PROG):
+        _check_figure(args)
+        try:
+            res = json.loads(Path(args.from_json).read_text())
+        except OSError as e:
+            raise ValueError(f"--from-json: cannot read {args.from_json} ({e.strerror})") from None
+        except ValueError as e:
+            raise ValueError(f"--from-json: {args.from_json} is not JSON ({e})") from None
+        try:
+            panels = figure_panels(res)
+        except (AttributeError, IndexError, KeyError, TypeError) as e:
+            raise ValueError(f"--from-json: {args.from_json} is no suite's JSON "
+                             f"({type(e).__name__}: {e})") from None
+    plot_goal_set(panels, Path(args.figure))
+    print(f"figure in {args.figure}")
+    return 0
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    if args.from_json:
+        return redraw(args)
     with script_input(PROG):
         cases = _cases(args)
     output = args.output or (tempfile.mkdtemp(prefix="bench_robustness_") if args.solve
@@ -258,6 +335,9 @@ def main(argv=None) -> int:
     print(table(res))
     if args.json:
         write_text(Path(args.json), json.dumps(res, indent=1, allow_nan=True) + "\n")
+    if args.figure:
+        plot_goal_set(figure_panels(res), Path(args.figure))
+        print(f"figure in {args.figure}")
     if output:
         print(f"results in {output}")
     return 1 if res["failed_cases"] == len(rows) else 0

@@ -2,6 +2,7 @@
 
 The robustness test's MPC (predictive sampling, ``control/mpc.py``) plans on a nominal
 model and estimates what it can (``control/estimation.py``). Here the same controller
+(``drake_cito/oracle.py``; ``drake-cito robustness`` shows its rate beside a throw's)
 plans on the perturbed MuJoCo world's own engine (its friction, the cube's mass, its
 constants) with the sample's torque factors: from the world's start, the planner's
 rollout of the plan ends where the world's execution ends, bit for bit
@@ -33,49 +34,12 @@ import numpy as np
 
 from drake_cito.control.mpc import PredictiveSampling
 from drake_cito.control.open_loop import OpenLoop
-from drake_cito.control.world import make_world, summarize
 from drake_cito.errors import script_input, script_parser
+from drake_cito.oracle import ORACLE, OracleSampling, mujoco_runs, runs_summary
 from drake_cito.perturbation import Perturbations, check_sampling, sample_perturbations
-from drake_cito.robustness import aggregate
 
 PROG = "mpc_oracle"
-CONTROLLERS = ("open-loop", "mpc", "oracle-mpc")
-
-
-class OracleSampling(PredictiveSampling):
-    """Predictive sampling whose planner is a MuJoCo world's own engine, its rollouts with
-    that world's torque factors (7,) [-]; no torque factor is estimated (the rest filter
-    stays). Call ``use_world`` before each execution."""
-
-    def use_world(self, world, torque_factor) -> None:
-        import mujoco
-
-        self.planner = world.engine
-        self._data = mujoco.MjData(world.engine.model)
-        self._factor = np.asarray(torque_factor, dtype=float)
-
-    def reset(self, **kwargs) -> None:
-        super().reset(**kwargs)
-        self.estimator = None
-
-    def _replan(self, l: int, x_observed: np.ndarray) -> None:
-        if self.samples == 0:
-            return
-        x0 = self.planner.from_canonical(x_observed)
-
-        def run(U):
-            return self.planner.final_pose(U, steps_per_control=self.spc, x0=x0,
-                                           data=self._data, torque_factor=self._factor)
-
-        nominal = self.plan[l:]
-        best_cost, best = self.cost(run(nominal)), None
-        for U in self.variations(nominal):
-            c = self.cost(run(U))
-            if c < best_cost:
-                best_cost, best = c, U
-        if best is not None:
-            self.plan[l:] = best
-            self.improvements += 1
+CONTROLLERS = ("open-loop", "mpc", ORACLE)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -91,33 +55,18 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def oracle_test(*, task, settings, plan_u, samples, seed: int, noise: float, say) -> dict:
-    """Per controller (CONTROLLERS) the robustness test's summary and per-sample rows."""
+    """Per controller (CONTROLLERS) the summary (``oracle.runs_summary``) of the plan
+    executed in each of the samples' MuJoCo worlds, the observation noise times noise."""
     p = Perturbations()
     p = dataclasses.replace(
         p, observation_position_noise_m=noise * p.observation_position_noise_m,
         observation_orientation_noise_rad=noise * p.observation_orientation_noise_rad)
     draws = sample_perturbations(p, samples=samples, seed=seed)
-    mpc = PredictiveSampling(task=task, settings=settings)
-    oracle = OracleSampling(task=task, settings=settings)
-    rows = {c: [] for c in CONTROLLERS}
-    for i, s in enumerate(draws):
-        world = make_world("mujoco", task=task, settings=settings, sample=s)
-        oracle.use_world(world, s.torque_factor)
-        for name, c in zip(CONTROLLERS, (OpenLoop(), mpc, oracle)):
-            if hasattr(c, "seed"):
-                c.seed = seed * 100_003 + i  # as the robustness test seeds its MPC
-            r = summarize(world.execute(c, plan_u), task=task)
-            rows[name].append(r)
-            say(f"[oracle] sample {i + 1}/{samples} {name}: {r['final_error_m'] * 100:.1f} cm,"
-                f" {r['final_orientation_error_rad']:.3f} rad{' ok' if r['success'] else ''}")
-    out = {}
-    for name in CONTROLLERS:
-        agg = aggregate(rows[name], control_period_s=task.control_period_s)
-        out[name] = {k: agg[k] for k in ("success_rate", "median_error_m", "worst_error_m")}
-        out[name]["per_sample"] = [{k: r[k] for k in ("final_error_m",
-                                                      "final_orientation_error_rad",
-                                                      "success")} for r in rows[name]]
-    return out
+    controllers = dict(zip(CONTROLLERS, (OpenLoop(), PredictiveSampling(
+        task=task, settings=settings), OracleSampling(task=task, settings=settings))))
+    rows = mujoco_runs(task=task, settings=settings, plan_u=plan_u, draws=draws,
+                       controllers=controllers, seed=seed, say=say)
+    return {name: runs_summary(rows[name], task=task) for name in CONTROLLERS}
 
 
 def main(argv=None) -> int:

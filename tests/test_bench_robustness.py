@@ -12,6 +12,8 @@ from drake_cito.robustness import robustness
 from drake_cito.settings import ENGINES, Settings
 from drake_cito.task import Task
 
+PNG = b"\x89PNG\r\n\x1a\n"  # a PNG file's first bytes
+
 
 @pytest.mark.parametrize("args, word", [
     (["--goals", "0.1"], "argument --goals: a goal is x,y or x,y,yaw"),
@@ -22,6 +24,9 @@ from drake_cito.task import Task
     (["--samples", "0"], "--samples must be an integer >= 1"),
     (["--seeds", "-2"], "--seed must be an integer >= 0"),
     (["--controller", "pull"], "argument --controller"),
+    (["--figure", "suite.pdf"], "--figure: a .png file, got suite.pdf"),
+    (["--from-json", "suite.json"], "give --figure FILE.png with it"),
+    (["--figure", "s.png", "--from-json", "no/such.json"], "--from-json: cannot read"),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(args, word, capsys, script_module):
     """Nothing runs: one line naming the argument on stderr, exit 2."""
@@ -80,7 +85,8 @@ def test_a_reduced_goal_set_on_a_local_cluster(tmp_path, capsys, monkeypatch, sc
     worlds hold exactly what ``robustness`` gives for that task and sample, called here
     (the same numbers to the last bit, and the goal's regime); the pooled rates are the
     mean over the cases that ran (one sample each), the failed one left out; the push
-    does not plan (median_step_s None)."""
+    does not plan (median_step_s None). Each world keeps every sample's final cube
+    centre (x, y) and success as ``robustness`` recorded them, and the figure is written."""
     pytest.importorskip("distributed", reason="the [cluster] extra (Dask distributed)")
     mod = script_module("bench_robustness")
     real = mod.robustness
@@ -93,8 +99,9 @@ def test_a_reduced_goal_set_on_a_local_cluster(tmp_path, capsys, monkeypatch, sc
     monkeypatch.setattr(mod, "robustness", failing_far)
     out = tmp_path / "bench.json"
     assert mod.main(["--samples", "1", "--betas", "7", "--seeds", "0", "--goals",
-                     "0.10,0,0;0.10,0,0.15;0.12,0,0", "--workers", "1",
-                     "--json", str(out)]) == 0
+                     "0.10,0,0;0.10,0,0.15;0.12,0,0", "--workers", "1", "--controller",
+                     "push", "--json", str(out), "--figure", str(tmp_path / "suite.png")]) == 0
+    assert (tmp_path / "suite.png").read_bytes()[:8] == PNG
     printed = capsys.readouterr().out
     assert sum(line.startswith("[bench] ") for line in printed.splitlines()) == 3
     res = json.loads(out.read_text())
@@ -112,8 +119,13 @@ def test_a_reduced_goal_set_on_a_local_cluster(tmp_path, capsys, monkeypatch, sc
                             plan_u=np.zeros((task.num_control_steps, 7)),
                             controllers=["push"], samples=1, seed=0)
         regime = reach(task=task, settings=settings).regime
+        assert c["goal_position_W"] == direct["goal_position_W"]
         for e in ENGINES:
-            assert c[e] == {**direct["summary"][e]["push"], "regime": regime}, (c["goal"], e)
+            ends = [r[e]["push"] for r in direct["per_sample"]]
+            assert c[e] == {**direct["summary"][e]["push"], "regime": regime,
+                            "final_xy_m": [s["final_object_position_W"][:2] for s in ends],
+                            "sample_success": [s["success"] for s in ends]}, (c["goal"], e)
+            assert len(c[e]["final_xy_m"][0]) == 2
             assert 0.0 <= c[e]["contact_share"] <= 1.0
     for e in ENGINES:
         rates = [c[e]["success_rate"] for c in ran]
@@ -139,3 +151,79 @@ def test_every_case_failed_exits_1(tmp_path, capsys, monkeypatch, script_module)
     res = json.loads(out.read_text())
     assert [c["error"] for c in res["cases"]] == ["RuntimeError: no world"]
     assert res["drake"]["success_rate"] is None and res["failed_cases"] == 1
+
+
+def _suite_json(goal_W) -> dict:
+    """A suite's JSON of two goals: two cases at (0.10, 0, 0) (three samples per world: in
+    Drake one success, a near miss and a miss 1.5 m away; in MuJoCo two successes and a
+    diverged sample) and one failed case at (0.05, 0, 0.15)."""
+    gx, gy = goal_W[:2]
+
+    def world(xy, ok):
+        return {"samples": len(ok), "success_rate": sum(ok) / len(ok), "final_xy_m": xy,
+                "sample_success": ok}
+
+    return {"cases": [
+        {"goal": [0.1, 0.0, 0.0], "beta": 7.0, "seed": 0, "error": None,
+         "drake": world([[gx + 0.005, gy], [gx + 0.03, gy - 0.01]], [True, False]),
+         "mujoco": world([[gx, gy + 0.001], None], [True, False])},
+        {"goal": [0.1, 0.0, 0.0], "beta": 7.0, "seed": 1, "error": None,
+         "drake": world([[gx + 1.5, gy]], [False]),
+         "mujoco": world([[gx - 0.004, gy]], [True])},
+        {"goal": [0.05, 0.0, 0.15], "beta": 7.0, "seed": 0, "error": "RuntimeError: no world"},
+    ]}
+
+
+def test_the_figure_is_drawn_from_a_stored_json(tmp_path, capsys, monkeypatch, script_module):
+    """--figure with --from-json runs no case. One panel per goal: every sample that did
+    not diverge is drawn (Drake 3, MuJoCo 2 of 3) about the goal [cm], the far miss on the
+    edge, successes told apart; the circle is the Task's tolerance; each title has the goal
+    and the pooled success per world (Drake 1 of 3, MuJoCo 2 of 3); the failed goal's
+    panel is empty. A JSON without the final positions is bad input."""
+    import matplotlib.pyplot as plt
+    from matplotlib.image import imread
+
+    from drake_cito import robustness_plot
+
+    mod = script_module("bench_robustness")
+    task = mod.case_task([0.1, 0.0, 0.0], 7.0)
+    goal = task.goal_position_W()
+    res = _suite_json(goal)
+    src, png = tmp_path / "suite.json", tmp_path / "suite.png"
+    src.write_text(json.dumps(res))
+    figures, close = [], plt.close
+    monkeypatch.setattr(plt, "close", lambda fig=None: (figures.append(fig), close(fig)))
+    monkeypatch.setattr(mod, "run_cases", None)  # calling it would fail the test
+    assert mod.main(["--figure", str(png), "--from-json", str(src)]) == 0
+    assert png.read_bytes()[:8] == PNG
+    assert imread(png).shape[:2] == (round(3.6 * 110), round(3.4 * 2 * 110))  # 2 panels
+    (fig,) = figures
+    first, second = fig.axes[:2]
+    assert first.get_title() == "goal (0.1 m, 0 m, 0 rad)\ndrake 33 %, mujoco 67 %"
+    assert second.get_title() == "goal (0.05 m, 0 m, 0.15 rad)\ndrake -, mujoco -"
+    (circle,) = first.patches
+    assert circle.get_radius() == pytest.approx(100 * task.success_tolerance_m, abs=1e-12)
+    assert sum(len(c.get_offsets()) for c in second.collections) == 0
+
+    drawn = robustness_plot.plot_goal_set(mod.figure_panels(res), tmp_path / "again.png")
+    d, m = drawn[0]["drake"], drawn[0]["mujoco"]
+    samples = sum(len(c[e]["final_xy_m"]) for c in res["cases"][:2] for e in ENGINES)
+    assert len(d["xy"]) + len(m["xy"]) + d["diverged"] + m["diverged"] == samples == 6
+    assert (len(d["xy"]), d["diverged"], len(m["xy"]), m["diverged"]) == (3, 0, 2, 1)
+    assert d["success"].tolist() == [True, False, False]
+    assert m["success"].tolist() == [True, True]
+    assert d["beyond"].tolist() == [False, False, True]
+    np.testing.assert_allclose(d["xy"][:2], [[0.5, 0.0], [3.0, -1.0]], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(m["xy"], [[0.0, 0.1], [-0.4, 0.0]], rtol=0, atol=1e-9)
+    assert d["xy"][2, 0] > 3.0 and d["xy"][2, 1] == pytest.approx(0.0, abs=1e-9)
+    drawn_points = sum(len(c.get_offsets()) for c in first.collections)
+    assert drawn_points == 5
+    assert [(len(b["xy"]), b["diverged"]) for b in drawn[1].values()] == [(0, 0)] * 2
+
+    del res["cases"][0]["mujoco"]["final_xy_m"]  # a JSON written before they were kept
+    src.write_text(json.dumps(res))
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:
+        mod.main(["--figure", str(png), "--from-json", str(src)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2 and len(err) == 1 and "no final positions" in err[0], err

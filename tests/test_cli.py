@@ -142,3 +142,51 @@ def test_every_result_command_rejects_a_directory_without_a_result(tmp_path, cap
     (line,) = err.strip().splitlines()
     assert line.startswith("drake-cito: error: ") and f"{tmp_path} holds no result" in line
     assert "Traceback" not in err and not (tmp_path / "x.html").exists()
+
+
+#: Goals outside the arm's workspace (``control.reach``): behind the cube, towards the arm's
+#: base, and 0.30 m to its side; neither is within reach, and no launch throws the cube there.
+_OUTSIDE = [(-0.10, 0.0), (0.0, 0.30)]
+
+
+def _refused(capsys, code) -> str:
+    """The one line of a refused goal (exit 2)."""
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    (line,) = err.strip().splitlines()
+    assert line.startswith("drake-cito: error: goal_offset_m: the goal at (x, y) = ")
+    assert "outside the arm's workspace" in line and "no launch throws it there" in line
+    return line
+
+
+@pytest.mark.parametrize("command", ["solve", "sweep", "reproduce"])
+@pytest.mark.parametrize("offset", _OUTSIDE)
+def test_solving_commands_refuse_a_goal_outside_the_workspace(tmp_path, capsys, command,
+                                                              offset):
+    f = tmp_path / "t.yaml"
+    f.write_text(f"goal_offset_m: [{offset[0]}, {offset[1]}]\n")
+    out = tmp_path / "out"
+    args = [command, "--task", str(f), "--output", str(out)]
+    line = _refused(capsys, main(args + (["--workers", "1"] if command != "solve" else [])))
+    assert f"({0.979 + offset[0]:.4g}, {offset[1]:.4g}) m" in line
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["execute", "robustness"])
+def test_result_commands_refuse_a_goal_outside_the_workspace(tmp_path, capsys, b7_plan,
+                                                             result_of_plan, command):
+    """A result whose task's goal is outside the workspace (as an older solve could write
+    it): refused before anything runs, the directory as it was. (Its plan, without a
+    virtual force, is what execute plays.)"""
+    from drake_cito.task import Task
+    from drake_cito.yaml_io import dump_yaml
+
+    d = result_of_plan(b7_plan)
+    (d / "task.yaml").write_text(dump_yaml(Task(beta=7.0, goal_offset_m=list(_OUTSIDE[0]))))
+    np.savez(d / "trajectory.npz", u=b7_plan, gamma_sim=np.zeros(len(b7_plan)))
+    before = sorted(p.name for p in d.iterdir())
+    args = [command, "--result", str(d)]
+    if command == "robustness":
+        args += ["--samples", "1", "--engine", "mujoco", "--quiet"]
+    _refused(capsys, main(args))
+    assert sorted(p.name for p in d.iterdir()) == before

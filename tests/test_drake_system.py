@@ -198,12 +198,14 @@ def sideways_world(settings, first_samples):
     return make_world("drake", task=task, settings=settings, sample=first_samples[0])
 
 
-@pytest.mark.parametrize("name, n", [("push", 7), ("predictive", 7), ("push", 31)])
+@pytest.mark.parametrize("name, n", [("push", 7), ("push", 31), ("mpc", 7), ("mpc", 60)])
 def test_a_cloned_context_carries_on_as_the_original(sideways_world, name, n):
     """The carry (its reference, the cube's resting mean, the plate's place on the face)
-    and the predictive carry (its offset and Jacobian too) cloned with the Context before
-    contact (7 steps) and during the carry (31): the same plant states to the horizon, the
-    controllers apart and in the same state."""
+    cloned with the Context before contact (7 steps) and during the carry (31), and the
+    contact-implicit MPC (its plan, gains and pose filter) in its second control step (7
+    steps, five per control step) and at the start of its thirteenth, before that replan
+    (60): the same plant states to the horizon, the controllers apart and in the same
+    state."""
     world = sideways_world
     plan = np.zeros((world.task.num_control_steps, 7))
     _, x, x_clone, (a, b) = _cloned_at(world, _controller(name, world, plan), n)

@@ -10,11 +10,9 @@ import numpy as np
 import pytest
 
 from drake_cito import resources
+from drake_cito.control.holding import RESIDUAL_FRACTION, arm_joints, holding_torques
 from drake_cito.control.reach import (
     CONTACT_HEIGHT_M,
-    RESIDUAL_FRACTION,
-    arm_joints,
-    holding_torques,
     pushed_face,
     reach,
     reach_in_model,
@@ -156,15 +154,10 @@ def test_the_holding_torques_are_drakes_gravity_plus_the_pushs_friction():
     np.testing.assert_allclose(tau, expected, rtol=1e-6, atol=1e-6)
 
 
-def test_the_torque_check_fails_for_a_cube_too_heavy_to_slide():
-    """From q0 alone (one configuration, the same at any mass), the mass at which the
-    holding torque mu m g J^T d + gravity first reaches a joint's limit: just above it
-    the goal is a throw naming that joint, just below it within reach."""
-    task, settings = Task(goal_offset_m=[0.08, 0.0]), Settings()
-    mu = settings.pair_friction("object", "table")
-    m = build_model(task, settings)
-    kwargs = dict(task=task, mu=mu, goal_W=task.goal_position_W(), yaw_W=0.0, starts=1)
-    q = reach_in_model(model=m, **kwargs).q_W
+def _mass_at_the_torque_limit(m, q, mu):
+    """At arm joints q, the holding torques g + M c (g the arm's gravity, c per kilogram of
+    the cube: J^T of mu 9.81 N/kg along +x); the joint j whose |g_j + M c_j| first reaches
+    its limit as the cube's mass M grows, that mass [kg], g_j and c_j."""
     qadr, dadr, _, _, limits = arm_joints(m)
     d, site = mujoco.MjData(m), m.site(EE_SITE).id
     g = holding_torques(m, d, q=q, qadr=qadr, dadr=dadr, site=site, force_W=np.zeros(3))
@@ -174,15 +167,114 @@ def test_the_torque_check_fails_for_a_cube_too_heavy_to_slide():
     with np.errstate(divide="ignore"):   # a joint the push does not load: never
         needed = np.where(per_kg != 0, (np.sign(per_kg) * limits - g) / per_kg, np.inf)
     j = int(np.argmin(needed))
+    return j, float(needed[j]), g[j], per_kg[j], limits[j]
+
+
+def test_the_torque_check_fails_for_a_cube_too_heavy_to_slide():
+    """From q0 alone (one configuration, the same at any mass), the mass at which the
+    holding torque mu m g J^T d + gravity first reaches a joint's limit: just above it
+    the goal is not within reach, naming that joint, and outside the workspace (the face
+    at the goal, 1.009 m from the base along the push, is short of the launch's release
+    point: no launch throws it there); just below it within reach."""
+    task, settings = Task(goal_offset_m=[0.08, 0.0]), Settings()
+    mu = settings.pair_friction("object", "table")
+    m = build_model(task, settings)
+    kwargs = dict(task=task, mu=mu, goal_W=task.goal_position_W(), yaw_W=0.0, starts=1)
+    j, needed, g, per_kg, limit = _mass_at_the_torque_limit(
+        m, reach_in_model(model=m, **kwargs).q_W, mu)
     cube = m.site_bodyid[m.site(OBJ_SITE).id]
-    m.body_mass[cube] = 1.02 * needed[j]
+    m.body_mass[cube] = 1.02 * needed
     heavy = reach_in_model(model=m, **kwargs)
-    assert not heavy.within_reach and heavy.regime == "throw"
+    assert not heavy.within_reach and heavy.regime == "outside the workspace"
     assert f"right_j{j}'s torque limit" in heavy.reason
-    assert heavy.torque_ratio == pytest.approx(abs(g[j] + 1.02 * needed[j] * per_kg[j])
-                                               / limits[j], rel=1e-9)
-    m.body_mass[cube] = 0.98 * needed[j]
+    assert "the face at 1.009 m from the base along the push" in heavy.reason
+    assert heavy.torque_ratio == pytest.approx(abs(g + 1.02 * needed * per_kg) / limit,
+                                               rel=1e-9)
+    m.body_mass[cube] = 0.98 * needed
     assert reach_in_model(model=m, **kwargs).within_reach
+
+
+def _base_W(task):
+    """The arm's base in MuJoCo's model of the task (3,) [m]."""
+    m = build_model(task, Settings())
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    return d.xpos[m.body("right_arm_base_link").id].copy()
+
+
+@pytest.mark.parametrize("offset, s_start, s_goal", [
+    ((-0.10, 0.0), -1.029, -0.929), ((0.0, 0.30), -0.050, 0.250)])
+def test_a_goal_behind_the_cube_or_far_to_its_side_is_outside_the_workspace(offset, s_start,
+                                                                            s_goal):
+    """Behind the cube (a push towards the arm's base) and 0.30 m to its side, the plate
+    cannot hold the face at the goal, and the launch cannot throw the cube: along the push
+    its face (the cube's centre less half its edge) starts at s_start and ends at s_goal
+    from the arm's base [m], towards the base at the start and short of the release point
+    RELEASE_REACH_M where the launch lets it go. check_in_workspace refuses it as bad
+    input."""
+    from drake_cito.control.push_path import RELEASE_REACH_M
+    from drake_cito.control.reach import check_in_workspace
+    from drake_cito.errors import InputError
+
+    task = Task(goal_offset_m=list(offset))
+    r = reach(task=task, settings=Settings())
+    assert not r.within_reach and r.regime == "outside the workspace"
+    d = np.array([*offset, 0.0]) / np.linalg.norm(offset)
+    base = _base_W(task)
+    assert d @ (np.asarray(task.object_position_W) - base) - HALF == pytest.approx(s_start)
+    assert d @ (task.goal_position_W() - base) - HALF == pytest.approx(s_goal)
+    assert r.reason.startswith(f"the plate cannot hold the {r.face.name} face at the goal")
+    assert (f"the push along ({d[0]:+.2f}, {d[1]:+.2f}) starts with the face behind the arm's "
+            f"base along it (at {s_start:.3f} m), where no launch accelerates the cube"
+            ) in r.reason
+    assert (f"ends short of the launch's release point (the face at {s_goal:.3f} m from the "
+            f"base along the push, the release at {RELEASE_REACH_M:.3f} m)") in r.reason
+    with pytest.raises(InputError, match="^goal_offset_m: .* outside the arm's workspace"):
+        check_in_workspace(task=task, settings=Settings())
+
+
+def test_a_cube_whose_face_starts_beyond_the_release_point_is_outside_the_workspace():
+    """The cube started 1.20 m out, its rear face 1.15 m from the arm's base, beyond the
+    launch's release point (RELEASE_REACH_M): no launch can accelerate it, and the goal
+    0.15 m further is out of the plate's reach."""
+    from drake_cito.control.push_path import RELEASE_REACH_M
+
+    task = Task(object_position_W=[1.2, 0.0, 0.097], goal_offset_m=[0.15, 0.0])
+    r = reach(task=task, settings=Settings())
+    assert r.regime == "outside the workspace" and RELEASE_REACH_M < 1.15
+    assert ("starts at or beyond the launch's release point (the face at 1.150 m from the "
+            f"base along the push, the release at {RELEASE_REACH_M:.3f} m)") in r.reason
+
+
+def test_a_throw_needs_the_plate_to_hold_the_face_at_the_start():
+    """The paper's goal is a throw because the launch can start: the plate holds the
+    cube's rear face at its start, its normal along the push. From q0 alone (starts=1: one
+    configuration there, the same at any mass), the cube's mass at which a holding torque
+    at the start reaches its joint's limit: just above it the goal is outside the
+    workspace, naming the start and that joint; just below it a throw, for the reason
+    at the goal alone."""
+    from drake_cito.control.holding import hold_face
+    from drake_cito.control.reach import _face_top_m
+
+    task, settings = Task(), Settings()
+    mu = settings.pair_friction("object", "table")
+    m = build_model(task, settings)
+    start = np.asarray(task.object_position_W) + [-HALF, 0.0, -HALF + CONTACT_HEIGHT_M]
+    held = hold_face(m, task=task, target_W=start, normal_W=np.array([1.0, 0.0, 0.0]),
+                     force_W=np.zeros(3), top_m=_face_top_m(task), starts=1)
+    assert held.reached
+    j, needed, _, _, _ = _mass_at_the_torque_limit(m, held.q_W, mu)
+    kwargs = dict(task=task, mu=mu, goal_W=task.goal_position_W(), yaw_W=0.0, starts=1)
+    cube = m.site_bodyid[m.site(OBJ_SITE).id]
+    m.body_mass[cube] = 1.02 * needed
+    heavy = reach_in_model(model=m, **kwargs)
+    assert heavy.regime == "outside the workspace"
+    assert ("holding the plate at the cube's start with its normal along the push against "
+            "the cube's friction") in heavy.reason
+    assert f"right_j{j}'s torque limit" in heavy.reason
+    m.body_mass[cube] = 0.98 * needed
+    light = reach_in_model(model=m, **kwargs)
+    assert light.regime == "throw" and "; and" not in light.reason
 
 
 def test_the_answer_is_the_same_on_every_call():
@@ -231,7 +323,8 @@ def test_the_plate_is_raised_until_the_wrist_clears_the_table():
     puts a collision sphere below the table top (the wrist's, radius 0.06 m, on the
     plate's axis); reach raises the plate until the arm clears the table by CLEARANCE_M,
     or to the highest the plate may go on the face."""
-    from drake_cito.control.reach import CLEARANCE_M, _face_top_m, _search, _table_clearance_m
+    from drake_cito.control.holding import CLEARANCE_M, _search, _table_clearance_m
+    from drake_cito.control.reach import _face_top_m
 
     task, settings = Task(goal_offset_m=[0.08, 0.0]), Settings()
     m = build_model(task, settings)

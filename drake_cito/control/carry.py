@@ -122,22 +122,18 @@ class CarryReference:
         self.t_end = self.t_c + carry_duration(
             distance_m=float(np.linalg.norm((self.goal - p_O)[:2])), mu=mu, t_start=self.t_c)
         self.phase = "approach"
-        # A correction of the goal pose the plate aims the cube at (x, y [m], yaw [rad]):
-        # zero for the push alone; the predictive carry sets it (``predictive.py``).
-        self.offset = np.zeros(3)
 
     def end_target(self, c_O: np.ndarray) -> np.ndarray:
-        """Where the plate ends for the cube to end at the (corrected) goal pose, c_O in
-        the cube's frame."""
-        yaw = self.goal_yaw + self.offset[2]
-        return self.goal + np.array([*self.offset[:2], 0.0]) + rotate_z(yaw, c_O)
+        """Where the plate ends for the cube to end at the goal pose, c_O in the cube's
+        frame."""
+        return self.goal + rotate_z(self.goal_yaw, c_O)
 
     def yaw(self, t: float) -> tuple[float, float]:
         """The plate's (and the carried cube's) yaw [rad] and its rate [rad/s] at t."""
         if t <= self.t_c:
             return self.yaw0, 0.0
         T = self.t_end - self.t_c
-        c = quintic(self.yaw0, 0.0, 0.0, self.goal_yaw + self.offset[2], 0.0, 0.0, T)
+        c = quintic(self.yaw0, 0.0, 0.0, self.goal_yaw, 0.0, 0.0, T)
         tau = min(t - self.t_c, T)
         P = np.polynomial.polynomial
         return float(P.polyval(tau, c)), float(P.polyval(tau, P.polyder(c)))
@@ -176,12 +172,3 @@ class CarryReference:
             self.segment = Segment(t, p, v, a, self.t_end, self.end_target(self.c_O),
                                    np.zeros(3))
         return self.segment.at(t)
-
-    def retarget(self, *, t: float, offset: np.ndarray, c_O: np.ndarray) -> None:
-        """Aims the rest of the carry at the goal pose corrected by offset (3,) [m, m, rad],
-        with the plate at c_O (3,) [m] in the cube's frame; nothing before contact or
-        after the carry's end."""
-        self.offset = np.asarray(offset, dtype=float).copy()
-        if self.phase != "approach" and t < self.t_end - 1e-9:
-            p, v, a = self.segment.at(t)
-            self.segment = Segment(t, p, v, a, self.t_end, self.end_target(c_O), np.zeros(3))

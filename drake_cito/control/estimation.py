@@ -1,7 +1,7 @@
-"""What a closed-loop controller can learn of its world before the arm reaches the cube.
+"""What a closed-loop controller estimates of its world from what it observes.
 
-Two estimates, both from what the controller observes (``control/base.py``: the arm's
-state exact, the cube's pose in the table's plane noisy):
+Three estimates, all from what the controller observes (``control/base.py``: the arm's
+state exact, the cube's pose in the table's plane noisy, its velocity exact):
 
 * ``RestFilter``: until the arm first comes near the cube (or the cube is seen moving), the
   cube lies where it settled, so the mean of its observed x, y and yaw since the start is
@@ -14,6 +14,10 @@ state exact, the cube's pose in the table's plane noisy):
   f. The arm's state is observed exactly, so a few control steps pin f down when the
   planner's arm is the world's (MuJoCo planner, MuJoCo world); across engines f also
   absorbs their difference in the arm's dynamics.
+* ``PoseFilter``: at every simulation step the estimate of the cube's x, y and yaw moves by
+  the observed velocity over the step and then a fraction of the way to the observed pose:
+  an observer whose time constant is the time step over that fraction, for a cube that
+  moves (the noise's standard deviation falls by about sqrt(2 / fraction)).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from drake_cito.engines.base import (
     P_WO,
     QUAT_WO,
     V_WO,
+    W_WO,
     quat_to_matrix,
     rpy_from_matrix,
 )
@@ -80,11 +85,50 @@ class RestFilter:
         self._sum += [p[0], p[1], np.sin(yaw), np.cos(yaw)]
         self.count += 1
         mx, my = self._sum[:2] / self.count
-        # a turn about the world's vertical, applied on the left, changes the yaw alone
-        x[QUAT_WO] = quat_mul(yaw_quat(np.arctan2(self._sum[2], self._sum[3]) - yaw),
-                              x[QUAT_WO])
-        x[P_WO.start], x[P_WO.start + 1] = mx, my
-        return x
+        return _with_planar_pose(x, np.array([mx, my, np.arctan2(self._sum[2], self._sum[3])]),
+                                 yaw)
+
+
+def _with_planar_pose(x: np.ndarray, x_y_yaw: np.ndarray, yaw: float) -> np.ndarray:
+    """x (27,) with the cube's x, y and yaw set to x_y_yaw (3,), its observed yaw being yaw
+    [rad]; its roll and pitch kept (a turn about the world's vertical, applied on the
+    left, changes the yaw alone)."""
+    x[QUAT_WO] = quat_mul(yaw_quat(x_y_yaw[2] - yaw), x[QUAT_WO])
+    x[P_WO.start], x[P_WO.start + 1] = x_y_yaw[0], x_y_yaw[1]
+    return x
+
+
+class PoseFilter:
+    """The cube's x, y and yaw from noisy poses and exact velocities (module notes)."""
+
+    def __init__(self, *, time_step_s: float, fraction: float):
+        """time_step_s: the simulation step [s]; fraction: in (0, 1], how far each step
+        moves the estimate to the observation (1: the observation itself)."""
+        if not 0.0 < fraction <= 1.0:
+            raise ValueError(f"fraction must be in (0, 1], got {fraction!r}")
+        self.h, self.fraction = float(time_step_s), float(fraction)
+        self.reset()
+
+    def reset(self) -> None:
+        self.estimate = None  # x, y [m] and yaw [rad] (3,)
+
+    def update(self, x_observed: np.ndarray) -> np.ndarray:
+        """The estimate of the canonical state (27,): x_observed with the cube's x, y and
+        yaw replaced by the filter's (a copy); the first observation starts it."""
+        x = np.array(x_observed, dtype=float)
+        yaw = rpy_from_matrix(quat_to_matrix(x[QUAT_WO]))[2]
+        observed = np.array([x[P_WO.start], x[P_WO.start + 1], yaw])
+        if self.estimate is None:
+            self.estimate = observed
+            return x
+        # The step's motion at the observed velocity (the engines' semi-implicit step
+        # moves the pose by the velocity at the step's end), then the correction; the
+        # yaw's innovation wrapped to (-pi, pi].
+        moved = self.estimate + self.h * np.array([*x[V_WO][:2], x[W_WO][2]])
+        innovation = observed - moved
+        innovation[2] = np.angle(np.exp(1j * innovation[2]))
+        self.estimate = moved + self.fraction * innovation
+        return _with_planar_pose(x, self.estimate, yaw)
 
 
 class TorqueFactorEstimator:

@@ -53,7 +53,7 @@ KNOT_STEPS = 2
 class PredictiveSampling(Controller):
     """Replans the remaining controls at every control step on a nominal planner model."""
 
-    name = "mpc"
+    name = "sampling"
 
     def __init__(self, *, task, settings, planner_engine: str = "mujoco", seed: int = 0,
                  samples: int = SAMPLES, noise_fraction: float = NOISE_FRACTION,

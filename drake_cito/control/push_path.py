@@ -26,6 +26,12 @@ CARRY_END_S = 0.8
 #: A goal beyond reach: the cube is let go where its face is RELEASE_REACH_M [m] from the
 #: arm's base along the push (the plate reaches about 1.10 m at the push's height).
 RELEASE_REACH_M = 1.06
+#: The plate brakes harder than friction decelerates the cube (mu g) only while the
+#: cube's face is within BRAKING_REACH_M [m] of the arm's base along the push: beyond it
+#: the acceleration the arm can command along the push within its torque limits
+#: (``scripts/push_reach.py``) falls below that (docs/robustness.md, "Pushes that keep
+#: contact"). A throw's release ceiling lets the cube go there (``ceilings.py``).
+BRAKING_REACH_M = 1.00
 #: After the release the plate's motion along the push brakes at BRAKE_M_S2 [m/s^2]
 #: (what the arm does of it is less, near full extension), then backs away by RETREAT_M
 #: [m] in RETREAT_S [s]; at the same time it moves out of the cube's way by

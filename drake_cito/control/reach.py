@@ -1,4 +1,4 @@
-"""Whether a goal is within the arm's reach (a push) or a throw.
+"""Whether a goal is within the arm's reach (a push), a throw, or outside its workspace.
 
 A goal is *within reach* when the end-effector plate can hold the cube's pushed face at the
 goal: the plate's centre (the end-effector candidate) on the face's centre at the pushing
@@ -6,25 +6,39 @@ height (CONTACT_HEIGHT_M above the cube's bottom), the plate's normal along the
 face's inward normal, found by inverse kinematics on MuJoCo's model of the task inside the
 joint limits, and the static torques that hold it there inside the torque limits: the arm's
 gravity at that configuration plus J^T of the force that slides the cube along the push,
-mu m g (mu of the cube on the table, m the cube's mass). Otherwise the goal is a *throw*:
-the cube has to be launched and slide the rest of the way alone.
+mu m g (mu of the cube on the table, m the cube's mass). Otherwise the goal is a *throw*
+(the cube has to be launched and slide the rest of the way alone) if the launch
+(``push_path.PushPath``) can throw it there: the plate holds the pushed face at the cube's
+start with its normal along the push (the same inverse kinematics and torque check), and
+the push carries the cube away from the arm's base to the launch's release point
+(RELEASE_REACH_M from the base along the push) short of the goal, so that the cube leaves the
+plate at a speed that slides it on. A goal that is neither is *outside the workspace*:
+``check_in_workspace`` refuses it as bad input.
 
-The inverse kinematics is damped least squares (``solve_ik``) from q0 and from IK_STARTS - 1
-random joint configurations drawn with the fixed seed IK_SEED, so the answer is the same on
-every machine. The arm's joints, their limits, its base and the cube's mass come from the
-built model; the cube's size from its URDF.
+The inverse kinematics and the torques are ``holding.py``'s (seeded, so the answer is the
+same on every machine). The arm's joints, their limits, its base and the cube's mass come
+from the built model; the cube's size from its URDF.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
 from drake_cito import resources
+from drake_cito.control.holding import (  # noqa: F401 (solve_ik: re-exported)
+    IK_STARTS,
+    Held,
+    arm_base_W,
+    arm_joints,
+    hold_face,
+    solve_ik,
+    tolerances,
+)
+from drake_cito.control.push_path import RELEASE_REACH_M, PushPath
 from drake_cito.engines.base import quat_to_matrix
-from drake_cito.engines.mujoco_scene import EE_SITE, OBJ_SITE, build_model, torque_limits
+from drake_cito.engines.mujoco_scene import OBJ_SITE, build_model
 from drake_cito.errors import InputError
 from drake_cito.perturbation import yaw_quat
 
@@ -33,27 +47,8 @@ from drake_cito.perturbation import yaw_quat
 #: less, with the plate (radius 0.035 m) clear of the table. The sustained push
 #: (``push.py``, which asks ``reach`` for its regime) holds the plate at the same height.
 CONTACT_HEIGHT_M = 0.04
-#: The arm's collision geometry should clear the table top by CLEARANCE_M [m] at the goal
-#: pose; where the wrist would touch it at CONTACT_HEIGHT_M, the plate is raised until it
-#: does not (``Reach.plate_height_m``), as far as the plate stays on the face (a wrist
-#: that still touches the table there does not make the goal a throw: the arm slides on it).
-CLEARANCE_M = 2e-3
-#: The inverse kinematics starts from q0 and from IK_STARTS - 1 random joint
-#: configurations, uniform within the joint limits, drawn with seed IK_SEED.
-IK_STARTS = 16
-IK_SEED = 0
-#: Damped least squares: IK_ITERATIONS steps at most, of IK_GAIN times the step to the
-#: target, damping IK_DAMPING [m^2]; it stops once the pose error's norm is below IK_STOP.
-IK_ITERATIONS = 400
-IK_GAIN = 0.5
-IK_DAMPING = 1e-4
-IK_STOP = 1e-9
-#: The pose the plate must hold, as a fraction of the task's success tolerances: a tenth
-#: of success_tolerance_m [m] and of orientation_tolerance_rad [rad], so that where the
-#: plate leaves the cube is well inside what counts as success.
-RESIDUAL_FRACTION = 0.1
 
-WITHIN_REACH, THROW = "within reach", "throw"
+WITHIN_REACH, THROW, OUTSIDE = "within reach", "throw", "outside the workspace"
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,11 +67,11 @@ class Face:
 
 @dataclass(frozen=True, eq=False)
 class Reach:
-    """Whether a goal is within the arm's reach (``reach``)."""
+    """A goal's regime (``reach``): within the arm's reach, a throw or outside the workspace."""
 
     # Whether the plate can hold the pushed face at the goal (the push's regime).
     within_reach: bool
-    # "within reach" or "throw".
+    # "within reach", "throw" or "outside the workspace" (module docstring).
     regime: str
     # The push direction, horizontal (3,) [unit]: from the cube's start to the goal (for a
     # goal that only turns the cube, the object candidate's face's inward normal).
@@ -97,7 +92,8 @@ class Reach:
     # The height of the plate's centre above the cube's bottom at q_W [m]: CONTACT_HEIGHT_M,
     # or higher where the arm would otherwise touch the table (CLEARANCE_M).
     plate_height_m: float
-    # Why the goal is a throw, one line; "" within reach.
+    # Why the goal is not within reach, one line (outside the workspace: and why the launch
+    # cannot throw the cube there either); "" within reach.
     reason: str
 
     def summary(self) -> dict:
@@ -132,73 +128,6 @@ def pushed_face(*, task, direction_W) -> Face:
                 normal_W=n_in_W, angle_rad=float(np.arccos(np.clip(d @ n_in_W, -1.0, 1.0))))
 
 
-def arm_joints(m: mujoco.MjModel):
-    """The joints the arm's motors drive: qpos and dof addresses (n,), their position
-    limits lo, hi (n,) [rad] and torque limits (n,) [N m]."""
-    joints = m.actuator_trnid[m.actuator_trntype == mujoco.mjtTrn.mjTRN_JOINT, 0]
-    limits = torque_limits(m)
-    assert len(joints) == len(limits), "the arm's motors and torque limits disagree"
-    return (m.jnt_qposadr[joints], m.jnt_dofadr[joints], m.jnt_range[joints, 0],
-            m.jnt_range[joints, 1], limits)
-
-
-def _base_W(m: mujoco.MjModel) -> np.ndarray:
-    """The arm's base in world (3,) [m]: the origin of the body of its first joint's chain
-    welded to the world."""
-    body = int(m.jnt_bodyid[m.actuator_trnid[0, 0]])
-    while m.body_parentid[body] != 0:
-        body = int(m.body_parentid[body])
-    d = mujoco.MjData(m)
-    mujoco.mj_kinematics(m, d)
-    return d.xpos[body].copy()
-
-
-def _pose(m, d, site, q, qadr, target, normal):
-    """FK of the site at arm joints q: its position error (3,) [m], its normal's error
-    z x normal (3,), the position and normal residuals [m, rad]."""
-    d.qpos[qadr] = q
-    mujoco.mj_kinematics(m, d)
-    mujoco.mj_comPos(m, d)
-    z = d.site_xmat[site].reshape(3, 3)[:, 2]
-    ep, er = target - d.site_xpos[site], np.cross(z, normal)
-    return ep, er, float(np.linalg.norm(ep)), float(np.arctan2(np.linalg.norm(er), z @ normal))
-
-
-def solve_ik(m, d, *, site: int, target_W, normal_W, q, qadr, dadr, lo, hi,
-             iterations: int = IK_ITERATIONS, stop: float = 0.0):
-    """Damped least squares for the site `site` at target_W (3,) [m] with its z axis along
-    normal_W (3,) [unit], from arm joints q (n,) [rad] (qpos / dof addresses qadr, dadr),
-    kept within [lo, hi] (n,) [rad]; it stops early once the pose error's norm is below
-    `stop`. Returns q (n,), the position and normal residuals at it [m, rad] and the
-    site's 6 x n Jacobian (translation over rotation) there."""
-    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-    q = np.clip(np.asarray(q, dtype=float), lo, hi)
-    for _ in range(iterations):
-        ep, er, _, _ = _pose(m, d, site, q, qadr, target_W, normal_W)
-        err = np.concatenate([ep, er])
-        if np.linalg.norm(err) < stop:
-            break
-        mujoco.mj_jacSite(m, d, jp, jr, site)
-        J = np.vstack([jp[:, dadr], jr[:, dadr]])
-        step = J.T @ np.linalg.solve(J @ J.T + IK_DAMPING * np.eye(6), err)
-        q = np.clip(q + IK_GAIN * step, lo, hi)
-    _, _, e_p, e_n = _pose(m, d, site, q, qadr, target_W, normal_W)
-    mujoco.mj_jacSite(m, d, jp, jr, site)
-    return q, e_p, e_n, np.vstack([jp[:, dadr], jr[:, dadr]])
-
-
-def holding_torques(m, d, *, q, qadr, dadr, site: int, force_W) -> np.ndarray:
-    """The static arm torques (n,) [N m] that hold the site at arm joints q (n,) [rad]
-    while it pushes on the cube with force_W (3,) [N]: the arm's gravity at q plus
-    J_p^T force_W (the cube pushes back with -force_W)."""
-    d.qpos[qadr] = q
-    d.qvel[:] = 0.0
-    mujoco.mj_forward(m, d)
-    jp = np.zeros((3, m.nv))
-    mujoco.mj_jacSite(m, d, jp, None, site)
-    return d.qfrc_bias[dadr] + jp[:, dadr].T @ np.asarray(force_W, dtype=float)
-
-
 def _goal(task, goal_W, yaw_W) -> tuple[np.ndarray, float]:
     goal = task.goal_position_W() if goal_W is None else np.asarray(goal_W, dtype=float)
     yaw = float(task.nearest_goal_yaw_rad() if yaw_W is None else yaw_W)
@@ -217,7 +146,8 @@ CACHE_SIZE = 64
 def reach(*, task, settings, goal_W=None, yaw_W=None) -> Reach:
     """Whether the goal (goal_W (3,) [m], the cube's centre; None: the task's) with the
     cube turned by yaw_W [rad] about z (None: the task's goal_yaw_rad, 0 without one) is
-    within the arm's reach (module docstring), on the task's MuJoCo model; cached."""
+    within the arm's reach, a throw or outside its workspace (module docstring), on the
+    task's MuJoCo model; cached."""
     goal, yaw = _goal(task, goal_W, yaw_W)
     mu = settings.pair_friction("object", "table")
     key = (repr(task), mu, tuple(goal.tolist()), yaw)
@@ -233,50 +163,100 @@ def reach_in_model(*, model, task, mu: float, goal_W, yaw_W: float,
                    starts: int = IK_STARTS) -> Reach:
     """``reach`` on a compiled scene of the task (``mujoco_scene.build_model``), the cube's
     friction on the table mu, the goal goal_W (3,) [m] and yaw_W [rad], the inverse
-    kinematics from q0 and starts - 1 seeded random configurations (``_search``)."""
-    m = model
-    direction, face, target, normal = _targets(task, np.asarray(goal_W, dtype=float), yaw_W)
+    kinematics from q0 and starts - 1 seeded random configurations (``hold_face``)."""
+    m, goal = model, np.asarray(goal_W, dtype=float)
+    direction, face, target, normal = _targets(task, goal, yaw_W)
     cube = int(m.site_bodyid[m.site(OBJ_SITE).id])
     force = mu * float(m.body_mass[cube]) * float(np.linalg.norm(m.opt.gravity)) * direction
-    # The pose is held well inside what counts as success: RESIDUAL_FRACTION (a tenth) of
-    # the task's position and orientation tolerances.
-    tol_p = RESIDUAL_FRACTION * task.success_tolerance_m
-    tol_n = RESIDUAL_FRACTION * task.orientation_tolerance_rad
-    top = _face_top_m(task)
-    for k in range(CLEARANCE_STEPS):
-        reached, q, e_p, e_n, ratios = _search(m, task=task, target=target, normal=normal,
-                                               force=force, tol=(tol_p, tol_n),
-                                               starts=starts)
-        lift = CLEARANCE_M - _table_clearance_m(m, q)
-        if not reached or lift <= 0.0 or target[2] >= top or k == CLEARANCE_STEPS - 1:
-            break
-        target = target.copy()
-        target[2] = min(target[2] + lift, top)
-    height = float(target[2] - (goal_W[2] - _half_size_m()[2]))
-    j = int(np.argmax(ratios))
-    if not reached:
-        along = float(direction @ (target - _base_W(m)))
-        reason = (f"the plate cannot hold the {face.name} face at the goal, {along:.3f} m "
-                  f"from the arm's base along the push: it misses by {e_p * 1e3:.1f} mm and "
-                  f"{e_n:.3f} rad (allowed {tol_p * 1e3:.1f} mm, {tol_n:.3f} rad)")
-    elif ratios[j] > 1.0:
-        _, dadr, _, _, limits = arm_joints(m)
-        reason = (f"holding the plate at the goal against the cube's friction "
-                  f"({np.linalg.norm(force):.2f} N) needs {ratios[j]:.2f} times "
-                  f"{m.joint(int(m.dof_jntid[dadr[j]])).name}'s torque limit "
-                  f"({limits[j]:g} N m)")
-    else:
-        reason = ""
+    held = hold_face(m, task=task, target_W=target, normal_W=normal, force_W=force,
+                     top_m=_face_top_m(task), starts=starts)
+    reason = _hold_failure(m, held, task=task, face=face, direction_W=direction,
+                           force_W=force, where="at the goal")
+    regime = THROW if reason else WITHIN_REACH
+    if reason:
+        launch = _launch_failure(m, task=task, face=face, direction_W=direction, goal_W=goal,
+                                 force_W=force, mu=mu, starts=starts)
+        if launch:
+            regime, reason = OUTSIDE, f"{reason}; and no launch throws it there: {launch}"
+    q, target = held.q_W, held.target_W
     for a in (q, direction, target):
         a.setflags(write=False)
-    return Reach(within_reach=not reason, regime=THROW if reason else WITHIN_REACH,
-                 direction_W=direction, face=face, plate_target_W=target, q_W=q,
-                 position_residual_m=e_p, normal_residual_rad=e_n,
-                 torque_ratio=float(ratios[j]), plate_height_m=height, reason=reason)
+    return Reach(within_reach=not reason, regime=regime, direction_W=direction, face=face,
+                 plate_target_W=target, q_W=q, position_residual_m=held.position_residual_m,
+                 normal_residual_rad=held.normal_residual_rad,
+                 torque_ratio=float(held.torque_ratios.max()),
+                 plate_height_m=float(target[2] - (goal[2] - _half_size_m()[2])),
+                 reason=reason)
 
 
-#: Rounds of raising the plate for the arm to clear the table.
-CLEARANCE_STEPS = 4
+def check_in_workspace(*, task, settings) -> Reach:
+    """``reach`` of the task's goal; a goal outside the arm's workspace is bad input
+    (InputError naming goal_offset_m and why)."""
+    r = reach(task=task, settings=settings)
+    if r.regime == OUTSIDE:
+        g = task.goal_position_W()
+        raise InputError(f"goal_offset_m: the goal at (x, y) = ({g[0]:.4g}, {g[1]:.4g}) m is "
+                         f"outside the arm's workspace, neither within reach nor a throw: "
+                         f"{r.reason}")
+    return r
+
+
+def _hold_failure(m, held: Held, *, task, face: Face, direction_W, force_W, where: str) -> str:
+    """Why the plate does not hold `face` (``hold_face``'s answer `held`) `where` (words
+    for the pose: "at the goal", ...) for the push along direction_W (3,) [unit] against
+    the cube's friction force_W (3,) [N], one line; "" when it does."""
+    tol_p, tol_n = tolerances(task)
+    j = int(np.argmax(held.torque_ratios))
+    if not held.reached:
+        along = float(direction_W @ (held.target_W - arm_base_W(m)))
+        return (f"the plate cannot hold the {face.name} face {where}, {along:.3f} m from the "
+                f"arm's base along the push: it misses by {held.position_residual_m * 1e3:.1f}"
+                f" mm and {held.normal_residual_rad:.3f} rad (allowed {tol_p * 1e3:.1f} mm, "
+                f"{tol_n:.3f} rad)")
+    if held.torque_ratios[j] > 1.0:
+        _, dadr, _, _, limits = arm_joints(m)
+        return (f"holding the plate {where} against the cube's friction "
+                f"({np.linalg.norm(force_W):.2f} N) needs {held.torque_ratios[j]:.2f} times "
+                f"{m.joint(int(m.dof_jntid[dadr[j]])).name}'s torque limit ({limits[j]:g} N m)")
+    return ""
+
+
+def _launch_failure(m, *, task, face: Face, direction_W, goal_W, force_W, mu: float,
+                    starts: int) -> str:
+    """Why the launch (``push_path.PushPath``, in coordinates along the push from the arm's
+    base) cannot throw the cube from its start to goal_W (3,) [m], one line; "" when it
+    can. It carries the cube at a constant acceleration from the pushed face's place at
+    the start, s_c, to the release point s_r and lets it go there at the speed that slides
+    it to the goal: so the face must start ahead of the base along the push direction_W
+    (3,) [unit] (the whole push moves the cube away from the base), and s_c < s_r < the
+    face's place at the goal (a release short of the goal, at a speed above 0); and the
+    plate must hold the face at the start, its normal along the push (the launch's),
+    against the sliding friction force_W (3,) [N]."""
+    base, start = arm_base_W(m), np.asarray(task.object_position_W, dtype=float)
+    d = np.asarray(direction_W, dtype=float)
+    # The approach from s0 does not matter here: only the path's s_c, s_r and s_goal.
+    path = PushPath(s0=0.0, cross0=np.zeros(3), d=d, p_O0=start - base, goal=goal_W - base,
+                    half_edge_m=float(np.linalg.norm(face.center_O)), mu=mu)
+    push = f"the push along ({d[0]:+.2f}, {d[1]:+.2f})"
+    failed = []
+    if path.s_c <= 0.0:
+        failed.append(f"starts with the face behind the arm's base along it (at "
+                      f"{path.s_c:.3f} m), where no launch accelerates the cube")
+    if path.s_goal <= path.s_r:
+        failed.append(f"ends short of the launch's release point (the face at {path.s_goal:.3f}"
+                      f" m from the base along the push, the release at {RELEASE_REACH_M:.3f} m)")
+    elif path.s_c >= path.s_r:
+        failed.append(f"starts at or beyond the launch's release point (the face at "
+                      f"{path.s_c:.3f} m from the base along the push, the release at "
+                      f"{path.s_r:.3f} m)")
+    if failed:
+        return f"{push} " + " and ".join(failed)
+    target = start + face.center_O
+    target[2] = start[2] - _half_size_m()[2] + CONTACT_HEIGHT_M
+    held = hold_face(m, task=task, target_W=target, normal_W=d, force_W=force_W,
+                     top_m=_face_top_m(task), starts=starts)
+    return _hold_failure(m, held, task=task, face=face, direction_W=d, force_W=force_W,
+                         where="at the cube's start with its normal along the push")
 
 
 def _face_top_m(task) -> float:
@@ -284,23 +264,6 @@ def _face_top_m(task) -> float:
     CONTACT_HEIGHT_M is above its bottom, so that the plate stays as much on the face."""
     half = _half_size_m()[2]
     return float(task.object_position_W[2] + half - CONTACT_HEIGHT_M)
-
-
-def _table_clearance_m(m: mujoco.MjModel, q: np.ndarray) -> float:
-    """The height of the arm's lowest collision sphere above the table top at arm joints q
-    (n,) [rad] [m]: spheres on the bodies of the arm's tree (the one its first motor's
-    joint is on), against the top face of the table's box."""
-    d = mujoco.MjData(m)
-    qadr = arm_joints(m)[0]
-    d.qpos[qadr] = q
-    mujoco.mj_kinematics(m, d)
-    arm_root = m.body_rootid[m.jnt_bodyid[m.actuator_trnid[0, 0]]]
-    table = next(g for g in range(m.ngeom) if m.geom(g).name.endswith("table_box"))
-    top = float(d.geom_xpos[table][2] + m.geom_size[table][2])
-    low = [d.geom_xpos[g][2] - m.geom_size[g][0] for g in range(m.ngeom)
-           if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE
-           and m.body_rootid[m.geom_bodyid[g]] == arm_root]
-    return float(min(low) - top)
 
 
 def _targets(task, goal: np.ndarray, yaw: float):
@@ -324,31 +287,3 @@ def _targets(task, goal: np.ndarray, yaw: float):
     target = goal + R @ face.center_O
     target[2] = goal[2] - _half_size_m()[2] + CONTACT_HEIGHT_M
     return direction, face, target, R @ face.normal_W
-
-
-def _search(m, *, task, target, normal, force, tol, starts: int):
-    """The inverse kinematics from q0 and starts - 1 random configurations (seed IK_SEED):
-    (reached, q (n,) [rad], position and normal residuals [m, rad], |tau| / limit (n,))
-    of the best: those that reach the target within tol = (position [m], normal [rad])
-    and the joint limits with every torque ratio at most 1 first, q0's own before the
-    others (the posture the push stays near), then by torque ratio; then those that reach
-    it, by torque ratio; then the rest, by their residuals."""
-    d = mujoco.MjData(m)
-    qadr, dadr, lo, hi, limits = arm_joints(m)
-    site = m.site(EE_SITE).id
-    rng = np.random.default_rng(IK_SEED)
-    best = None
-    for k in range(starts):
-        q_start = task.q0() if k == 0 else rng.uniform(lo, hi)
-        q, e_p, e_n, _ = solve_ik(m, d, site=site, target_W=target, normal_W=normal,
-                                  q=q_start, qadr=qadr, dadr=dadr, lo=lo, hi=hi, stop=IK_STOP)
-        tau = holding_torques(m, d, q=q, qadr=qadr, dadr=dadr, site=site, force_W=force)
-        ratios = np.abs(tau) / limits
-        reached = e_p <= tol[0] and e_n <= tol[1] and bool(np.all((q >= lo) & (q <= hi)))
-        rank = ((0, k > 0, ratios.max()) if reached and ratios.max() <= 1.0
-                else (1, 0, ratios.max()) if reached
-                else (2, 0, e_p / tol[0] + e_n / tol[1]))
-        if best is None or rank < best[0]:
-            best = (rank, q, e_p, e_n, ratios)
-    rank, q, e_p, e_n, ratios = best
-    return rank[0] < 2, q, e_p, e_n, ratios

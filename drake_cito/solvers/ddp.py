@@ -126,6 +126,9 @@ class DdpResult:
     # the projected gradient before the step)
     log: list = field(default_factory=list)
     gradient: float = float("nan")
+    # The feedback gains K (N, nw, ndx) of the backward pass whose step gave the reported
+    # trajectory (None while no step was accepted): the policy w_l + K_l dx_l about it.
+    gains: np.ndarray | None = None
 
 
 def projected_gradient(lin: Linearization, w: np.ndarray, lo: np.ndarray,
@@ -241,7 +244,7 @@ def backward_pass(lin: Linearization, w: np.ndarray, lo: np.ndarray, hi: np.ndar
 
 def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
           cost_tolerance: float, gradient_tolerance: float, time_limit_s: float = 0.0,
-          progress=None) -> DdpResult:
+          progress=None, mu_start: float = MU_START) -> DdpResult:
     """Runs DDP from the controls w0 (N, nw) (clipped into the bounds).
 
     max_iterations: backward passes at most; gradient_tolerance: stop ("converged") once
@@ -249,12 +252,15 @@ def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
     scaled control); cost_tolerance: stop ("stalled") once WINDOW accepted steps lower
     the cost by less than this fraction of max(cost, 1), or the model at MU_MIN predicts
     less; time_limit_s: stop after this wall-clock [s] (0: none); progress(rollouts,
-    elapsed_s, cost, best_cost) is called after every rollout. Ctrl-C ends it with
+    elapsed_s, cost, best_cost) is called after every rollout; mu_start: the first
+    regularization (MU_START unless a caller warm-starts it, in [0, MU_MAX]). Ctrl-C ends it with
     status "interrupted" and the last accepted trajectory (the start's once its rollout
     has ended); within the first rollout, with no plan yet, it propagates.
     """
     t0 = time.perf_counter()
     lo, hi = np.asarray(problem.lo, float), np.asarray(problem.hi, float)
+    if not 0.0 <= mu_start <= MU_MAX:
+        raise ValueError(f"mu_start must be in [0, {MU_MAX:g}], got {mu_start!r}")
     out = DdpResult(trajectory=None, status="numerical_error")
 
     def forward(policy):
@@ -274,7 +280,7 @@ def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
         forward(lambda l, x: w0[l])
         if out.trajectory is not None:
             out.status = "iteration_limit"
-            _iterate(problem, forward, out, t0, max_iterations=max_iterations,
+            _iterate(problem, forward, out, t0, mu_start, max_iterations=max_iterations,
                      cost_tolerance=cost_tolerance, gradient_tolerance=gradient_tolerance,
                      time_limit_s=time_limit_s)
     except KeyboardInterrupt:
@@ -285,14 +291,14 @@ def solve(problem: DdpProblem, w0: np.ndarray, *, max_iterations: int,
     return out
 
 
-def _iterate(problem: DdpProblem, forward, out: DdpResult, t0: float, *,
+def _iterate(problem: DdpProblem, forward, out: DdpResult, t0: float, mu_start: float, *,
              max_iterations: int, cost_tolerance: float, gradient_tolerance: float,
              time_limit_s: float) -> None:
     """The iterations from out.trajectory (``solve``'s arguments); each accepted step
     updates out, and out.status is set when they stop before max_iterations."""
     lo, hi = np.asarray(problem.lo, float), np.asarray(problem.hi, float)
     traj, lin, k = out.trajectory, None, None
-    mu, factor = MU_START, 1.0
+    mu, factor = mu_start, 1.0
 
     def linearize(traj):  # every linearisation checks the first-order condition
         lin = problem.linearize(traj)
@@ -332,7 +338,7 @@ def _iterate(problem: DdpProblem, forward, out: DdpResult, t0: float, *,
             mu, factor = _increase(mu, factor)
             continue
         traj, lin = accepted, None
-        out.trajectory, out.gradient = traj, float("nan")  # not linearised yet
+        out.trajectory, out.gradient, out.gains = traj, float("nan"), K  # not linearised yet
         out.history.append((out.rollouts, time.perf_counter() - t0, traj.cost))
         mu, factor = _after_step(mu, factor, alpha)
         past = [c for (_, _, c) in out.history[-WINDOW - 1:]]
