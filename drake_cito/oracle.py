@@ -46,24 +46,9 @@ class OracleSampling(PredictiveSampling):
         super().reset(**kwargs)
         self.estimator = None
 
-    def _replan(self, l: int, x_observed: np.ndarray) -> None:
-        if self.samples == 0:
-            return
-        x0 = self.planner.from_canonical(x_observed)
-
-        def run(U):
-            return self.planner.final_pose(U, steps_per_control=self.spc, x0=x0,
-                                           data=self._data, torque_factor=self._factor)
-
-        nominal = self.plan[l:]
-        best_cost, best = self.cost(run(nominal)), None
-        for U in self.variations(nominal):
-            c = self.cost(run(U))
-            if c < best_cost:
-                best_cost, best = c, U
-        if best is not None:
-            self.plan[l:] = best
-            self.improvements += 1
+    def planner_torque_factor(self) -> np.ndarray:
+        """The world's torque factors (``use_world``), not an estimate."""
+        return self._factor
 
 
 def mujoco_runs(*, task, settings, plan_u: np.ndarray, draws, controllers: dict, seed: int,

@@ -79,6 +79,21 @@ def script_module():
 
 
 @pytest.fixture
+def script_error_line(script_module, capsys):
+    """Runs a script's main(args) in-process expecting bad input: asserts exit 2, one line
+    on stderr and nothing on stdout, and returns that line."""
+    def run(name: str, args: list) -> str:
+        with pytest.raises(SystemExit) as e:
+            script_module(name).main(args)
+        cap = capsys.readouterr()
+        lines = cap.err.strip().splitlines()
+        assert e.value.code == 2 and len(lines) == 1, cap.err
+        assert cap.out == ""
+        return lines[0]
+    return run
+
+
+@pytest.fixture
 def sigint_raises():
     """SIGINT raises KeyboardInterrupt in the test, as at an interactive prompt: a process
     started in the background by a shell without job control inherits SIGINT ignored,

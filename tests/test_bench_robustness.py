@@ -28,14 +28,10 @@ PNG = b"\x89PNG\r\n\x1a\n"  # a PNG file's first bytes
     (["--from-json", "suite.json"], "give --figure FILE.png with it"),
     (["--figure", "s.png", "--from-json", "no/such.json"], "--from-json: cannot read"),
 ])
-def test_bad_arguments_are_one_line_and_exit_2(args, word, capsys, script_module):
+def test_bad_arguments_are_one_line_and_exit_2(args, word, script_error_line):
     """Nothing runs: one line naming the argument on stderr, exit 2."""
-    with pytest.raises(SystemExit) as e:
-        script_module("bench_robustness").main(args)
-    cap = capsys.readouterr()
-    lines = cap.err.strip().splitlines()
-    assert e.value.code == 2 and len(lines) == 1 and word in lines[0], cap.err
-    assert lines[0].startswith("bench_robustness.py: error: ") and cap.out == ""
+    line = script_error_line("bench_robustness", args)
+    assert word in line and line.startswith("bench_robustness.py: error: "), line
 
 
 def test_the_goal_set_and_its_parsing(script_module):

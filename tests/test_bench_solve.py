@@ -20,14 +20,9 @@ SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "bench_solve.py"
     (["--betas", "6.5", "--held-out-betas", "6.5"], "--held-out-betas: 6.5 is not held out"),
     (["--held-out-betas", "-1"], "--held-out-betas: beta must be"),
 ])
-def test_a_held_out_beta_must_be_valid_and_held_out(args, word, capsys, script_module):
+def test_a_held_out_beta_must_be_valid_and_held_out(args, word, script_error_line):
     """One line naming the argument, exit 2, nothing solved."""
-    with pytest.raises(SystemExit) as e:
-        script_module("bench_solve").main(args)
-    cap = capsys.readouterr()
-    lines = cap.err.strip().splitlines()
-    assert e.value.code == 2 and len(lines) == 1 and word in lines[0], cap.err
-    assert cap.out == ""
+    assert word in script_error_line("bench_solve", args)
 
 
 def test_the_held_out_betas_are_outside_the_papers(script_module):

@@ -162,16 +162,22 @@ class PredictiveSampling(Controller):
         return np.clip(nominal + _interp_knots(knots, z, M), -TORQUE_LIMITS_NM,
                        TORQUE_LIMITS_NM)
 
+    def planner_torque_factor(self) -> np.ndarray | None:
+        """The torque factor (7,) [-] the planner's rollouts apply: the estimate (None
+        without an estimator: the engine's own tau = u + C_hat)."""
+        return None if self.estimator is None else self.estimator.f
+
     def _replan(self, l: int, x_observed: np.ndarray) -> None:
         nominal = self.plan[l:]
         if self.samples == 0:
             return
         x0 = self.planner.from_canonical(x_observed)
         final_pose = self.planner.final_pose  # execute's end pose, all the cost reads
-        f = {} if self.estimator is None else {"torque_factor": self.estimator.f}
+        f = self.planner_torque_factor()
 
         def run(U):
-            return final_pose(U, steps_per_control=self.spc, x0=x0, data=self._data, **f)
+            return final_pose(U, steps_per_control=self.spc, x0=x0, data=self._data,
+                              torque_factor=f)
 
         best_cost = self.cost(run(nominal))
         best = None
