@@ -39,6 +39,7 @@ class OracleSampling(PredictiveSampling):
         import mujoco
 
         self.planner = world.engine
+        self.spc = world.physics_steps_per_control   # the world's physics steps
         self._data = mujoco.MjData(world.engine.model)
         self._factor = np.asarray(torque_factor, dtype=float)
 

@@ -9,7 +9,8 @@ the contact-implicit MPC within reach; any controller name)
 in both perturbed worlds, Drake and MuJoCo, by ``robustness.robustness``: the standard
 perturbations, --samples of them (default 32) drawn with the case's seed. By default the
 plan is zero torques: within reach the push and the contact-implicit MPC ignore the plan
-(the sampling MPC replans from it, the open loop plays it as it is). With --solve the plan
+(the sampling MPC replans from it, the open loop plays it as it is). --world-time-step
+sets the worlds' physics step (``Settings.world_time_step_s``). With --solve the plan
 is the physical method's solve on MuJoCo with the default settings (``run.run``, its
 result directory under --output), solved inside the case's Dask task, and the open loop
 executes it too.
@@ -58,7 +59,7 @@ from drake_cito.result import check_output_file, load_result, write_text
 from drake_cito.robustness import robustness
 from drake_cito.robustness_plot import plot_goal_set
 from drake_cito.run import run
-from drake_cito.settings import ENGINES, Settings
+from drake_cito.settings import ENGINES, Settings, validate_settings
 from drake_cito.sweep import failure_line, run_cases
 from drake_cito.task import Task, validate_task
 
@@ -93,6 +94,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
     p.add_argument("--samples", type=int, default=32, help="perturbed worlds per case")
     p.add_argument("--controller", choices=CONTROLLERS, default="mpc")
+    p.add_argument("--world-time-step", type=float, default=Settings().world_time_step_s,
+                   metavar="S", help="the worlds' physics step [s] (default %(default)s; "
+                   "it divides the simulation step)")
     p.add_argument("--solve", action="store_true",
                    help="plan by the physical method on MuJoCo (and execute it open loop too)")
     p.add_argument("--output", default=None,
@@ -126,6 +130,10 @@ def _cases(args) -> list:
         check_sampling(args.samples, seed, prefix="--")
     if args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
+    try:
+        validate_settings(_settings(args.world_time_step))
+    except ValueError as e:
+        raise ValueError(f"--world-time-step: {e}") from None
     cases = [(list(g), b, s) for g in args.goals for b in args.betas for s in args.seeds]
     for goal, beta, _ in cases:
         validate_task(case_task(goal, beta))
@@ -133,6 +141,11 @@ def _cases(args) -> list:
         check_output_file(args.json, name="--json")
     _check_figure(args)
     return cases
+
+
+def _settings(world_time_step_s: float) -> Settings:
+    """A case's settings: the defaults, one process, the worlds' physics step."""
+    return dataclasses.replace(Settings(), workers=1, world_time_step_s=world_time_step_s)
 
 
 def case_task(goal, beta: float) -> Task:
@@ -149,7 +162,7 @@ def run_case(goal, beta, seed, options: dict) -> dict:
     try:
         task = case_task(goal, beta)
         row["goal_position_W"] = [float(v) for v in task.goal_position_W()]
-        settings = dataclasses.replace(Settings(), workers=1)
+        settings = _settings(options["world_time_step_s"])
         controller = options["controller"]
         controllers = [controller]
         plan_u = np.zeros((task.num_control_steps, 7))
@@ -221,7 +234,7 @@ def report(rows: list, args) -> dict:
     times = [t for r in rows for t in r.pop("planning_time_s", [])]
     ran = [r for r in rows if r["error"] is None]
     out = {"controller": args.controller, "samples": args.samples, "solve": args.solve,
-           "cases": rows}
+           "world_time_step_s": args.world_time_step, "cases": rows}
     for e in ENGINES:
         out[e] = {"success_rate": pooled([r[e] for r in ran]),
                   "cases_below": sum(r[e]["success_rate"] < GOOD_RATE for r in ran)}
@@ -316,7 +329,8 @@ def main(argv=None) -> int:
     output = args.output or (tempfile.mkdtemp(prefix="bench_robustness_") if args.solve
                              else None)
     options = {"controller": args.controller, "samples": args.samples,
-               "solve": args.solve, "output": output}
+               "solve": args.solve, "output": output,
+               "world_time_step_s": args.world_time_step}
     t0 = time.perf_counter()
 
     def failed(case, why):

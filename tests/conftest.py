@@ -1,3 +1,4 @@
+import dataclasses
 import json
 from pathlib import Path
 
@@ -21,6 +22,19 @@ def engines(settings):
     """Both engines for beta = 7 (built once; building takes about a second)."""
     task = Task(beta=7.0)
     return {name: make_engine(name, task, settings) for name in ("drake", "mujoco")}
+
+
+def at_plan_step(settings: Settings) -> Settings:
+    """settings with the perturbed worlds at the plan's own step (world_time_step_s =
+    time_step_s): there a world's open-loop execution is the engine's own to the bit, and
+    the nominal planner is the nominal world. For the tests whose premise is that."""
+    return dataclasses.replace(settings, world_time_step_s=settings.time_step_s)
+
+
+@pytest.fixture(scope="module")
+def plan_step_case():
+    """``case`` with the worlds at the plan's step (``at_plan_step``)."""
+    return Task(beta=7.0), at_plan_step(Settings())
 
 
 @pytest.fixture(scope="module")

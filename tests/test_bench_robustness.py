@@ -24,6 +24,8 @@ PNG = b"\x89PNG\r\n\x1a\n"  # a PNG file's first bytes
     (["--samples", "0"], "--samples must be an integer >= 1"),
     (["--seeds", "-2"], "--seed must be an integer >= 0"),
     (["--controller", "pull"], "argument --controller"),
+    (["--world-time-step", "0.003"], "--world-time-step: world_time_step_s=0.003 must divide"),
+    (["--world-time-step", "0"], "--world-time-step: world_time_step_s must be"),
     (["--figure", "suite.pdf"], "--figure: a .png file, got suite.pdf"),
     (["--from-json", "suite.json"], "give --figure FILE.png with it"),
     (["--figure", "s.png", "--from-json", "no/such.json"], "--from-json: cannot read"),
@@ -69,14 +71,16 @@ def test_the_planning_time_is_the_median_over_every_replan(script_module):
     blocks = {e: {"samples": 1, "success_rate": 1.0} for e in ENGINES}
     rows = [{"goal": [0.1, 0.0, 0.0], "beta": 7.0, "seed": s, "error": None, **blocks,
              "planning_time_s": t} for s, t in ((0, block["planning_time_s"]), (1, [0.04]))]
-    args = argparse.Namespace(controller="mpc", samples=1, solve=False)
+    args = argparse.Namespace(controller="mpc", samples=1, solve=False, world_time_step=0.005)
     res = mod.report(rows, args)
     assert res["median_step_s"] == pytest.approx(0.025, abs=1e-15)
+    assert res["world_time_step_s"] == 0.005
     assert all("planning_time_s" not in c for c in res["cases"])
 
 
 def test_a_reduced_goal_set_on_a_local_cluster(tmp_path, capsys, monkeypatch, script_module):
-    """Three goals at beta = 7, seed 0, one sample, the push: the case whose robustness test
+    """Three goals at beta = 7, seed 0, one sample, the push, the worlds' physics at 5 ms
+    (--world-time-step): the case whose robustness test
     raises (here, the 0.12 m goal) is a row saying why and the others ran. Each case's
     worlds hold exactly what ``robustness`` gives for that task and sample, called here
     (the same numbers to the last bit, and the goal's regime); the pooled rates are the
@@ -96,7 +100,8 @@ def test_a_reduced_goal_set_on_a_local_cluster(tmp_path, capsys, monkeypatch, sc
     out = tmp_path / "bench.json"
     assert mod.main(["--samples", "1", "--betas", "7", "--seeds", "0", "--goals",
                      "0.10,0,0;0.10,0,0.15;0.12,0,0", "--workers", "1", "--controller",
-                     "push", "--json", str(out), "--figure", str(tmp_path / "suite.png")]) == 0
+                     "push", "--world-time-step", "0.005", "--json", str(out),
+                     "--figure", str(tmp_path / "suite.png")]) == 0
     assert (tmp_path / "suite.png").read_bytes()[:8] == PNG
     printed = capsys.readouterr().out
     assert sum(line.startswith("[bench] ") for line in printed.splitlines()) == 3
@@ -107,7 +112,8 @@ def test_a_reduced_goal_set_on_a_local_cluster(tmp_path, capsys, monkeypatch, sc
     ran, failed = cases[:2], cases[2]
     assert failed["error"] == "RuntimeError: no world for this goal"
     assert "drake" not in failed and res["failed_cases"] == 1
-    settings = dataclasses.replace(Settings(), workers=1)
+    assert res["world_time_step_s"] == 0.005
+    settings = dataclasses.replace(Settings(), workers=1, world_time_step_s=0.005)
     for c in ran:
         assert c["error"] is None
         task = Task(beta=7.0, goal_offset_m=c["goal"][:2], goal_yaw_rad=c["goal"][2])

@@ -7,7 +7,7 @@ from drake_cito.control import make_controller
 from drake_cito.control.contact_mpc import ContactImplicitMpc
 from drake_cito.control.mpc import PredictiveSampling
 from drake_cito.control.world import make_world, summarize
-from drake_cito.engines.base import P_WO
+from drake_cito.engines.base import P_WO, V_ROBOT, V_WO, W_WO
 from drake_cito.perturbation import Sample
 from drake_cito.task import Task
 
@@ -39,14 +39,19 @@ class _Recording(ContactImplicitMpc):
         self.predictions.append(self.ref.copy())
 
 
-def test_in_its_own_model_the_plan_predicts_the_world(settings):
-    """In the nominal MuJoCo world without observation noise the planner is the world:
-    where each control step ends is where the plan made at its start predicted, positions
-    to 1e-4 (m, rad), velocities to 1e-3. Measured when this test was written: 4.4e-5 and
-    5.8e-4, from the pose filter (it moves the yaw by the vertical angular velocity alone
-    while the carried cube rocks) and the contact solver's warm start (without the filter
-    1e-7 and 1e-5). A plan that left out the torque clipping, the bias or a step would be
-    off by millimetres (gravity alone moves the arm 12 mm in 50 ms)."""
+def test_in_its_own_model_the_plan_predicts_the_world(plan_step_case):
+    """In the nominal MuJoCo world at the plan's step, without observation noise, the
+    planner is the world: where each control step ends is where the plan made at its start
+    predicted, positions to 1e-4 (m, rad), the arm's and the cube's linear velocities to
+    1e-3, the cube's angular velocity to 5e-3. Measured: 4.4e-5 and 5.8e-4 on the machine
+    where this test was written; on an AMD EPYC one the cube's yaw rate 2.3e-3 apart in one
+    control step (the rest as before). The gaps come from the pose filter (it moves the yaw
+    by the vertical angular velocity alone while the carried cube rocks) and the contact
+    solver's warm start (without the filter 1e-7 and 1e-5), and the rocking cube's
+    contacts amplify rounding in its angular velocity. A plan that left out the torque
+    clipping, the bias or a step would be off by millimetres (gravity alone moves the arm
+    12 mm in 50 ms)."""
+    settings = plan_step_case[1]
     mpc = _Recording(task=SIDEWAYS, settings=settings)
     mpc.predictions = []
     world = make_world("mujoco", task=SIDEWAYS, settings=settings, sample=Sample())
@@ -58,7 +63,9 @@ def test_in_its_own_model_the_plan_predicts_the_world(settings):
         predicted = engine.to_canonical(ref[m])
         x, q = run["x"][(l + 1) * m], P_WO.stop  # positions, then velocities
         np.testing.assert_allclose(x[:q], predicted[:q], atol=1e-4, rtol=0)
-        np.testing.assert_allclose(x[q:], predicted[q:], atol=1e-3, rtol=0)
+        np.testing.assert_allclose(x[V_ROBOT], predicted[V_ROBOT], atol=1e-3, rtol=0)
+        np.testing.assert_allclose(x[V_WO], predicted[V_WO], atol=1e-3, rtol=0)
+        np.testing.assert_allclose(x[W_WO], predicted[W_WO], atol=5e-3, rtol=0)
     s = summarize(run, task=SIDEWAYS)
     assert s["success"], s
 

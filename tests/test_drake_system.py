@@ -122,7 +122,8 @@ def test_a_reset_context_starts_the_execution_over(world, b7_plan):
     world.diagram.SetDefaultContext(ctx)
     sc = world.system.GetMyContextFromRoot(ctx)
     assert world.system.controller(sc) is None
-    assert not sc.get_discrete_state_vector().CopyToVector().any()
+    assert sc.num_discrete_state_groups() == 2  # u and tau
+    assert not any(sc.get_discrete_state(i).value().any() for i in range(2))
     a = world.execute(controller, b7_plan)
     b = world.execute(controller, b7_plan)
     assert np.array_equal(a["x"], b["x"]) and np.array_equal(a["touching"], b["touching"])
@@ -152,40 +153,47 @@ def _c_hat(plant, x: np.ndarray) -> np.ndarray:
 
 
 def test_the_torque_is_the_state_the_step_start_stored(world, b7_plan):
-    """After AdvanceTo(k h): the controller was asked k times, the last at (k - 1) h with
-    the noisy state of then; the output "tau" is the discrete state, is torque_factor
-    (u + C_hat) of that call and that state, and evaluating it again asks nothing and
-    changes nothing. The plant's step from (k - 1) h is
-    its discrete update with this torque, not with the one the step before held."""
+    """After AdvanceTo(j hp), hp the world's physics step (n of them a simulation step h):
+    the controller was asked at each simulation step so far, the last at (k - 1) h,
+    k = (j - 1) // n + 1, with the noisy state of then; the output "tau" is the discrete
+    state "tau", is torque_factor (u + C_hat) of that call's u held and the state at
+    (j - 1) hp, and evaluating it again asks nothing and changes nothing. The plant's
+    physics step from (j - 1) hp is its discrete update with this torque, not with the one
+    the physics step before held."""
     recorder = _Recorder()
     recorder.reset(task=world.task, settings=world.settings, plan_u=b7_plan)
     pc, sc = world._start(recorder, ObservationNoise(world.sample), world.x0)
     tau_port = world.system.GetOutputPort("tau")
     factor = np.asarray(world.sample.torque_factor)
-    x_prev, probe = world.x0, 13
-    for k in range(1, 21):
-        if k == probe:
+    n, hp = world.substeps, world.settings.world_time_step_s
+    assert n > 1  # the default world steps its physics finer than the controller
+    x_prev, x_call, probe = world.x0, world.x0, 13 * n + 2   # a probe between two calls
+    for j in range(1, 20 * n + 1):
+        if j == probe:
             before = world.sim.get_context().Clone()
-        world.sim.AdvanceTo(k * world.h)
+        world.sim.AdvanceTo(j * hp)
         calls = world.system.controller(sc).calls
+        k = (j - 1) // n + 1
         assert len(calls) == k and calls[-1][0] == (k - 1) * world.h
         t, x_obs, u = calls[-1]
         # the arm's state exact, the cube's position in the plane noisy
-        assert np.array_equal(x_obs[:7], x_prev[:7]) and np.array_equal(x_obs[13:], x_prev[13:])
-        assert np.all(x_obs[11:13] != x_prev[11:13])
+        assert np.array_equal(x_obs[:7], x_call[:7]) and np.array_equal(x_obs[13:], x_call[13:])
+        assert np.all(x_obs[11:13] != x_call[11:13])
         tau = tau_port.Eval(sc)
-        assert np.array_equal(tau, sc.get_discrete_state_vector().CopyToVector())
+        assert np.array_equal(tau, sc.get_discrete_state(1).value())
         assert np.array_equal(tau, factor * (u + _c_hat(world.plant, x_prev)))
         assert all(np.array_equal(tau_port.Eval(sc), tau) for _ in range(3))
         assert len(world.system.controller(sc).calls) == k
-        if k == probe:
-            x_k = world.plant.GetPositionsAndVelocities(pc)
+        if j == probe:
+            x_j = world.plant.GetPositionsAndVelocities(pc)
             plant_before = world.plant.GetMyContextFromRoot(before)
             stale = world.plant.EvalUniquePeriodicDiscreteUpdate(plant_before).value().copy()
-            world.system.GetMyMutableContextFromRoot(before).SetDiscreteState(tau)
+            world.system.GetMyMutableContextFromRoot(before).SetDiscreteState(1, tau)
             step = world.plant.EvalUniquePeriodicDiscreteUpdate(plant_before).value().copy()
-            assert np.array_equal(step, x_k) and not np.array_equal(stale, x_k)
+            assert np.array_equal(step, x_j) and not np.array_equal(stale, x_j)
         x_prev = world.plant.GetPositionsAndVelocities(pc)
+        if j % n == 0:
+            x_call = x_prev   # the state the next call observes
 
 
 @pytest.fixture(scope="module")
@@ -198,10 +206,12 @@ def sideways_world(settings, first_samples):
     return make_world("drake", task=task, settings=settings, sample=first_samples[0])
 
 
-@pytest.mark.parametrize("name, n", [("push", 7), ("push", 31), ("mpc", 7), ("mpc", 60)])
+@pytest.mark.parametrize("name, n", [("push", 7), ("push", 31), ("push", 31.4), ("mpc", 7),
+                                     ("mpc", 60)])
 def test_a_cloned_context_carries_on_as_the_original(sideways_world, name, n):
     """The carry (its reference, the cube's resting mean, the plate's place on the face)
-    cloned with the Context before contact (7 steps) and during the carry (31), and the
+    cloned with the Context before contact (7 steps) and during the carry (31, and 31.4:
+    between two of the controller's steps, the world's physics mid-way), and the
     contact-implicit MPC (its plan, gains and pose filter) in its second control step (7
     steps, five per control step) and at the start of its thirteenth, before that replan
     (60): the same plant states to the horizon, the controllers apart and in the same

@@ -1,6 +1,7 @@
 """Execution with the virtual force off, the sampling search, and the physical method."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -68,13 +69,15 @@ def test_contact_share_is_the_controlled_runs(name):
     """The scripted push played by ``execute`` and by the open loop in the unperturbed world
     from the same start (control/world.py, whose touching flags come from the Simulator's
     contact results and MuJoCo's contact list at each step, not ``robot_touches_cube``):
-    the same contact share to the last bit, strictly between 0 and 1 (measured: Drake 0.196,
-    MuJoCo 0.120; the arm touches the cube for 6 and 4 steps, then it slides alone)."""
+    the same contact share to the last bit, the world at the plan's step, strictly between
+    0 and 1 (measured: Drake 0.196, MuJoCo 0.120; the arm touches the cube for 6 and 4
+    steps, then it slides alone)."""
     from drake_cito.control.open_loop import OpenLoop
     from drake_cito.control.world import make_world, summarize
     from drake_cito.perturbation import NOMINAL
 
     task, settings = Task(beta=7.0), Settings()
+    settings = replace(settings, world_time_step_s=settings.time_step_s)
     x0 = settled_states(task, settings, (name,))[name]
     share = execute(task=task, settings=settings, u=_scripted_push(), x0={name: x0},
                     engines=(name,))[name]["contact_share"]

@@ -117,13 +117,15 @@ def test_mpc_execution_is_the_one_planned_through_execute(case, worlds, b7_plan)
     assert improvements > 0  # replaced plans are part of what is compared
 
 
-def test_the_torque_factor_is_estimated_from_the_arm_apart_from_the_cube(case, b7_plan):
-    """A MuJoCo world whose only perturbation is each joint's torque factor (the planner's
-    arm is the world's): after the control steps the plan spends apart from the cube the
-    estimate is within 2e-3 of the world's factors, which lie up to 3e-2 from 1."""
+def test_the_torque_factor_is_estimated_from_the_arm_apart_from_the_cube(plan_step_case,
+                                                                          b7_plan):
+    """A MuJoCo world whose only perturbation is each joint's torque factor, at the plan's
+    step (the planner's arm is the world's): after the control steps the plan spends apart
+    from the cube the estimate is within 2e-3 of the world's factors, which lie up to 3e-2
+    from 1."""
     from drake_cito.perturbation import Sample
 
-    task, settings = case
+    task, settings = plan_step_case
     f_true = [1.03, 0.97, 1.02, 0.975, 1.01, 0.99, 1.025]
     world = make_world("mujoco", task=task, settings=settings,
                        sample=Sample(torque_factor=f_true))
@@ -211,12 +213,13 @@ def test_an_engine_without_torque_factors_refuses_one(engines):
                                  torque_factor=np.ones(7))
 
 
-def test_torque_factor_in_the_planner_is_the_worlds(case, b7_plan):
+def test_torque_factor_in_the_planner_is_the_worlds(plan_step_case, b7_plan):
     """MuJoCo's final_pose and final_state with a torque factor end where the perturbed
-    world's open-loop execution ends (the same operations), and without it elsewhere."""
+    world's open-loop execution at the plan's step ends (the same operations), and
+    without it elsewhere."""
     from drake_cito.perturbation import Sample
 
-    task, settings = case
+    task, settings = plan_step_case
     f = [1.03, 0.97, 1.02, 0.975, 1.01, 0.99, 1.025]
     world = make_world("mujoco", task=task, settings=settings, sample=Sample(torque_factor=f))
     planner = PredictiveSampling(task=task, settings=settings).planner
@@ -232,15 +235,16 @@ def test_torque_factor_in_the_planner_is_the_worlds(case, b7_plan):
 
 
 def test_the_robustness_record_holds_the_estimate_of_each_samples_torques(
-        case, b7_plan, first_samples):
+        plan_step_case, b7_plan, first_samples):
     """robustness.json's MPC row carries the torque factor the controller estimated; in
-    the MuJoCo worlds of the first four samples of seed 0, with every default perturbation
-    (friction, mass, start, observation noise too), it is within 1e-3 of each sample's own
+    the MuJoCo worlds of the first four samples of seed 0 at the plan's step (the planner's
+    arm is the world's), with every default perturbation (friction, mass, start,
+    observation noise too), it is within 1e-3 of each sample's own
     factors (measured: at most 1.7e-4), which lie up to 3e-2 from 1; the open-loop row has
     no estimate."""
     from drake_cito.robustness import robustness
 
-    task, settings = case
+    task, settings = plan_step_case
     res = robustness(task=task, settings=settings, plan_u=b7_plan,
                      controllers=("open-loop", "mpc"), engines=("mujoco",),
                      samples=len(first_samples), seed=0)

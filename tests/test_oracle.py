@@ -18,25 +18,28 @@ SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "mpc_oracle.py"
 
 def test_the_oracles_rollout_is_the_worlds_own_future(case, b7_plan, first_samples):
     """The premise of the oracle: from the world's true start, the planner's rollout of the
-    plan (the world's engine, the sample's torque factors as motor gains) ends where the
-    world's own open-loop execution ends, to the last bit, in each world."""
+    plan (the world's engine at its physics step, the sample's torque factors as motor
+    gains) ends where the world's own open-loop execution ends, to the last bit, in each
+    world."""
     import mujoco
 
     task, settings = case
     for s in first_samples:
         world = make_world("mujoco", task=task, settings=settings, sample=s)
         e = world.engine
-        pose = e.final_pose(b7_plan, steps_per_control=settings.steps_per_control(
-            task.control_period_s), x0=e.from_canonical(world.x0),
+        spc = settings.steps_per_control(task.control_period_s) * settings.world_substeps()
+        assert world.physics_steps_per_control == spc
+        pose = e.final_pose(b7_plan, steps_per_control=spc, x0=e.from_canonical(world.x0),
             data=mujoco.MjData(e.model), torque_factor=s.torque_factor)
         end = world.execute(OpenLoop(), b7_plan)["x"][-1]
         assert np.array_equal(pose["p_WO"], end[11:14])
 
 
-def test_without_noise_the_oracle_mpc_ends_no_worse_than_open_loop(case, b7_plan,
+def test_without_noise_the_oracle_mpc_ends_no_worse_than_open_loop(plan_step_case, b7_plan,
                                                                   first_samples, task_cost,
                                                                   script_module):
-    """The first four samples of seed 0 without observation noise: the oracle plans on each
+    """The first four samples of seed 0 without observation noise, the worlds at the plan's
+    step (where the outcome below was measured): the oracle plans on each
     world's own engine from its true state, so its first replan scores the plan as open
     loop executes it and each replan keeps the cheapest: the task cost at the end is no
     higher than open loop's in every world. Measured: open loop within the tolerances in
@@ -44,7 +47,7 @@ def test_without_noise_the_oracle_mpc_ends_no_worse_than_open_loop(case, b7_plan
     perfect model, and a perfect launch, would give"). The oracle leaves the world as it
     was: its motor gains back at 1, and the world's open-loop execution the same to the
     last bit."""
-    task, settings = case
+    task, settings = plan_step_case
     oracle = script_module("mpc_oracle").OracleSampling(task=task, settings=settings)
     for i, drawn in enumerate(first_samples):
         s = dataclasses.replace(drawn, observation_position_noise_m=0.0,
@@ -54,6 +57,7 @@ def test_without_noise_the_oracle_mpc_ends_no_worse_than_open_loop(case, b7_plan
         a = summarize(world.execute(OpenLoop(), b7_plan), task=task)
         oracle.use_world(world, s.torque_factor)
         assert oracle.planner is world.engine
+        assert oracle.spc == world.physics_steps_per_control
         oracle.seed = i  # as oracle_test seeds it with seed 0
         r = summarize(world.execute(oracle, b7_plan), task=task)
         assert task_cost(task, r) <= task_cost(task, a) + 1e-9, (i, a, r)

@@ -124,11 +124,13 @@ def test_path_beyond_reach_lets_go_at_the_release_point_and_then_leaves_the_line
 @pytest.mark.parametrize("world", ["mujoco", "drake"])
 def test_the_launch_for_the_paper_goal_does_not_tumble_the_cube(settings, world):
     # The launch that braked at 1.0 m tumbled the cube (nominal MuJoCo: 0.13 m, 2.3 rad,
-    # pitch 1.57; Drake: 0.13 m, 2.2 rad). The carry to 1.06 m and the exit, with both
-    # worlds clipping the arm's torques at the URDF's limits (28 and 37 of the 100 steps
-    # clipped): measured MuJoCo 16.7 mm, yaw 0.208 rad; Drake 27.9 mm, yaw 0.126 rad
-    # (Drake gave 13.9 mm before it clipped). Flat on the table, but turned beyond
-    # 0.05 rad: not a success. The end errors are regression values of that measurement.
+    # pitch 1.57; Drake: 0.13 m, 2.2 rad; the worlds then stepped at 10 ms). The carry to
+    # 1.06 m and the exit, with both worlds clipping the arm's torques at the URDF's limits,
+    # in the worlds at their 2 ms physics step (50 and 51 of the 100 steps clipped):
+    # measured MuJoCo 35.3 mm, yaw 0.045 rad; Drake 35.8 mm, yaw 0.337 rad (at 10 ms:
+    # 16.7 mm, 0.208 rad and 27.9 mm, 0.126 rad). Flat on the table, but beyond the
+    # tolerances: not a success. The end errors and yaws are regression values of that
+    # measurement.
     from drake_cito.engines.base import object_pose_series
 
     w = make_world(world, task=PAPER, settings=settings, sample=Sample())
@@ -136,8 +138,8 @@ def test_the_launch_for_the_paper_goal_does_not_tumble_the_cube(settings, world)
                     np.zeros((PAPER.num_control_steps, 7)))
     s = summarize(run, task=PAPER)
     roll, pitch, yaw = object_pose_series(run["x"][-1:])["rpy_WO"][0]
-    assert s["final_error_m"] == pytest.approx({"mujoco": 0.0167, "drake": 0.0279}[world],
+    assert s["final_error_m"] == pytest.approx({"mujoco": 0.0353, "drake": 0.0358}[world],
                                                abs=1e-3)
     assert s["clipped_steps"] > 0
     assert abs(roll) <= 0.01 and abs(pitch) <= 0.01
-    assert abs(yaw) <= 0.3
+    assert yaw == pytest.approx({"mujoco": 0.045, "drake": 0.337}[world], abs=0.01)

@@ -2,9 +2,10 @@
 scripts/release_ceiling.py.
 
 The tolerances come from what the engines measure (README, "Pushes that keep contact"). A
-10 ms semi-implicit Euler step makes a slide at constant deceleration a from speed v
-v^2 / (2 a) - v h / 2 long (the position takes the velocity at the end of each step), so
-the tests compare with that discrete-time slide; the launch from rest contact makes the cube
+semi-implicit Euler step h (the world's physics step, ``Settings.world_time_step_s``)
+makes a slide at constant deceleration a from speed v v^2 / (2 a) - v h / 2 long (the
+position takes the velocity at the end of each step), so the tests compare with that
+discrete-time slide; the launch from rest contact makes the cube
 hop, which moved the stop by at most 3.0 mm from it over D = 0.08-0.25 m in either engine.
 """
 
@@ -60,7 +61,7 @@ def test_a_launched_cube_stops_where_coulomb_friction_stops_it(worlds, release_m
     assert not run["touching"].any()  # the parked arm stays clear
     mu = s.pair_friction("object", "table")
     assert slide_distance(run, TASK) == pytest.approx(
-        _discrete_slide(v, mu, s.time_step_s), abs=HOP_TOLERANCE_M)
+        _discrete_slide(v, mu, s.world_time_step_s), abs=HOP_TOLERANCE_M)
     assert np.linalg.norm(run["x"][-1, 21:27]) < 1e-3  # at rest by the horizon
 
 
@@ -72,7 +73,7 @@ def test_a_fifth_less_friction_slides_a_quarter_farther(worlds):
     d = 0.25
     v = coulomb_speed(s, d)
     a, b = (slide_distance(slide(w[k], TASK, release_m=d, speed_m_s=v), TASK)
-            + v * s.time_step_s / 2 for k in ("nominal", "friction x0.8"))
+            + v * s.world_time_step_s / 2 for k in ("nominal", "friction x0.8"))
     assert b / a == pytest.approx(1 / 0.8, rel=0.01)
 
 
@@ -128,7 +129,7 @@ def test_script_json_on_two_samples(tmp_path, first_samples):
         got = row[e]
         v = got["launch_speed_m_s"]
         assert got["nominal_slide_error_at_coulomb_speed_m"] == pytest.approx(
-            -row["coulomb_speed_m_s"] * s.time_step_s / 2, abs=HOP_TOLERANCE_M)
+            -row["coulomb_speed_m_s"] * s.world_time_step_s / 2, abs=HOP_TOLERANCE_M)
         # the calibrated launch is faster than Coulomb's: the step's v h / 2 is made up
         assert v > row["coulomb_speed_m_s"]
         world = make_world(e, task=TASK, settings=s, sample=samples[0])

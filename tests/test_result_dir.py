@@ -127,13 +127,14 @@ def test_the_report_leaves_off_a_robustness_file_of_another_plan(tmp_path, b7_pl
     """A result of the zero-torque plan with, beside it, the robustness of the b7 plan
     (the same task and settings): the report leaves that file and its figure off and
     says so; with the zero-torque plan's own robustness it shows it. In that sample the
-    b7 plan's open loop ends 4.1 cm from the goal (measured 0.04125 m); with zero torques
+    b7 plan's open loop ends 6.0 cm from the goal (measured 0.06033 m in the default
+    world's 2 ms physics; 0.04125 m when the worlds stepped at 10 ms); with zero torques
     the cube stays where the sample shifted it, 0.25 m before the goal."""
     d = tmp_path / "zero"
     task, settings = _zero_torque_result(d)
     other = _write_robustness(d, task, settings, b7_plan)
     worst = other["summary"]["mujoco"]["open-loop"]["worst_error_m"]
-    assert 0.02 < worst < 0.05
+    assert worst == pytest.approx(0.06033, abs=1e-3)
     page = build_report(d, tmp_path / "report.html").read_text()
     assert "Left off, not recorded as of the plan of the result beside them: " \
         "robustness.json" in page

@@ -76,11 +76,11 @@ def test_contact_share_is_the_touched_part_of_the_path():
 
 
 @pytest.mark.parametrize("engine", ["mujoco", "drake"])
-def test_open_loop_world_is_the_execution_of_execute_py(case, engine, b7_plan):
-    """The world executor against the established execution (execute.py), nominal world:
-    the same start (execute's settled state of that engine, exactly) and the same physics
-    by two code paths."""
-    task, settings = case
+def test_open_loop_world_is_the_execution_of_execute_py(plan_step_case, engine, b7_plan):
+    """The world executor against the established execution (execute.py), nominal world
+    at the plan's step: the same start (execute's settled state of that engine, exactly)
+    and the same physics by two code paths."""
+    task, settings = plan_step_case
     u = b7_plan
     world = make_world(engine, task=task, settings=settings, sample=NOMINAL)
     run = world.execute(OpenLoop(), u)
@@ -250,19 +250,20 @@ def test_solve_runs_a_small_robustness_set_unless_told_not_to(tmp_path, monkeypa
         assert set(res["summary"]) == {"drake", "mujoco"}
 
 
-def test_an_mpc_whose_model_is_the_world_ends_no_worse_than_open_loop(case, b7_plan,
+def test_an_mpc_whose_model_is_the_world_ends_no_worse_than_open_loop(plan_step_case, b7_plan,
                                                                       first_samples,
                                                                       task_cost):
     """In worlds whose only perturbation is the start (each of the first four samples of
     seed 0's cube shift and yaw, observed without noise; friction, mass and torques
-    nominal) the MPC's planner is the world's model: its torque factor estimate stays 1,
+    nominal, the worlds at the plan's step) the MPC's planner is the world's model: its
+    torque factor estimate stays 1,
     its first replan scores the plan as open loop executes it, and each replan keeps the
     cheapest, so in every world the task cost at the end is no higher than open loop's.
     Measured: open loop 0.6-3.8 cm and 0.05-0.27 rad from the goal, missing in three; the
     MPC within 0.9 cm and 0.03 rad in all four."""
     from drake_cito.perturbation import Sample
 
-    task, settings = case
+    task, settings = plan_step_case
     for i, s in enumerate(first_samples):
         start = Sample(cube_shift_W=s.cube_shift_W, cube_yaw_rad=s.cube_yaw_rad)
         world = make_world("mujoco", task=task, settings=settings, sample=start)

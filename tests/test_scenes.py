@@ -41,11 +41,15 @@ def test_scenes_are_drawn_apart_from_the_robustness_tests_seeds():
                    for s in scenes)
 
 
-def test_objective_over_scenes_is_the_mean_of_the_robustness_tests_errors(case, b7_plan):
+def test_objective_over_scenes_is_the_mean_of_the_robustness_tests_errors(case, plan_step_case,
+                                                                         b7_plan):
     """The ensemble cost, against an independent computation: each scene executed through
-    World.execute and summarize (the robustness test's path), its task cost from the final
-    error and orientation, averaged with the nominal cost."""
+    World.execute and summarize (the robustness test's path) in the world at the plan's
+    step, whatever the settings' world_time_step_s (the scenes are the planning model's;
+    in the default, finer world the costs differ), its task cost from the final error and
+    orientation, averaged with the nominal cost."""
     task, settings = case
+    plan_step = plan_step_case[1]
     names = ["mujoco", "drake"]
     engines = [make_engine(n, task, settings) for n in names]
     scenes = scene_samples(2)
@@ -63,8 +67,10 @@ def test_objective_over_scenes_is_the_mean_of_the_robustness_tests_errors(case, 
         for i, name in enumerate(names):
             c = nominal.terms(U[j], i)["cost"]
             for s, sample in enumerate(scenes):
-                world = make_world(name, task=task, settings=settings, sample=sample)
+                world = make_world(name, task=task, settings=plan_step, sample=sample)
                 r = summarize(world.execute(OpenLoop(), U[j]), task=task)
+                fine = make_world(name, task=task, settings=settings, sample=sample)
+                assert not np.array_equal(fine.final_state(U[j]), world.final_state(U[j]))
                 c += (w.w1 * (r["final_error_m"] / p0) ** 2 + w.w2 * r[
                     "final_orientation_error_rad"] ** 2) / (tol[i][0] / 0.02) ** 2
                 assert ens.last_scene_position_error_m[i, j, s] == pytest.approx(
@@ -75,12 +81,13 @@ def test_objective_over_scenes_is_the_mean_of_the_robustness_tests_errors(case, 
     assert not np.allclose(got, nominal(U))
 
 
-def test_the_robust_stage_records_its_plan_in_the_scenes(case, b7_plan):
+def test_the_robust_stage_records_its_plan_in_the_scenes(case, plan_step_case, b7_plan):
     """A short robust search on two scenes (the settings' robust_scenes): it moves the plan,
     its cost before is the starts' yardstick (assess) at the plan it was given, and its
     record's success rate and errors are those of the plan it returns, executed open loop
-    in the same perturbed worlds through the robustness test's path."""
+    in the same perturbed worlds (at the plan's step) through the robustness test's path."""
     task, settings = case
+    plan_step = plan_step_case[1]
     ph = settings.physical
     settings = replace(settings, physical=replace(
         ph, robust_scenes=2, robust_search=replace(ph.robust_search, iterations=4, samples=8,
@@ -96,7 +103,7 @@ def test_the_robust_stage_records_its_plan_in_the_scenes(case, b7_plan):
     assert record.cost_before == pytest.approx(yardstick, rel=1e-12)
     assert record.scenes["count"] == 2 and record.scenes["seed"] == SCENE_SEED
     for name in ("mujoco", "drake"):
-        runs = [summarize(make_world(name, task=task, settings=settings, sample=s).execute(
+        runs = [summarize(make_world(name, task=task, settings=plan_step, sample=s).execute(
             OpenLoop(), plan.u), task=task) for s in scene_samples(2)]
         assert record.scenes["success_rate"][name] == np.mean([r["success"] for r in runs])
         errs = [r["final_error_m"] for r in runs]

@@ -32,12 +32,12 @@ def _runs(task, settings, name, u):
 
 
 @pytest.mark.parametrize("name", ["mujoco", "drake"])
-def test_the_engine_the_world_and_the_replay_see_the_same_touch(case, b7_plan, name):
+def test_the_engine_the_world_and_the_replay_see_the_same_touch(plan_step_case, b7_plan, name):
     """The b7 plan strikes the cube (tests/data/README.md). The engine's flag at each state
-    of the world's execution is the world's record of that step (the contact list of the
-    state it starts from), and the replay, stepping the same physics from the same start,
-    first touches when the world does."""
-    task, settings = case
+    of the world's execution (at the plan's step) is the world's record of that step (the
+    contact list of the state it starts from), and the replay, stepping the same physics
+    from the same start, first touches when the world does."""
+    task, settings = plan_step_case
     run, flags, replay = _runs(task, settings, name, b7_plan)
     assert 0 < np.count_nonzero(run["touching"]) < 20  # a strike of a few steps, 1 ms each
     np.testing.assert_array_equal(flags, run["touching"])

@@ -8,21 +8,25 @@ compiled model's body_mass and body_inertia, and the constants derived from them
 recomputed with mj_setConst), then settles the cube on the table for
 Engine.settle_time_s with the arm held at q0, puts the arm back at q0 at rest and moves
 the settled cube by the sample's shift and yaw (``perturbation.shifted_start``). The
-goal stays the task's. Executing runs the horizon at the simulation step with
-tau = torque_factor * (u + C_hat) and no virtual force, clipped at the joints' torque
-limits (``task.TORQUE_LIMITS_NM``: Drake's actuators' effort limits, MuJoCo's joint
-force ranges); the controller sees the state with the cube's pose noisy
-(``perturbation.ObservationNoise``).
+goal stays the task's. Executing runs the horizon with the controller asked for u at
+every simulation step (``Settings.time_step_s``) and u held through the world's finer
+physics steps (``Settings.world_time_step_s``), each applying
+tau = torque_factor * (u + C_hat) of its own state and no virtual force, clipped at the
+joints' torque limits (``task.TORQUE_LIMITS_NM``: Drake's actuators' effort limits,
+MuJoCo's joint force ranges); the controller sees the state with the cube's pose noisy
+(``perturbation.ObservationNoise``). The settling runs at the physics step too.
 
 ``execute`` returns t (K+1,) s, x (K+1, 27) canonical states, touching (K,) bool (a robot
-geometry on the cube at the start of step k), first_contact_time_s, clipped_steps (the
-steps in which a joint's torque was clipped) and the controller's stats; ``summarize``
+geometry on the cube at the start of simulation step k), first_contact_time_s,
+clipped_steps (the simulation steps in which a joint's torque was clipped at one of its
+physics steps or more) and the controller's stats; ``summarize``
 turns that into the numbers the robustness test reports.
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 
@@ -48,6 +52,14 @@ class _World:
         self.task, self.settings, self.sample = task, settings, sample
         self.h = settings.time_step_s
         self.K = int(round(task.horizon_s / self.h))
+        self.substeps = settings.world_substeps()
+        # Physics steps per control step (an engine rollout's steps_per_control on the
+        # world's engine).
+        self.physics_steps_per_control = (settings.steps_per_control(task.control_period_s)
+                                          * self.substeps)
+        # The scene's settings: the sample's frictions, the physics step.
+        self.physics = dataclasses.replace(perturbed_settings(settings, sample),
+                                           time_step_s=settings.world_time_step_s)
 
     def execute(self, controller, plan_u: np.ndarray, *, x0: np.ndarray | None = None) -> dict:
         """Runs `controller` (reset here with plan_u (N, 7) N m) over the horizon from the
@@ -85,7 +97,7 @@ class MujocoWorld(_World):
 
         super().__init__(task, settings, sample)
         self._mj = mujoco
-        engine = MujocoEngine(task, perturbed_settings(settings, sample))
+        engine = MujocoEngine(task, self.physics)
         m = engine.model
         m.body_mass[engine.cube_body] *= sample.cube_mass_factor
         m.body_inertia[engine.cube_body] *= sample.cube_mass_factor
@@ -115,14 +127,19 @@ class MujocoWorld(_World):
             e._clear_warnings(d)
             mj.mj_step1(m, d)
             touching[k] = e.touching(d)  # the contacts of the state the step starts from
-            xc = xs[k]
-            u = controller.control(t=k * self.h, x_observed=noise(xc))
-            d.ctrl[:7] = factor * (np.asarray(u, dtype=float) + d.qfrc_bias[:7])
-            mj.mj_step2(m, d)
+            u = np.asarray(controller.control(t=k * self.h, x_observed=noise(xs[k])),
+                           dtype=float)
+            clip = False
+            for j in range(self.substeps):
+                if j:
+                    mj.mj_step1(m, d)
+                d.ctrl[:7] = factor * (u + d.qfrc_bias[:7])
+                mj.mj_step2(m, d)
+                clip |= clipped(d, self._limits)
             x_next = e._next_state(d)
             if not np.all(np.isfinite(x_next)):
                 break
-            clipped_steps += clipped(d, self._limits)
+            clipped_steps += clip
             xs[k + 1] = e.to_canonical(x_next)
         return _trajectory(xs, touching, self.h, clipped_steps)
 
@@ -131,7 +148,7 @@ class MujocoWorld(_World):
         physics (MuJoCo's motor gains set to the factor form the product _run does,
         ``Rollouts._torque_factor``), without the controller, the noise or the records."""
         e = self.engine
-        x = e.final_state(plan_u, steps_per_control=self.K // plan_u.shape[0],
+        x = e.final_state(plan_u, steps_per_control=self.K // plan_u.shape[0] * self.substeps,
                           x0=e.from_canonical(self.x0), data=e.data,
                           torque_factor=self.sample.torque_factor)
         return e.to_canonical(x) if np.all(np.isfinite(x)) else np.full(27, np.nan)
@@ -154,9 +171,10 @@ class DrakeWorld(_World):
 
         super().__init__(task, settings, sample)
         builder = DiagramBuilder()
-        scene = add_scene(builder, task, perturbed_settings(settings, sample))
+        scene = add_scene(builder, task, self.physics)
         plant = scene.plant
-        self.system = builder.AddSystem(ControllerSystem(plant, self.h))
+        self.system = builder.AddSystem(ControllerSystem(
+            plant, time_step_s=self.h, physics_step_s=settings.world_time_step_s))
         builder.Connect(plant.get_state_output_port(), self.system.get_input_port(0))
         builder.Connect(self.system.GetOutputPort("tau"), plant.get_actuation_input_port())
         self.diagram = builder.Build()
@@ -213,13 +231,17 @@ class DrakeWorld(_World):
         clipped_steps = 0
         port = self.plant.get_contact_results_output_port()
         tau = self.system.GetOutputPort("tau")
+        n, hp = self.substeps, self.settings.world_time_step_s
         for k in range(1, K + 1):
             if records:
                 touching[k - 1] = self._touch.touching(port.Eval(pc))
-            self.sim.AdvanceTo(k * self.h)
-            # The torque step k - 1 applied (held until the update at k h), before the
-            # plant clamps it.
-            clipped_steps += torque_clipped(tau.Eval(sc), self._limits)
+            clip = False
+            for j in range((k - 1) * n + 1, k * n + 1):
+                self.sim.AdvanceTo(j * hp)
+                # The torque physics step j - 1 applied (held until the update at j hp),
+                # before the plant clamps it.
+                clip |= torque_clipped(tau.Eval(sc), self._limits)
+            clipped_steps += clip
             xs[k] = self.plant.GetPositionsAndVelocities(pc)
             if not np.all(np.isfinite(xs[k])):
                 xs[k:] = np.nan
@@ -250,6 +272,14 @@ def make_world(name: str, *, task, settings, sample: Sample):
     if name == "mujoco":
         return MujocoWorld(task, settings, sample)
     raise ValueError(f"engine must be one of {', '.join(WORLDS)}, got {name!r}")
+
+
+def make_scene_world(name: str, *, task, settings, sample: Sample):
+    """``make_world`` at the plan's own step (world_time_step_s = time_step_s): a perturbed
+    scene of the planning model, which the physical method's robust stage optimizes a plan
+    over (``stages/scenes.py``), and not the finer world a plan is tested in."""
+    return make_world(name, task=task, sample=sample, settings=dataclasses.replace(
+        settings, world_time_step_s=settings.time_step_s))
 
 
 def contact_share(*, p_WO: np.ndarray, touching: np.ndarray) -> float:

@@ -83,13 +83,13 @@ def _final_states(args):
     """World.final_state of the plans U (S, N, 7) in the worlds of `samples` (built on
     this worker's first use of each, then kept): (S, len(samples), 27)."""
     name, samples, U = args
-    from drake_cito.control.world import make_world
+    from drake_cito.control.world import make_scene_world
 
     worlds = []
     for s in samples:
         key = (name, repr(s))
         if key not in _WORLDS:
-            _WORLDS[key] = make_world(name, task=_SCENE[0], settings=_SCENE[1], sample=s)
+            _WORLDS[key] = make_scene_world(name, task=_SCENE[0], settings=_SCENE[1], sample=s)
         worlds.append(_WORLDS[key])
     return np.array([[w.final_state(u) for w in worlds] for u in U]).reshape(
         len(U), len(worlds), -1)

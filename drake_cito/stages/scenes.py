@@ -47,9 +47,9 @@ class SceneSet:
         if self.pool is not None:
             return self.pool.final_states(self.name, self.samples, U)
         if self._worlds is None:
-            from drake_cito.control.world import make_world
+            from drake_cito.control.world import make_scene_world
 
-            self._worlds = [make_world(self.name, task=self.task, settings=self.settings,
+            self._worlds = [make_scene_world(self.name, task=self.task, settings=self.settings,
                                        sample=s) for s in self.samples]
         return np.array([[w.final_state(u) for w in self._worlds] for u in U])
 
