@@ -12,8 +12,9 @@ within the task's 0.02 m and 0.05 rad of the goal at t = horizon).
 
 The launch speed (``LAUNCHES``) is, with "nominal" (the default), the speed at which the
 NOMINAL world's cube stops at the goal, found by bisection on the slide distance, per
-engine (a 10 ms semi-implicit Euler step makes a slide at constant deceleration
-v^2 / (2 a) - v h / 2 long, a few mm short of Coulomb's); the same for every sample: a
+engine (a semi-implicit Euler step h, the world's physics step, makes a slide at constant
+deceleration v^2 / (2 a) - v h / 2 long: about 1 mm short of Coulomb's at 2 ms); the same
+for every sample: a
 perfect launch for the nominal world. With "coulomb" it is v = sqrt(2 mu g D), mu the
 settings' pair friction of cube and table. With "sample" it is found the same way in each
 sample's own world, for the slide that ends at the goal along the push from that sample's

@@ -7,6 +7,7 @@ options and the solver's. Treat instances as immutable
 """
 
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -153,11 +154,12 @@ class Settings:
 
     # Simulation time step of both engines [s]; the control period must be a multiple.
     time_step_s: float = 0.01
-    # Physics step of the perturbed worlds that execute controllers (robustness, record
-    # --controller) [s]; it must divide time_step_s. The controllers still act every
-    # time_step_s, their u held between (the world adds C_hat at each physics step). At
-    # 0.01 s the plate bats the 0.1 kg cube ahead of it and the cube rocks on its corners;
-    # the sustained push's rates converge at 0.002 s (docs/robustness.md).
+    # Largest physics step of the perturbed worlds that execute controllers (robustness,
+    # record --controller) [s]: a world splits each time_step_s into the fewest equal
+    # physics steps no longer than this. The controllers still act every time_step_s,
+    # their u held between (the world adds C_hat at each physics step). At 0.01 s the plate
+    # bats the 0.1 kg cube ahead of it and the cube rocks on its corners; the sustained
+    # push's rates converge at 0.002 s (docs/robustness.md, "The worlds' physics step").
     world_time_step_s: float = 0.002
     # Drake's discrete contact approximation: "similar" (SAP with Hunt-Crossley
     # dissipation; it settles the cube best here), "sap" or "lagged".
@@ -206,14 +208,13 @@ class Settings:
         return 2 * mu_a * mu_b / (mu_a + mu_b)
 
     def world_substeps(self) -> int:
-        """Physics steps of a perturbed world per simulation step; raises ValueError if
-        world_time_step_s does not divide time_step_s."""
-        ratio = self.time_step_s / self.world_time_step_s
-        n = int(round(ratio))
-        if n < 1 or abs(ratio - n) > 1e-9:
-            raise ValueError(f"world_time_step_s={self.world_time_step_s} must divide "
-                             f"time_step_s={self.time_step_s}")
-        return n
+        """Physics steps of a perturbed world per simulation step: the fewest whose step,
+        time_step_s / n, is at most world_time_step_s (to 1e-9 of the ratio)."""
+        return max(1, math.ceil(self.time_step_s / self.world_time_step_s - 1e-9))
+
+    def world_physics_step_s(self) -> float:
+        """A perturbed world's physics step [s]: time_step_s / world_substeps()."""
+        return self.time_step_s / self.world_substeps()
 
     def steps_per_control(self, control_period_s: float) -> int:
         """Simulation steps per control step; raises ValueError if not an integer."""
@@ -254,7 +255,6 @@ def validate_settings(settings: Settings) -> Settings:
 
     check_number("time_step_s", settings.time_step_s, lo=0, lo_open=True)
     check_number("world_time_step_s", settings.world_time_step_s, lo=0, lo_open=True)
-    settings.world_substeps()
     if settings.discrete_contact_approximation not in ("sap", "lagged", "similar"):
         raise ValueError("discrete_contact_approximation must be sap, lagged or similar, "
                          f"got {settings.discrete_contact_approximation!r}")

@@ -10,7 +10,7 @@ in both perturbed worlds, Drake and MuJoCo, by ``robustness.robustness``: the st
 perturbations, --samples of them (default 32) drawn with the case's seed. By default the
 plan is zero torques: within reach the push and the contact-implicit MPC ignore the plan
 (the sampling MPC replans from it, the open loop plays it as it is). --world-time-step
-sets the worlds' physics step (``Settings.world_time_step_s``). With --solve the plan
+sets the worlds' largest physics step (``Settings.world_time_step_s``). With --solve the plan
 is the physical method's solve on MuJoCo with the default settings (``run.run``, its
 result directory under --output), solved inside the case's Dask task, and the open loop
 executes it too.
@@ -95,8 +95,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, default=32, help="perturbed worlds per case")
     p.add_argument("--controller", choices=CONTROLLERS, default="mpc")
     p.add_argument("--world-time-step", type=float, default=Settings().world_time_step_s,
-                   metavar="S", help="the worlds' physics step [s] (default %(default)s; "
-                   "it divides the simulation step)")
+                   metavar="S", help="the worlds' largest physics step [s] (default "
+                   "%(default)s)")
     p.add_argument("--solve", action="store_true",
                    help="plan by the physical method on MuJoCo (and execute it open loop too)")
     p.add_argument("--output", default=None,

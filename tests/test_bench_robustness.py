@@ -24,7 +24,7 @@ PNG = b"\x89PNG\r\n\x1a\n"  # a PNG file's first bytes
     (["--samples", "0"], "--samples must be an integer >= 1"),
     (["--seeds", "-2"], "--seed must be an integer >= 0"),
     (["--controller", "pull"], "argument --controller"),
-    (["--world-time-step", "0.003"], "--world-time-step: world_time_step_s=0.003 must divide"),
+    (["--world-time-step", "-0.001"], "--world-time-step: world_time_step_s must be"),
     (["--world-time-step", "0"], "--world-time-step: world_time_step_s must be"),
     (["--figure", "suite.pdf"], "--figure: a .png file, got suite.pdf"),
     (["--from-json", "suite.json"], "give --figure FILE.png with it"),

@@ -93,10 +93,7 @@ _BAD_FILES = {
     "short solref": ("settings", "mujoco_solref: [0.02]\n", "mujoco_solref"),
     "short solimp": ("settings", "mujoco_solimp: [0.9, 0.95, 0.001]\n", "mujoco_solimp"),
     "NaN time step": ("settings", "time_step_s: .nan\n", "time_step_s"),
-    "world step not dividing": ("settings", "world_time_step_s: 0.003\n",
-                                "world_time_step_s=0.003 must divide time_step_s"),
-    "world step above the step": ("settings", "world_time_step_s: 0.02\n",
-                                  "world_time_step_s=0.02 must divide time_step_s"),
+    "world step zero": ("settings", "world_time_step_s: 0\n", "world_time_step_s"),
     "bad search": ("settings", "physical:\n  polish:\n    samples: 1\n", "physical.polish.samples"),
     "NaN weight": ("task", "vscm_weights:\n  w1: .nan\n", "vscm_weights.w1"),
 }

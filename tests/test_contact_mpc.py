@@ -43,10 +43,11 @@ def test_in_its_own_model_the_plan_predicts_the_world(plan_step_case):
     """In the nominal MuJoCo world at the plan's step, without observation noise, the
     planner is the world: where each control step ends is where the plan made at its start
     predicted, positions to 1e-4 (m, rad), the arm's and the cube's linear velocities to
-    1e-3, the cube's angular velocity to 5e-3. Measured: 4.4e-5 and 5.8e-4 on the machine
-    where this test was written; on an AMD EPYC one the cube's yaw rate 2.3e-3 apart in one
-    control step (the rest as before). The gaps come from the pose filter (it moves the yaw
-    by the vertical angular velocity alone while the carried cube rocks) and the contact
+    1e-3, the cube's angular velocity to 5e-3. Measured: 4.4e-5 and 5.8e-4 on one 2-core
+    machine; on a 2-core AMD EPYC one the cube's yaw rate 2.3e-3 apart in one control step
+    (the rest as before), with the same code and packages. The gaps come from the pose
+    filter (it moves the yaw by the vertical angular velocity alone while the carried cube
+    rocks) and the contact
     solver's warm start (without the filter 1e-7 and 1e-5), and the rocking cube's
     contacts amplify rounding in its angular velocity. A plan that left out the torque
     clipping, the bias or a step would be off by millimetres (gravity alone moves the arm

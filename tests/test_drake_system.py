@@ -165,7 +165,7 @@ def test_the_torque_is_the_state_the_step_start_stored(world, b7_plan):
     pc, sc = world._start(recorder, ObservationNoise(world.sample), world.x0)
     tau_port = world.system.GetOutputPort("tau")
     factor = np.asarray(world.sample.torque_factor)
-    n, hp = world.substeps, world.settings.world_time_step_s
+    n, hp = world.substeps, world.settings.world_physics_step_s()
     assert n > 1  # the default world steps its physics finer than the controller
     x_prev, x_call, probe = world.x0, world.x0, 13 * n + 2   # a probe between two calls
     for j in range(1, 20 * n + 1):

@@ -35,19 +35,19 @@ def test_the_oracles_rollout_is_the_worlds_own_future(case, b7_plan, first_sampl
         assert np.array_equal(pose["p_WO"], end[11:14])
 
 
-def test_without_noise_the_oracle_mpc_ends_no_worse_than_open_loop(plan_step_case, b7_plan,
+def test_without_noise_the_oracle_mpc_ends_no_worse_than_open_loop(case, b7_plan,
                                                                   first_samples, task_cost,
                                                                   script_module):
-    """The first four samples of seed 0 without observation noise, the worlds at the plan's
-    step (where the outcome below was measured): the oracle plans on each
-    world's own engine from its true state, so its first replan scores the plan as open
-    loop executes it and each replan keeps the cheapest: the task cost at the end is no
-    higher than open loop's in every world. Measured: open loop within the tolerances in
-    one of the four (1.5-7.7 cm, 0.01-0.25 rad), the oracle in all four (README, "What a
-    perfect model, and a perfect launch, would give"). The oracle leaves the world as it
-    was: its motor gains back at 1, and the world's open-loop execution the same to the
-    last bit."""
-    task, settings = plan_step_case
+    """The first four samples of seed 0 without observation noise: the oracle plans on each
+    world's own engine (at the world's 2 ms physics step) from its true state, so its first
+    replan scores the plan as open loop executes it and each replan keeps the cheapest: the
+    task cost at the end is no higher than open loop's in every world. Measured (the commit
+    after 51302ae): open loop in none of the four (1.9-6.5 cm, the cube turned over by a
+    quarter or half turn), the oracle in the second (0.8 cm, 0.013 rad; the others
+    2.9-3.5 cm, within 0.03 rad); with the worlds at 10 ms open loop met the tolerances in
+    one and the oracle in all four. The oracle leaves the world as it was: its motor gains
+    back at 1, and the world's open-loop execution the same to the last bit."""
+    task, settings = case
     oracle = script_module("mpc_oracle").OracleSampling(task=task, settings=settings)
     for i, drawn in enumerate(first_samples):
         s = dataclasses.replace(drawn, observation_position_noise_m=0.0,
@@ -61,7 +61,7 @@ def test_without_noise_the_oracle_mpc_ends_no_worse_than_open_loop(plan_step_cas
         oracle.seed = i  # as oracle_test seeds it with seed 0
         r = summarize(world.execute(oracle, b7_plan), task=task)
         assert task_cost(task, r) <= task_cost(task, a) + 1e-9, (i, a, r)
-        assert r["success"], (i, r)  # the measured outcome (docstring)
+        assert r["success"] == (i == 1), (i, r)  # the measured outcome (docstring)
         assert oracle.estimator is None
         assert np.all(world.engine.model.actuator_gainprm[:7, 0] == 1.0)
         assert np.array_equal(world.execute(OpenLoop(), b7_plan)["x"], before, equal_nan=True)

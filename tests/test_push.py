@@ -126,7 +126,8 @@ def test_the_launch_for_the_paper_goal_does_not_tumble_the_cube(settings, world)
     # The launch that braked at 1.0 m tumbled the cube (nominal MuJoCo: 0.13 m, 2.3 rad,
     # pitch 1.57; Drake: 0.13 m, 2.2 rad; the worlds then stepped at 10 ms). The carry to
     # 1.06 m and the exit, with both worlds clipping the arm's torques at the URDF's limits,
-    # in the worlds at their 2 ms physics step (50 and 51 of the 100 steps clipped):
+    # in the worlds at their 2 ms physics step (50 and 51 of the 100 steps clipped; the
+    # commit after 51302ae, a 2-core AMD EPYC machine):
     # measured MuJoCo 35.3 mm, yaw 0.045 rad; Drake 35.8 mm, yaw 0.337 rad (at 10 ms:
     # 16.7 mm, 0.208 rad and 27.9 mm, 0.126 rad). Flat on the table, but beyond the
     # tolerances: not a success. The end errors and yaws are regression values of that

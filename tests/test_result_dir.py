@@ -128,7 +128,8 @@ def test_the_report_leaves_off_a_robustness_file_of_another_plan(tmp_path, b7_pl
     (the same task and settings): the report leaves that file and its figure off and
     says so; with the zero-torque plan's own robustness it shows it. In that sample the
     b7 plan's open loop ends 6.0 cm from the goal (measured 0.06033 m in the default
-    world's 2 ms physics; 0.04125 m when the worlds stepped at 10 ms); with zero torques
+    world's 2 ms physics, the commit after 51302ae; 0.04125 m when the worlds stepped at
+    10 ms); with zero torques
     the cube stays where the sample shifted it, 0.25 m before the goal."""
     d = tmp_path / "zero"
     task, settings = _zero_torque_result(d)

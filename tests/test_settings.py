@@ -103,3 +103,19 @@ def test_a_result_settings_file_reloads_to_the_same_settings(tmp_path):
     path = tmp_path / "settings.yaml"
     path.write_text(dump_yaml(s))
     assert load_settings(path) == s
+
+
+@pytest.mark.parametrize("h, bound, n", [(0.01, 0.002, 5), (0.005, 0.002, 3), (0.001, 0.002, 1),
+                                         (0.01, 0.003, 4), (0.01, 0.01, 1), (0.01, 0.05, 1)])
+def test_a_worlds_physics_step_is_the_fewest_equal_steps_within_its_bound(h, bound, n):
+    """A world splits each simulation step h into the fewest equal physics steps no longer
+    than world_time_step_s; any h validates with the default bound."""
+    from dataclasses import replace
+
+    from drake_cito.settings import validate_settings
+
+    s = validate_settings(replace(Settings(), time_step_s=h, world_time_step_s=bound))
+    assert s.world_substeps() == n
+    assert s.world_physics_step_s() == h / n and h / n <= bound * (1 + 1e-9)
+    if n > 1:
+        assert h / (n - 1) > bound

@@ -12,8 +12,10 @@ state exact, the cube's pose in the table's plane noisy, its velocity exact):
   compared with the planner's prediction from the step's start under the current estimate;
   recursive least squares on the linearised prediction (forward differences in f) updates
   f. The arm's state is observed exactly, so a few control steps pin f down when the
-  planner's arm is the world's (MuJoCo planner, MuJoCo world); across engines f also
-  absorbs their difference in the arm's dynamics.
+  planner's arm is the world's (MuJoCo planner, MuJoCo world at the plan's step: within
+  2e-3); f also absorbs what else tells the planner's arm from the world's: across engines
+  their dynamics, and in a world at a finer physics step than the planner's the
+  discretization (up to 1.8e-2 at 2 ms, docs/robustness.md).
 * ``PoseFilter``: at every simulation step the estimate of the cube's x, y and yaw moves by
   the observed velocity over the step and then a fraction of the way to the observed pose:
   an observer whose time constant is the time step over that fraction, for a cube that

@@ -10,7 +10,7 @@ Engine.settle_time_s with the arm held at q0, puts the arm back at q0 at rest an
 the settled cube by the sample's shift and yaw (``perturbation.shifted_start``). The
 goal stays the task's. Executing runs the horizon with the controller asked for u at
 every simulation step (``Settings.time_step_s``) and u held through the world's finer
-physics steps (``Settings.world_time_step_s``), each applying
+physics steps (``Settings.world_physics_step_s``, at most ``world_time_step_s``), each applying
 tau = torque_factor * (u + C_hat) of its own state and no virtual force, clipped at the
 joints' torque limits (``task.TORQUE_LIMITS_NM``: Drake's actuators' effort limits,
 MuJoCo's joint force ranges); the controller sees the state with the cube's pose noisy
@@ -59,7 +59,7 @@ class _World:
                                           * self.substeps)
         # The scene's settings: the sample's frictions, the physics step.
         self.physics = dataclasses.replace(perturbed_settings(settings, sample),
-                                           time_step_s=settings.world_time_step_s)
+                                           time_step_s=settings.world_physics_step_s())
 
     def execute(self, controller, plan_u: np.ndarray, *, x0: np.ndarray | None = None) -> dict:
         """Runs `controller` (reset here with plan_u (N, 7) N m) over the horizon from the
@@ -174,7 +174,7 @@ class DrakeWorld(_World):
         scene = add_scene(builder, task, self.physics)
         plant = scene.plant
         self.system = builder.AddSystem(ControllerSystem(
-            plant, time_step_s=self.h, physics_step_s=settings.world_time_step_s))
+            plant, time_step_s=self.h, physics_step_s=settings.world_physics_step_s()))
         builder.Connect(plant.get_state_output_port(), self.system.get_input_port(0))
         builder.Connect(self.system.GetOutputPort("tau"), plant.get_actuation_input_port())
         self.diagram = builder.Build()
@@ -231,7 +231,7 @@ class DrakeWorld(_World):
         clipped_steps = 0
         port = self.plant.get_contact_results_output_port()
         tau = self.system.GetOutputPort("tau")
-        n, hp = self.substeps, self.settings.world_time_step_s
+        n, hp = self.substeps, self.settings.world_physics_step_s()
         for k in range(1, K + 1):
             if records:
                 touching[k - 1] = self._touch.touching(port.Eval(pc))
