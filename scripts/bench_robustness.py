@@ -234,7 +234,9 @@ def report(rows: list, args) -> dict:
     times = [t for r in rows for t in r.pop("planning_time_s", [])]
     ran = [r for r in rows if r["error"] is None]
     out = {"controller": args.controller, "samples": args.samples, "solve": args.solve,
-           "world_time_step_s": args.world_time_step, "cases": rows}
+           "world_time_step_s": args.world_time_step,
+           "world_physics_step_s": _settings(args.world_time_step).world_physics_step_s(),
+           "cases": rows}
     for e in ENGINES:
         out[e] = {"success_rate": pooled([r[e] for r in ran]),
                   "cases_below": sum(r[e]["success_rate"] < GOOD_RATE for r in ran)}

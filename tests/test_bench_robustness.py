@@ -71,10 +71,11 @@ def test_the_planning_time_is_the_median_over_every_replan(script_module):
     blocks = {e: {"samples": 1, "success_rate": 1.0} for e in ENGINES}
     rows = [{"goal": [0.1, 0.0, 0.0], "beta": 7.0, "seed": s, "error": None, **blocks,
              "planning_time_s": t} for s, t in ((0, block["planning_time_s"]), (1, [0.04]))]
-    args = argparse.Namespace(controller="mpc", samples=1, solve=False, world_time_step=0.005)
+    args = argparse.Namespace(controller="mpc", samples=1, solve=False, world_time_step=0.003)
     res = mod.report(rows, args)
     assert res["median_step_s"] == pytest.approx(0.025, abs=1e-15)
-    assert res["world_time_step_s"] == 0.005
+    # the bound asked for, and the step the worlds took: four of 2.5 ms in the 10 ms step
+    assert res["world_time_step_s"] == 0.003 and res["world_physics_step_s"] == 0.0025
     assert all("planning_time_s" not in c for c in res["cases"])
 
 
@@ -112,7 +113,7 @@ def test_a_reduced_goal_set_on_a_local_cluster(tmp_path, capsys, monkeypatch, sc
     ran, failed = cases[:2], cases[2]
     assert failed["error"] == "RuntimeError: no world for this goal"
     assert "drake" not in failed and res["failed_cases"] == 1
-    assert res["world_time_step_s"] == 0.005
+    assert res["world_time_step_s"] == res["world_physics_step_s"] == 0.005
     settings = dataclasses.replace(Settings(), workers=1, world_time_step_s=0.005)
     for c in ran:
         assert c["error"] is None

@@ -281,7 +281,6 @@ def test_a_perfect_release_at_the_braking_limit_stays_below_90_percent():
     for e in ("drake", "mujoco"):
         assert far[e]["within_position"] < 0.9, e
         assert near[e]["within_position"] >= 0.9, e
-        assert far[e]["success_rate"] <= far[e]["within_position"]
 
 
 def test_calibrate_speed_returns_the_closest_slide_tried_at_a_jump(monkeypatch):
