@@ -14,7 +14,7 @@ from drake_cito.settings import (
 from drake_cito.yaml_io import dump_yaml
 
 # Each removed setting, as a settings file would set it, and the key the error must name.
-# Their measurements are in README.md ("Measured alternatives").
+# Their measurements are in docs/alternatives.md.
 REMOVED = {
     "restarts": "physical:\n  polish:\n    restarts: 2\n",
     "restart_shrink": "physical:\n  reach:\n    restart_shrink: 3.0\n",
