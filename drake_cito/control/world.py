@@ -148,7 +148,7 @@ class MujocoWorld(_World):
         physics (MuJoCo's motor gains set to the factor form the product _run does,
         ``Rollouts._torque_factor``), without the controller, the noise or the records."""
         e = self.engine
-        x = e.final_state(plan_u, steps_per_control=self.K // plan_u.shape[0] * self.substeps,
+        x = e.final_state(plan_u, steps_per_control=self.physics_steps_per_control,
                           x0=e.from_canonical(self.x0), data=e.data,
                           torque_factor=self.sample.torque_factor)
         return e.to_canonical(x) if np.all(np.isfinite(x)) else np.full(27, np.nan)
@@ -174,7 +174,7 @@ class DrakeWorld(_World):
         scene = add_scene(builder, task, self.physics)
         plant = scene.plant
         self.system = builder.AddSystem(ControllerSystem(
-            plant, time_step_s=self.h, physics_step_s=settings.world_physics_step_s()))
+            plant, time_step_s=self.h, physics_step_s=self.physics.time_step_s))
         builder.Connect(plant.get_state_output_port(), self.system.get_input_port(0))
         builder.Connect(self.system.GetOutputPort("tau"), plant.get_actuation_input_port())
         self.diagram = builder.Build()
@@ -231,7 +231,7 @@ class DrakeWorld(_World):
         clipped_steps = 0
         port = self.plant.get_contact_results_output_port()
         tau = self.system.GetOutputPort("tau")
-        n, hp = self.substeps, self.settings.world_physics_step_s()
+        n, hp = self.substeps, self.physics.time_step_s
         for k in range(1, K + 1):
             if records:
                 touching[k - 1] = self._touch.touching(port.Eval(pc))
