@@ -17,6 +17,7 @@ Outputs are sampled at the end of each control step l = 1 ... N.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -95,7 +96,7 @@ def rollout(engine: Engine, contact: ContactModel, u: np.ndarray,
         forward = forward_pass(engine, contact, u, p, m, x)
         if forward is not None:
             states, warm_starts = forward
-            lins = _linearized(engine, contact, states, u, p, warm_starts, pool)
+            lins = _linearized(engine, contact, states, u, p, warm_starts, pool, 1)
             return _chained(engine, contact, u, p, states, lins)
     out = _plain(engine, contact, u, p, m, x)
     if derivatives:  # it diverged: the derivatives are undefined too
@@ -225,15 +226,16 @@ def forward_pass(engine: Engine, contact: ContactModel, u: np.ndarray, p: np.nda
     return np.array(states), warm_starts
 
 
-def _linearized(engine, contact, states, u, p, warm_starts, pool) -> list:
+def _linearized(engine, contact, states, u, p, warm_starts, pool, stride) -> list:
     """``linearize_steps`` here, or on the pool (which takes the first chunk itself)."""
     if pool is None:
-        return linearize_steps(engine, contact, states, u, p, warm_starts)
-    return pool.linearize(engine.name, contact, states, u, p, warm_starts, local=engine)
+        return linearize_steps(engine, contact, states, u, p, warm_starts, stride=stride)
+    return pool.linearize(engine.name, contact, states, u, p, warm_starts, local=engine,
+                          stride=stride)
 
 
 def linearize_steps(engine: Engine, contact: ContactModel, states: np.ndarray,
-                    u: np.ndarray, p: np.ndarray, warm_starts) -> list:
+                    u: np.ndarray, p: np.ndarray, warm_starts, *, stride: int = 1) -> list:
     """StepResults with Jacobians (x_next left out) of the simulation steps of a forward
     pass: states (n m + 1, nx) its engine states over n control steps of u (n, 7) [N m]
     and p (n,), warm_starts (n,) the engine's warm start at each control step's start
@@ -241,19 +243,33 @@ def linearize_steps(engine: Engine, contact: ContactModel, states: np.ndarray,
     result does not depend on what the engine ran before, nor on where a pass is split
     (the pool's workers take whole control steps). A control step's last step carries
     the observation of its end (``Engine.observe`` with derivatives) as
-    ``StepResult.observation``."""
+    ``StepResult.observation``.
+
+    stride: within each control step, steps j = 0, stride, 2 stride, ... are linearised
+    and each of the next stride - 1 steps gets a copy of that step's result (its
+    Jacobians, phi and gamma): a cheaper, approximate pass for an engine stepping finer
+    than its dynamics need differentiating (``control/contact_mpc.py``); 1 is exact."""
+    if isinstance(stride, bool) or not isinstance(stride, int) or stride < 1:
+        raise ValueError(f"stride must be an integer >= 1, got {stride!r}")
     n = u.shape[0]
     m = (len(states) - 1) // n
     engine.reset()
     out = []
     for l in range(n):
         engine.set_warm_start(warm_starts[l])
-        for k in range(l * m, (l + 1) * m):
-            res = engine.step(states[k], u[l], lambda ph, _l=l: contact.gamma(ph, p[_l])[0],
-                              derivatives=True)
-            res.x_next = None  # the caller has the forward pass's states
-            out.append(res)
-        res.observation = engine.observe(states[(l + 1) * m], derivatives=True)
+        def gamma(ph, _l=l):
+            return contact.gamma(ph, p[_l])[0]
+
+        for j, k in enumerate(range(l * m, (l + 1) * m)):
+            if j % stride == 0:
+                res = engine.step(states[k], u[l], gamma, derivatives=True)
+                res.x_next = None  # the caller has the forward pass's states
+                out.append(res)
+            else:  # the last linearised step's Jacobians stand for this one; the plain
+                # step carries the engine's warm start on as the exact pass does
+                engine.step(states[k], u[l], gamma)
+                out.append(copy.copy(res))
+        out[-1].observation = engine.observe(states[(l + 1) * m], derivatives=True)
     return out
 
 
@@ -303,7 +319,7 @@ class ControlStepLinearization:
 def linearize_control_steps(engine: Engine, contact: ContactModel, states: np.ndarray,
                             u: np.ndarray, p: np.ndarray | None = None, *,
                             warm_starts, steps_per_control: int,
-                            pool=None) -> ControlStepLinearization:
+                            pool=None, stride: int = 1) -> ControlStepLinearization:
     """Chains the simulation steps' Jacobians into per-control-step ones.
 
     states: (K+1, nx) the engine states of a forward pass (K = N steps_per_control)
@@ -313,6 +329,7 @@ def linearize_control_steps(engine: Engine, contact: ContactModel, states: np.nd
     M_k = A_k + G_k dGamma/dphi phi_x,k, and then A_l = M_{k_l + m - 1} ... M_{k_l},
     B_l the same chain of [B_k, G_k dGamma/dp].
     pool: a RolloutPool that linearises the steps in parallel (as in ``rollout``).
+    stride: steps each linearisation stands for (``linearize_steps``; 1: exact).
     """
     u = np.asarray(u, dtype=float)
     N, m = u.shape[0], int(steps_per_control)
@@ -325,7 +342,7 @@ def linearize_control_steps(engine: Engine, contact: ContactModel, states: np.nd
     p = np.asarray(p, dtype=float) if contact.has_parameter else np.zeros(N)
     nw = 7 + (1 if contact.has_parameter else 0)
     ndx = engine.ndx
-    lins = _linearized(engine, contact, states, u, p, warm_starts, pool)
+    lins = _linearized(engine, contact, states, u, p, warm_starts, pool, stride)
     A = np.empty((N, ndx, ndx))
     B = np.empty((N, ndx, nw))
     observations, dg_dphi, dg_dp = [], np.empty(N), np.empty(N)

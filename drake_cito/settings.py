@@ -161,6 +161,11 @@ class Settings:
     # bats the 0.1 kg cube ahead of it and the cube rocks on its corners; the sustained
     # push's rates converge at 0.002 s (docs/robustness.md, "The worlds' physics step").
     world_time_step_s: float = 0.002
+    # Largest step of the contact-implicit MPC's planner model (control/contact_mpc.py)
+    # [s], split from time_step_s by the same rule (the fewest equal steps within it). A
+    # planner at the plan's 0.01 s bats the cube as those worlds do; a finer one costs
+    # planning time in proportion (docs/robustness.md, "Contact-implicit MPC").
+    planner_time_step_s: float = 0.005
     # Drake's discrete contact approximation: "similar" (SAP with Hunt-Crossley
     # dissipation; it settles the cube best here), "sap" or "lagged".
     discrete_contact_approximation: str = "similar"
@@ -210,7 +215,12 @@ class Settings:
     def world_substeps(self) -> int:
         """Physics steps of a perturbed world per simulation step: the fewest whose step,
         time_step_s / n, is at most world_time_step_s (to 1e-9 of the ratio)."""
-        return max(1, math.ceil(self.time_step_s / self.world_time_step_s - 1e-9))
+        return _substeps(self.time_step_s, self.world_time_step_s)
+
+    def planner_substeps(self) -> int:
+        """Steps of the contact-implicit MPC's planner per simulation step: the fewest
+        whose step, time_step_s / n, is at most planner_time_step_s."""
+        return _substeps(self.time_step_s, self.planner_time_step_s)
 
     def world_physics_step_s(self) -> float:
         """A perturbed world's physics step [s]: time_step_s / world_substeps()."""
@@ -225,6 +235,12 @@ class Settings:
                 f"time_step_s={self.time_step_s} must divide the control period "
                 f"{control_period_s} s")
         return n
+
+
+def _substeps(step_s: float, bound_s: float) -> int:
+    """The fewest equal parts of step_s [s] no longer than bound_s [s] (to 1e-9 of the
+    ratio)."""
+    return max(1, math.ceil(step_s / bound_s - 1e-9))
 
 
 def _check_search(name: str, s: SearchSettings) -> None:
@@ -255,6 +271,7 @@ def validate_settings(settings: Settings) -> Settings:
 
     check_number("time_step_s", settings.time_step_s, lo=0, lo_open=True)
     check_number("world_time_step_s", settings.world_time_step_s, lo=0, lo_open=True)
+    check_number("planner_time_step_s", settings.planner_time_step_s, lo=0, lo_open=True)
     if settings.discrete_contact_approximation not in ("sap", "lagged", "similar"):
         raise ValueError("discrete_contact_approximation must be sap, lagged or similar, "
                          f"got {settings.discrete_contact_approximation!r}")

@@ -1,13 +1,16 @@
 """The contact-implicit MPC (control/contact_mpc.py): DDP on the program in the loop."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from drake_cito.control import make_controller
 from drake_cito.control.contact_mpc import ContactImplicitMpc
+from drake_cito.control.estimation import PoseFilter
 from drake_cito.control.mpc import PredictiveSampling
 from drake_cito.control.world import make_world, summarize
-from drake_cito.engines.base import P_WO, V_ROBOT, V_WO, W_WO
+from drake_cito.engines.base import P_WO
 from drake_cito.perturbation import Sample
 from drake_cito.task import Task
 
@@ -32,41 +35,45 @@ def test_mpc_is_the_contact_implicit_mpc_within_reach_and_sampling_for_a_throw(s
 
 
 class _Recording(ContactImplicitMpc):
-    """The MPC, keeping each replan's predicted states over its first control step."""
+    """The MPC, keeping each replan's predicted states over its first control step, its
+    pose filter passing the observations through (fraction 1)."""
+
+    def reset(self, **kwargs):
+        super().reset(**kwargs)
+        self.filter = PoseFilter(time_step_s=self.h, fraction=1.0)
 
     def _replan(self, l, x_observed, x):
         super()._replan(l, x_observed, x)
         self.predictions.append(self.ref.copy())
 
 
-def test_in_its_own_model_the_plan_predicts_the_world(plan_step_case):
-    """In the nominal MuJoCo world at the plan's step, without observation noise, the
-    planner is the world: where each control step ends is where the plan made at its start
-    predicted, positions to 1e-4 (m, rad), the arm's and the cube's linear velocities to
-    1e-3, the cube's angular velocity to 5e-3. Measured: 4.4e-5 and 5.8e-4 on one 2-core
-    machine; on a 2-core AMD EPYC one the cube's yaw rate 2.3e-3 apart in one control step
-    (the rest as before), with the same code and packages. The gaps come from the pose
-    filter (it moves the yaw by the vertical angular velocity alone while the carried cube
-    rocks) and the contact
-    solver's warm start (without the filter 1e-7 and 1e-5), and the rocking cube's
-    contacts amplify rounding in its angular velocity. A plan that left out the torque
-    clipping, the bias or a step would be off by millimetres (gravity alone moves the arm
-    12 mm in 50 ms)."""
-    settings = plan_step_case[1]
+def test_in_its_own_model_the_plan_predicts_the_world(settings):
+    """In the nominal MuJoCo world stepping its physics at the planner's step, without
+    observation noise or the pose filter, the planner is the world: where each control
+    step ends is where the plan made at its start predicted, to 1e-7 in positions (m, rad)
+    and 1e-6 in velocities (measured: 3.5e-10 and 2.4e-8, from the contact solver's warm
+    start, which a replan resets). So the planner steps as the world does, u held over its
+    planner steps and the bias at each. With the filter (time constant the control
+    period, updated every 10 ms while the cube moves through two physics steps) the cube's
+    velocities end up to 1 m/s or rad/s from the prediction once the plate pushes it; a
+    planner at the simulation step (10 ms) is 4-10 mm off in this world (measured)."""
+    settings = dataclasses.replace(settings, world_time_step_s=settings.planner_time_step_s)
     mpc = _Recording(task=SIDEWAYS, settings=settings)
     mpc.predictions = []
     world = make_world("mujoco", task=SIDEWAYS, settings=settings, sample=Sample())
     run = world.execute(mpc, _zero_plan(SIDEWAYS))
     m = settings.steps_per_control(SIDEWAYS.control_period_s)
+    n = settings.planner_substeps()
+    assert n == settings.world_substeps() > 1
     engine = mpc.planner
+    assert engine.time_step == pytest.approx(settings.time_step_s / n, rel=1e-12)
     assert len(mpc.predictions) == SIDEWAYS.num_control_steps
     for l, ref in enumerate(mpc.predictions):
-        predicted = engine.to_canonical(ref[m])
+        assert len(ref) == n * m + 1
+        predicted = engine.to_canonical(ref[n * m])
         x, q = run["x"][(l + 1) * m], P_WO.stop  # positions, then velocities
-        np.testing.assert_allclose(x[:q], predicted[:q], atol=1e-4, rtol=0)
-        np.testing.assert_allclose(x[V_ROBOT], predicted[V_ROBOT], atol=1e-3, rtol=0)
-        np.testing.assert_allclose(x[V_WO], predicted[V_WO], atol=1e-3, rtol=0)
-        np.testing.assert_allclose(x[W_WO], predicted[W_WO], atol=5e-3, rtol=0)
+        np.testing.assert_allclose(x[:q], predicted[:q], atol=1e-7, rtol=0)
+        np.testing.assert_allclose(x[q:], predicted[q:], atol=1e-6, rtol=0)
     s = summarize(run, task=SIDEWAYS)
     assert s["success"], s
 

@@ -119,3 +119,6 @@ def test_a_worlds_physics_step_is_the_fewest_equal_steps_within_its_bound(h, bou
     assert s.world_physics_step_s() <= bound * (1 + 1e-9)
     if n > 1:
         assert h / (n - 1) > bound
+    # The contact-implicit MPC's planner splits a simulation step by the same rule.
+    p = validate_settings(replace(Settings(), time_step_s=h, planner_time_step_s=bound))
+    assert p.planner_substeps() == n

@@ -9,8 +9,16 @@ by DDP (``solvers/program_ddp.py``, ``solvers/receding.py``):
 
 E and c_i the task cost (``cost.TaskCost``), with the virtual force off: the plate acts
 through MuJoCo's own contacts, which can push sideways and turn the cube, where the
-paper's virtual force acts only along one face's normal at its centre. The plan is
-followed between replans at the simulation step with its DDP gains (the inner loop):
+paper's virtual force acts only along one face's normal at its centre.
+
+The planner steps finer than the simulation: n = Settings.planner_substeps() steps of at
+most planner_time_step_s per simulation step, since at the plan's own step its contact
+bats the cube ahead of the plate as the worlds' did at that step. Its rollouts (the
+predictions, the cost, the line search) take every planner step; its derivative pass
+linearizes the first planner step of each simulation step and lets that Jacobian stand
+for all n (``rollout.linearize_steps``' stride), which halves a replan's time at n = 2.
+The plan is followed between replans at the simulation step with its DDP gains (the
+inner loop):
 
     u = tau_max * clip(w_0 + K_0 (x - x_ref), -1, 1)
 
@@ -27,13 +35,15 @@ iteration counts are fixed, never a wall-clock budget, so the same inputs give t
 execution. A throw (the goal beyond reach) is not this controller's: ``make_controller``
 gives the sampling MPC there.
 
-Measured (docs/robustness.md, "Contact-implicit MPC"; variants in docs/alternatives.md):
-it does not beat the push it starts from; more iterations per replan did worse.
+Measured in docs/robustness.md ("Contact-implicit MPC"), variants in docs/alternatives.md
+(more iterations per replan did worse; a planner at the plan's step, or one that
+linearizes every planner step, too slow or worse).
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -79,7 +89,9 @@ class ContactImplicitMpc(Controller):
     def __init__(self, *, task, settings):
         from drake_cito.engines.mujoco import MujocoEngine
 
-        self.planner = MujocoEngine(task, settings)
+        # The planner steps settings.planner_substeps() times per simulation step.
+        self.planner = MujocoEngine(task, dataclasses.replace(
+            settings, time_step_s=settings.time_step_s / settings.planner_substeps()))
         self.push = PushController()
         self.task_cost = TaskCost(task)
 
@@ -94,13 +106,16 @@ class ContactImplicitMpc(Controller):
             raise ValueError("the contact-implicit MPC needs a goal within reach "
                              "(control/reach.py); a throw is the sampling MPC's")
         self.N, self.tc = task.num_control_steps, task.control_period_s
+        # h, m: the simulation step [s] (the inner loop's) and its steps per control step;
+        # n: planner steps per simulation step, so n m per control step.
         self.h, self.m = settings.time_step_s, settings.steps_per_control(task.control_period_s)
+        self.n = settings.planner_substeps()
         self.horizon = RecedingHorizon(first_iterations=FIRST_ITERATIONS,
                                        iterations=ITERATIONS)
         # The cube's pose filtered with the control period as time constant.
         self.filter = PoseFilter(time_step_s=self.h, fraction=1.0 / self.m)
         self._planned = -1
-        self.ref = None          # the plan's states over its first control step (m+1, nx)
+        self.ref = None          # the plan's states over its first control step (n m + 1, nx)
         self.limits = None       # (lo, hi) of the scaled controls; the torque scale (7,)
         self.planning_time_s: list[float] = []
         self.iterations: list[int] = []
@@ -116,13 +131,14 @@ class ContactImplicitMpc(Controller):
             self.planning_time_s.append(time.perf_counter() - t0)
         k = min(int(round(t / self.h)) - l * self.m, self.m)
         lo, hi, scale = self.limits
-        w = self.horizon.feedback(self.difference, x, self.ref[k], lo, hi)
+        w = self.horizon.feedback(self.difference, x, self.ref[k * self.n], lo, hi)
         return w[:7] * scale
 
     def _replan(self, l: int, x_observed: np.ndarray, x: np.ndarray) -> None:
         """The plan from the observed state over the control steps l ... N - 1."""
         adapter = ProgramDdp(Window(engine=self.planner, task_cost=self.task_cost,
-                                    N=self.N - l, spc=self.m), x0=x)
+                                    N=self.N - l, spc=self.n * self.m), x0=x,
+                             stride=self.n)
         warm = None
         if self.horizon.w is None:
             warm = adapter.scaled(self.push_torques(t=l * self.tc, x_observed=x_observed),
@@ -130,15 +146,17 @@ class ContactImplicitMpc(Controller):
         plan = self.horizon.replan(adapter.ddp_problem, warm=warm)
         self.iterations.append(plan.iterations)
         # (a start that diverged: no prediction, the plan's controls held without gains)
-        self.ref = (plan.trajectory.data[0][:self.m + 1] if plan.trajectory is not None
-                    else np.tile(x, (self.m + 1, 1)))
+        rows = self.n * self.m + 1
+        self.ref = (plan.trajectory.data[0][:rows] if plan.trajectory is not None
+                    else np.tile(x, (rows, 1)))
         p = adapter.ddp_problem
         self.limits, self.difference = (p.lo, p.hi, adapter.scale), p.difference
 
     def push_torques(self, *, t: float, x_observed: np.ndarray) -> np.ndarray:
         """The torques u (N - l, 7) N m of the push's closed loop rolled out on the
         planner from the observed canonical state (27,) at time t [s] (the start of
-        control step l) to the horizon, averaged over each control step."""
+        control step l) to the horizon, averaged over each control step. The push acts
+        every simulation step, its u held over the planner's n steps (as in a world)."""
         e, push = self.planner, copy.deepcopy(self.push)
         m, d = e.model, e.data
         mujoco.mj_resetData(m, d)
@@ -148,12 +166,15 @@ class ContactImplicitMpc(Controller):
         u = np.zeros((K - k0, 7))
         xc = np.asarray(x_observed, dtype=float)
         for i, k in enumerate(range(k0, K)):
-            e._clear_warnings(d)
-            mujoco.mj_step1(m, d)
             u[i] = push.control(t=k * self.h, x_observed=xc)
-            d.ctrl[:7] = u[i] + d.qfrc_bias[:7]
-            mujoco.mj_step2(m, d)
-            x_next = e._next_state(d)
+            for _ in range(self.n):
+                e._clear_warnings(d)
+                mujoco.mj_step1(m, d)
+                d.ctrl[:7] = u[i] + d.qfrc_bias[:7]
+                mujoco.mj_step2(m, d)
+                x_next = e._next_state(d)
+                if not np.all(np.isfinite(x_next)):
+                    break
             if not np.all(np.isfinite(x_next)):  # the rest at zero torque (DDP's start)
                 u[i:] = 0.0
                 break

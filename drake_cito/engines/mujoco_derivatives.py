@@ -55,6 +55,7 @@ class Derivatives:
         R_WO = d.xmat[self.cube_body].reshape(3, 3)
         # The robot's positions leave the cube, so its normal, as they are: lambda_c once.
         lam = self._normal_W(d) * gamma
+        react = self.reaction and gamma != 0.0  # (no virtual force: no reaction to vary)
         qpos0 = d.qpos.copy()
         bias = self._bias_buffer
         for i in range(7):  # _robot_law of the perturbed positions, written out
@@ -64,7 +65,7 @@ class Derivatives:
             mujoco.mj_comVel(m, d)
             mujoco.mj_rne(m, d, 0, bias)
             tau = bias[:7]
-            if self.reaction:
+            if react:
                 mujoco.mj_jacSite(m, d, self._jac_p, None, self.ee_site)
                 tau -= self._jac_p[:, :7].T @ lam
             J[:, i] = (tau - base) / FD_EPS
@@ -78,7 +79,7 @@ class Derivatives:
             mujoco.mj_rne(m, d, 0, bias)
             J[:, self.nv + i] = (bias[:7] - bias0) / FD_EPS
             d.qvel[i] = v0
-        if self.reaction:
+        if react:
             # d n_W / d theta_i = R_WO (e_i x n_O) for a rotation theta about cube axis i.
             J[:, 10:13] = -gamma * (jac_E.T @ (R_WO @ self._dn_O))
         return J

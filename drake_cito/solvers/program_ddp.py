@@ -46,13 +46,16 @@ def state_difference(engine):
 
 class ProgramDdp:
     """The Problem's program as a ``ddp.DdpProblem``, from x0 (default: the engine's
-    initial state). Counts rollouts and their time into problem.stats and calls
-    problem.progress like Problem.evaluate does."""
+    initial state); stride: simulation steps each linearisation of the derivative pass
+    stands for (``rollout.linearize_steps``; 1, exact, for the solvers). Counts rollouts
+    and their time into problem.stats and calls problem.progress like Problem.evaluate
+    does."""
 
-    def __init__(self, problem, *, x0: np.ndarray | None = None):
+    def __init__(self, problem, *, x0: np.ndarray | None = None, stride: int = 1):
         self.problem = problem
         self.engine, self.contact = problem.engine, problem.contact
         self.N, self.m = problem.N, problem.spc
+        self.stride = stride
         self.x0 = (problem.engine.initial_state() if x0 is None
                    else np.array(x0, dtype=float))
         self.has_p = self.contact.has_parameter
@@ -122,7 +125,7 @@ class ProgramDdp:
         states, warm = traj.data
         lin = linearize_control_steps(self.engine, self.contact, states, u, p,
                                       warm_starts=warm, steps_per_control=self.m,
-                                      pool=self.problem.pool)
+                                      pool=self.problem.pool, stride=self.stride)
         N, ndx, nw = self.N, self.engine.ndx, len(self.scale)
         out = ddp.Linearization(
             A=lin.A, B=lin.B * self.scale, cy=np.zeros((N, ndx)), cw=np.zeros((N, nw)),

@@ -96,8 +96,8 @@ def _final_states(args):
 
 
 def _linearize(args):
-    name, *rest = args
-    return linearize_steps(_engine(name), *rest)
+    name, *rest, stride = args
+    return linearize_steps(_engine(name), *rest, stride=stride)
 
 
 class RolloutPool:
@@ -150,22 +150,23 @@ class RolloutPool:
         return np.concatenate(list(self._pool.map(_final_states, jobs)), axis=1)
 
     def linearize(self, engine: str, contact, states, u, p, warm_starts, *,
-                  local=None) -> list:
+                  local=None, stride: int = 1) -> list:
         """``rollout.linearize_steps`` of a forward pass (states (N m + 1, nx), u (N, 7)
         [N m], p (N,), warm_starts (N,)), its N control steps split in `workers`
         contiguous chunks, each a job: the same StepResults, in order, to the bit, as
         one process gives (each control step starts from its own state and warm start).
 
         local: this process's own Engine of that name; it then takes the first chunk
-        itself while the pool works on the others.
+        itself while the pool works on the others. stride: ``linearize_steps``'.
         """
         N = len(u)
         m = (len(states) - 1) // N
         bounds = np.linspace(0, N, self.workers + 1).astype(int)
-        jobs = [(engine, contact, states[a * m:b * m + 1], u[a:b], p[a:b], warm_starts[a:b])
-                for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        jobs = [(engine, contact, states[a * m:b * m + 1], u[a:b], p[a:b], warm_starts[a:b],
+                 stride) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
         futures = [self._pool.submit(_linearize, job) for job in jobs[local is not None:]]
-        out = linearize_steps(local, *jobs[0][1:]) if local is not None else []
+        out = (linearize_steps(local, *jobs[0][1:-1], stride=stride) if local is not None
+               else [])
         for f in futures:
             out += f.result()
         return out
