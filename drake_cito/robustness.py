@@ -122,6 +122,7 @@ def robustness_of_plans(*, task, settings, plans: dict, controllers=("open-loop"
               "perturbations": {f: getattr(perturbations, f)
                                 for f in perturbations.__dataclass_fields__},
               "scale": scales[0], "world_physics_step_s": settings.world_physics_step_s(),
+              "planner_step_s": settings.planner_step_s(),
               "regime": reach(task=task, settings=settings).summary()}
     return {k: {**common, "plan_id": plan_id(u, task), "summary": main[k][1],
                 "scale_curve": curve[k], "per_sample": main[k][0]} for k, u in plans.items()}

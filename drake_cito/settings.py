@@ -222,6 +222,10 @@ class Settings:
         whose step, time_step_s / n, is at most planner_time_step_s."""
         return _substeps(self.time_step_s, self.planner_time_step_s)
 
+    def planner_step_s(self) -> float:
+        """The contact-implicit MPC's planner step [s]: time_step_s / planner_substeps()."""
+        return self.time_step_s / self.planner_substeps()
+
     def world_physics_step_s(self) -> float:
         """A perturbed world's physics step [s]: time_step_s / world_substeps()."""
         return self.time_step_s / self.world_substeps()

@@ -236,6 +236,7 @@ def report(rows: list, args) -> dict:
     out = {"controller": args.controller, "samples": args.samples, "solve": args.solve,
            "world_time_step_s": args.world_time_step,
            "world_physics_step_s": _settings(args.world_time_step).world_physics_step_s(),
+           "planner_step_s": _settings(args.world_time_step).planner_step_s(),
            "cases": rows}
     for e in ENGINES:
         out[e] = {"success_rate": pooled([r[e] for r in ran]),

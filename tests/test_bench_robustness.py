@@ -76,6 +76,7 @@ def test_the_planning_time_is_the_median_over_every_replan(script_module):
     assert res["median_step_s"] == pytest.approx(0.025, abs=1e-15)
     # the bound asked for, and the step the worlds took: four of 2.5 ms in the 10 ms step
     assert res["world_time_step_s"] == 0.003 and res["world_physics_step_s"] == 0.0025
+    assert res["planner_step_s"] == 0.005  # the contact-implicit MPC's: two in 10 ms
     assert all("planning_time_s" not in c for c in res["cases"])
 
 

@@ -125,6 +125,7 @@ def test_robustness_command_writes_json_and_figure(tmp_path, capsys, monkeypatch
     goal = np.array(task.object_position_W) + [*task.goal_offset_m, 0.0]  # start + offset
     res = json.loads((d / "robustness.json").read_text())
     assert res["world_physics_step_s"] == Settings().world_physics_step_s() == 0.002
+    assert res["planner_step_s"] == Settings().planner_step_s() == 0.005
     rows = res["per_sample"]
     assert [r["perturbation"] for r in rows] == [s.to_json() for s in first_samples[:2]]
     ends = np.array([r["mujoco"]["open-loop"]["final_object_position_W"] for r in rows])

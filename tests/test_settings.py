@@ -122,3 +122,15 @@ def test_a_worlds_physics_step_is_the_fewest_equal_steps_within_its_bound(h, bou
     # The contact-implicit MPC's planner splits a simulation step by the same rule.
     p = validate_settings(replace(Settings(), time_step_s=h, planner_time_step_s=bound))
     assert p.planner_substeps() == n
+    assert p.planner_step_s() <= bound * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("field", ["world_time_step_s", "planner_time_step_s"])
+@pytest.mark.parametrize("bad", [0.0, -0.005, float("nan"), float("inf")])
+def test_a_step_bound_that_is_not_a_positive_number_is_refused(field, bad):
+    from dataclasses import replace
+
+    from drake_cito.settings import validate_settings
+
+    with pytest.raises(ValueError, match=field):
+        validate_settings(replace(Settings(), **{field: bad}))

@@ -91,7 +91,7 @@ class ContactImplicitMpc(Controller):
 
         # The planner steps settings.planner_substeps() times per simulation step.
         self.planner = MujocoEngine(task, dataclasses.replace(
-            settings, time_step_s=settings.time_step_s / settings.planner_substeps()))
+            settings, time_step_s=settings.planner_step_s()))
         self.push = PushController()
         self.task_cost = TaskCost(task)
 
