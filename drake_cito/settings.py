@@ -163,8 +163,9 @@ class Settings:
     world_time_step_s: float = 0.002
     # Largest step of the contact-implicit MPC's planner model (control/contact_mpc.py)
     # [s], split from time_step_s by the same rule (the fewest equal steps within it). A
-    # planner at the plan's 0.01 s bats the cube as those worlds do; a finer one costs
-    # planning time in proportion (docs/robustness.md, "Contact-implicit MPC").
+    # planner at the plan's 0.01 s bats the cube as those worlds do; at 0.005 s a replan
+    # costs about 1.3 times the 0.01 s one's (docs/robustness.md, "The contact-implicit
+    # MPC's planner step").
     planner_time_step_s: float = 0.005
     # Drake's discrete contact approximation: "similar" (SAP with Hunt-Crossley
     # dissipation; it settles the cube best here), "sap" or "lagged".

@@ -109,3 +109,14 @@ def test_the_mpc_reaches_a_sideways_goal_where_open_loop_does_not(settings, firs
     mpc = successes("mpc")
     assert mpc > successes("open-loop")
     assert mpc >= {"mujoco": 4, "drake": 2}[world]
+
+
+def test_a_reset_with_another_planner_step_is_refused(settings):
+    """The planner's step is fixed when the MPC is built; settings with another one at reset
+    would index its predictions at the wrong times."""
+    mpc = ContactImplicitMpc(task=SIDEWAYS, settings=settings)
+    other = dataclasses.replace(settings, planner_time_step_s=settings.planner_step_s() / 2)
+    with pytest.raises(ValueError, match="planner step"):
+        mpc.reset(task=SIDEWAYS, settings=other, plan_u=_zero_plan(SIDEWAYS))
+    mpc.reset(task=SIDEWAYS, settings=settings, plan_u=_zero_plan(SIDEWAYS))
+    assert mpc.n * mpc.planner.time_step == pytest.approx(settings.time_step_s, rel=1e-12)

@@ -44,14 +44,19 @@ def test_a_strided_pass_is_the_exact_one_at_its_linearised_steps(pass_at_5ms):
         if k % m == m - 1:  # each control step's end carries its observation
             assert np.array_equal(a.observation.p_WO_x, b.observation.p_WO_x)
     assert not np.array_equal(strided[1].A, exact[1].A)
+    assert min(r.phi for r in exact) > 0.05  # the plate stays 5 cm or more from the cube
     pool = RolloutPool(task, settings, 2)
     try:
         pooled = pool.linearize("mujoco", NoForce(), states, U, p, warm, local=engine,
                                 stride=2)
     finally:
         pool.close()
-    assert all(np.array_equal(a.A, b.A) and np.array_equal(a.B, b.B)
-               for a, b in zip(pooled, strided))
+    assert len(pooled) == len(strided)
+    for k, (a, b) in enumerate(zip(pooled, strided)):
+        assert np.array_equal(a.A, b.A) and np.array_equal(a.B, b.B), k
+        assert a.phi == b.phi and a.gamma == b.gamma
+        if k % m == m - 1:
+            assert np.array_equal(a.observation.rpy_WO_x, b.observation.rpy_WO_x)
 
 
 def test_a_strided_pass_approximates_the_control_steps_jacobians(pass_at_5ms):

@@ -127,7 +127,7 @@ def test_a_worlds_physics_step_is_the_fewest_equal_steps_within_its_bound(h, bou
 
 @pytest.mark.parametrize("field", ["world_time_step_s", "planner_time_step_s"])
 @pytest.mark.parametrize("bad", [0.0, -0.005, float("nan"), float("inf")])
-def test_a_step_bound_that_is_not_a_positive_number_is_refused(field, bad):
+def test_a_step_bound_that_is_not_a_finite_positive_number_is_refused(field, bad):
     from dataclasses import replace
 
     from drake_cito.settings import validate_settings

@@ -16,7 +16,8 @@ most planner_time_step_s per simulation step, since at the plan's own step its c
 bats the cube ahead of the plate as the worlds' did at that step. Its rollouts (the
 predictions, the cost, the line search) take every planner step; its derivative pass
 linearizes the first planner step of each simulation step and lets that Jacobian stand
-for all n (``rollout.linearize_steps``' stride), which halves a replan's time at n = 2.
+for all n (``rollout.linearize_steps``' stride), which cuts a replan's time by about 40 %
+at n = 2.
 The plan is followed between replans at the simulation step with its DDP gains (the
 inner loop):
 
@@ -73,7 +74,7 @@ class Window:
     engine: object          # the planner (MujocoEngine)
     task_cost: TaskCost     # the task's cost
     N: int                  # control steps left [-]
-    spc: int                # simulation steps per control step [-]
+    spc: int                # planner steps per control step [-]
     contact: NoForce = field(default_factory=NoForce)  # the virtual force off
     pool: object = None     # no worker pool: a replan runs in the controller's thread
     progress: object = None  # no progress lines
@@ -110,6 +111,9 @@ class ContactImplicitMpc(Controller):
         # n: planner steps per simulation step, so n m per control step.
         self.h, self.m = settings.time_step_s, settings.steps_per_control(task.control_period_s)
         self.n = settings.planner_substeps()
+        if abs(self.n * self.planner.time_step - self.h) > 1e-12 * self.h:
+            raise ValueError("reset with settings whose planner step is not the one the "
+                             "MPC was built with")
         self.horizon = RecedingHorizon(first_iterations=FIRST_ITERATIONS,
                                        iterations=ITERATIONS)
         # The cube's pose filtered with the control period as time constant.

@@ -46,7 +46,7 @@ def state_difference(engine):
 
 class ProgramDdp:
     """The Problem's program as a ``ddp.DdpProblem``, from x0 (default: the engine's
-    initial state); stride: simulation steps each linearisation of the derivative pass
+    initial state); stride: the engine's steps each linearisation of the derivative pass
     stands for (``rollout.linearize_steps``; 1, exact, for the solvers). Counts rollouts
     and their time into problem.stats and calls problem.progress like Problem.evaluate
     does."""

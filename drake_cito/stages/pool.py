@@ -157,7 +157,9 @@ class RolloutPool:
         one process gives (each control step starts from its own state and warm start).
 
         local: this process's own Engine of that name; it then takes the first chunk
-        itself while the pool works on the others. stride: ``linearize_steps``'.
+        itself while the pool works on the others. stride: ``linearize_steps``'. The
+        workers' engines are the pool's settings' (the contact-implicit MPC's planner, at
+        its own step, takes no pool).
         """
         N = len(u)
         m = (len(states) - 1) // N
