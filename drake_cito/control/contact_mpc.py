@@ -177,11 +177,9 @@ class ContactImplicitMpc(Controller):
                 d.ctrl[:7] = u[i] + d.qfrc_bias[:7]
                 mujoco.mj_step2(m, d)
                 x_next = e._next_state(d)
-                if not np.all(np.isfinite(x_next)):
-                    break
-            if not np.all(np.isfinite(x_next)):  # the rest at zero torque (DDP's start)
-                u[i:] = 0.0
-                break
+                if not np.all(np.isfinite(x_next)):  # the rest at zero torque (DDP's start)
+                    u[i:] = 0.0
+                    return u.reshape(-1, self.m, 7).mean(axis=1)
             xc = e.to_canonical(x_next)
         return u.reshape(-1, self.m, 7).mean(axis=1)
 
